@@ -1,0 +1,1 @@
+"""The `gouraud` command line (installed as the `gouraud_cli` package)."""

@@ -1,0 +1,85 @@
+"""`gouraud`: render meshes and scenes from the command line. Parses, calls the library, reports."""
+import json
+import os
+import sys
+import threading
+
+import click
+
+MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
+SHADINGS = ["flat", "gouraud", "paper", "adaptive", "phong"]
+
+
+def _fail(message, verbose):
+    if verbose:
+        import traceback
+        traceback.print_exc()
+    click.echo(f"error: {message}", err=True)
+    sys.exit(1)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="gouraud-highlight")
+def main():
+    """Highlight-preserving Gouraud shading against full Phong, on the CPU."""
+
+
+@main.command()
+@click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Image to write; the extension picks the format (.png, .jpg, .exr, .tif). "
+                   "Default: INPUT's stem + .png in the current folder.")
+@click.option("--shading", type=click.Choice(SHADINGS), help="Shading mode (default gouraud).")
+@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
+@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@click.option("--q", "q", type=click.FloatRange(min=0.0),
+              help="Highlight threshold for paper/adaptive, in units of pixel value.")
+@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+@click.option("--cull-backfaces/--no-cull-backfaces", default=None,
+              help="Skip triangles facing away from the camera.")
+@click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
+@click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
+def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
+           stats_json, verbose):
+    """Render INPUT (a scene TOML or a mesh file) to an image."""
+    from renderer import api
+    from renderer.errors import UserError
+
+    try:
+        scene = api.load_input(input_path)
+        scene = api.with_overrides(scene, width=width, height=height, shading=shading,
+                                   threads=threads, q=q, max_depth=max_depth,
+                                   cull_backfaces=cull_backfaces)
+        if output is None:
+            output = os.path.splitext(os.path.basename(input_path))[0] + ".png"
+        api.check_outputs(output, stats_json)
+        api.set_threads(scene.render.threads)
+
+        # Say so when the kernels compile rather than load from the cache (a first run).
+        notice = threading.Timer(0.7, lambda: click.echo(
+            "compiling kernels (first run only; cached afterwards)...", err=True))
+        notice.start()
+        try:
+            compile_ms = api.warm_up(scene)
+        finally:
+            notice.cancel()
+        result = api.render(scene)
+        write_ms = api.write_outputs(result, output)
+        stats = api.finish_stats(result, scene, compile_ms, write_ms, output)
+        if stats_json:
+            api.write_json(stats_json, stats)
+    except UserError as exc:
+        _fail(str(exc), verbose)
+    except KeyboardInterrupt:
+        click.echo("error: interrupted", err=True)
+        sys.exit(130)
+    except MemoryError:
+        _fail("out of memory; try a smaller --width/--height", verbose)
+    for warning in result.warnings:
+        click.echo(f"warning: {warning}", err=True)
+    click.echo(api.summary(stats, output), err=True)
+
+
+if __name__ == "__main__":
+    main()

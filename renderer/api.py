@@ -1,0 +1,105 @@
+"""What the command line calls: one function per step of `gouraud render`."""
+import json
+import os
+import platform
+import tempfile
+import time
+
+import numpy as np
+
+from . import __version__
+from .errors import UserError
+from .image_io import check_writable, write_image
+from .mesh import mesh_extensions
+from .pipeline import render, warm_up  # noqa: F401  (re-exported for the CLI)
+from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
+
+
+def load_input(path):
+    """Scene for a scene file (.toml) or a bare mesh file."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise UserError(f"{path}: no such file")
+    ext = os.path.splitext(path)[1].lower().lstrip(".")
+    if ext == "toml":
+        return load_scene(path)
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a directory, not a scene or mesh file")
+    known = mesh_extensions()
+    if ext not in known:
+        raise UserError(f"{path}: unknown file type '.{ext}'; give a scene (.toml) or a mesh "
+                        f"({', '.join('.' + e for e in sorted(known) if e in COMMON_MESH)}, ...)")
+    return scene_for_mesh(path)
+
+
+COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}
+
+
+def check_outputs(image_path, stats_path=None):
+    """Refuse before rendering if an output cannot be written."""
+    check_writable(image_path)
+    if stats_path:
+        folder = os.path.dirname(os.path.abspath(stats_path))
+        if not os.path.isdir(folder):
+            raise UserError(f"{stats_path}: folder {folder} does not exist")
+        if not os.access(folder, os.W_OK):
+            raise UserError(f"{stats_path}: folder {folder} is not writable")
+
+
+def set_threads(threads):
+    """Use `threads` worker threads (None: all the cores Numba sees). Returns the count used."""
+    import numba
+
+    available = numba.config.NUMBA_NUM_THREADS
+    n = available if threads is None else min(int(threads), available)
+    numba.set_num_threads(n)
+    return n
+
+
+def write_outputs(result, image_path):
+    """Write the colour image; returns the time it took in ms."""
+    t = time.perf_counter()
+    write_image(image_path, result.image)
+    return (time.perf_counter() - t) * 1e3
+
+
+def finish_stats(result, scene, compile_ms, write_ms, image_path):
+    import numba
+
+    stats = dict(result.stats)
+    timings = dict(stats["timings_ms"])
+    timings["write"] = write_ms
+    timings["total"] = timings["total"] + write_ms
+    stats["timings_ms"] = {k: round(v, 3) for k, v in timings.items()}
+    stats["compile_ms"] = round(compile_ms, 3)
+    stats["threads"] = numba.get_num_threads()
+    stats["input"] = scene.source
+    stats["output"] = os.path.abspath(image_path)
+    stats["version"] = __version__
+    stats["machine"] = dict(python=platform.python_version(), numba=numba.__version__,
+                            numpy=np.__version__, cpu_count=os.cpu_count(),
+                            platform=platform.platform())
+    stats["warnings"] = list(result.warnings)
+    return stats
+
+
+def write_json(path, data):
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=2)
+            fh.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def summary(stats, image_path):
+    t = stats["timings_ms"]
+    return (f"{image_path}: {stats['width']}x{stats['height']} {stats['shading']}, "
+            f"{stats['triangles_in']} triangles in, {stats['triangles_rasterized']} rasterized, "
+            f"render {t['total'] - t['write'] - t['load']:.1f} ms (load {t['load']:.1f}, "
+            f"write {t['write']:.1f}, compile/cache {stats['compile_ms']:.0f} ms, "
+            f"{stats['threads']} threads)")

@@ -1,0 +1,93 @@
+"""Write and read images with OpenImageIO (the project's only OpenImageIO import).
+
+The format follows the file extension. Display formats (PNG, JPEG, ...) get 8-bit sRGB-encoded
+values; EXR gets linear half floats, TIFF and HDR linear 32-bit floats. Writes go to a temporary
+file in the target folder that is renamed into place, so a failed write never leaves a partial
+image or replaces a good one.
+"""
+import os
+import tempfile
+
+import numpy as np
+
+from .errors import UserError
+
+LINEAR_HALF = {".exr"}
+LINEAR_FLOAT = {".tif", ".tiff", ".hdr", ".pfm"}
+
+
+def srgb_encode(linear):
+    """sRGB transfer function (IEC 61966-2-1) on values clamped to [0, 1]."""
+    c = np.clip(np.nan_to_num(linear, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded):
+    c = np.asarray(encoded, np.float64)
+    return np.where(c <= 0.04045, c / 12.92, np.power((c + 0.055) / 1.055, 2.4))
+
+
+def to_8bit(linear):
+    return np.round(srgb_encode(linear) * 255.0).astype(np.uint8)
+
+
+def check_writable(path):
+    """Raise UserError unless an image can be written at path (folder exists and is writable,
+    OpenImageIO knows the extension)."""
+    import OpenImageIO as oiio
+
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise UserError(f"{path}: output folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise UserError(f"{path}: output folder {folder} is not writable")
+    ext = os.path.splitext(path)[1].lower()
+    if not ext:
+        raise UserError(f"{path}: output has no extension; give one such as .png or .exr")
+    out = oiio.ImageOutput.create(path)
+    if out is None:
+        oiio.geterror()  # clear OpenImageIO's pending error message
+        raise UserError(f"{path}: OpenImageIO cannot write '{ext}' files")
+
+
+def write_image(path, rgb):
+    """Write (H, W, C) float linear image to path; format by extension."""
+    import OpenImageIO as oiio
+
+    path = os.fspath(path)
+    check_writable(path)
+    ext = os.path.splitext(path)[1].lower()
+    height, width, channels = rgb.shape
+    if ext in LINEAR_HALF:
+        pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.HALF
+    elif ext in LINEAR_FLOAT:
+        pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.FLOAT
+    else:
+        pixels, fmt = to_8bit(rgb), oiio.UINT8
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
+    os.close(fd)
+    try:
+        out = oiio.ImageOutput.create(tmp)
+        spec = oiio.ImageSpec(width, height, channels, fmt)
+        spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
+        if not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
+            raise UserError(f"{path}: cannot write image ({out.geterror() or oiio.geterror()})")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def read_image(path):
+    """(H, W, C) float32 as stored: linear for float formats, sRGB-encoded 0..1 for 8-bit ones."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(os.fspath(path))
+    if inp is None:
+        raise UserError(f"{path}: cannot read image ({oiio.geterror()})")
+    try:
+        return np.asarray(inp.read_image("float"), np.float32)
+    finally:
+        inp.close()

@@ -1,0 +1,224 @@
+"""The render pipeline, stage by stage: load, place in the world, frame the camera, split
+(paper / adaptive), light vertices, project and clip, rasterize, shade pixels."""
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from . import camera as cam
+from .clip import clip_triangles, to_clip
+from .errors import UserError
+from .mesh import face_normals, load_mesh
+from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_PHONG, resolve_pixels
+from .raster import rasterize, setup_triangles
+from .scene import auto_camera
+from .shading import make_lights, make_materials, shade_vertices
+
+PIXEL_MODE = {"flat": MODE_FLAT, "gouraud": MODE_GOURAUD, "paper": MODE_GOURAUD,
+              "adaptive": MODE_GOURAUD, "phong": MODE_PHONG}
+
+
+class WorldMesh(NamedTuple):
+    """All scene objects in one indexed mesh, world space."""
+    positions: np.ndarray        # (V, 3) float64
+    normals: np.ndarray          # (V, 3) float64, unit
+    faces: np.ndarray            # (F, 3) int32
+    vertex_material: np.ndarray  # (V,) int32
+    face_material: np.ndarray    # (F,) int32
+
+
+class RenderResult(NamedTuple):
+    image: np.ndarray   # (H, W, 3) float32 linear RGB
+    stats: dict
+    warnings: list
+    extras: dict        # e.g. "depth", "split": arrays behind optional outputs
+
+
+def _unit_rows(v):
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
+
+
+def load_world(scene, warnings):
+    """WorldMesh for the scene's objects; each distinct file is read once."""
+    cache = {}
+    parts = []
+    for index, obj in enumerate(scene.objects):
+        if obj.mesh not in cache:
+            mesh, report = load_mesh(obj.mesh)
+            cache[obj.mesh] = mesh
+            if report.dropped_degenerate_faces or report.repaired_normals:
+                warnings.append(f"{obj.mesh}: dropped {report.dropped_degenerate_faces} "
+                                f"zero-area faces, repaired {report.repaired_normals} normals")
+        mesh = cache[obj.mesh]
+        world = cam.world_from_object(obj.translate, obj.rotate_deg, obj.scale)
+        positions = mesh.positions @ world[:3, :3].T + world[:3, 3]
+        # Normals transform by the inverse transpose; a mirroring scale flips the winding.
+        normals = _unit_rows(mesh.normals @ np.linalg.inv(world[:3, :3]))
+        faces = mesh.faces if np.linalg.det(world[:3, :3]) > 0 else mesh.faces[:, ::-1]
+        parts.append((positions, normals, faces, index))
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts])
+    return WorldMesh(
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] + o for p, o in zip(parts, offsets)]).astype(np.int32),
+        np.concatenate([np.full(len(p[0]), p[3], np.int32) for p in parts]),
+        np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]))
+
+
+def scene_arrays(scene):
+    """(Materials, Lights, ambient (3,)) as the kernels take them; one material per object."""
+    materials = make_materials([dict(albedo=o.material.color, ka=o.material.ka,
+                                     kd=o.material.kd, ks=o.material.ks,
+                                     shininess=o.material.shininess,
+                                     specular_color=o.material.specular_color,
+                                     two_sided=o.material.two_sided) for o in scene.objects])
+    lights = make_lights([dict(kind=l.type, vector=l.vector,
+                               radiance=np.multiply(l.color, l.intensity)) for l in scene.lights])
+    return materials, lights, np.asarray(scene.ambient, np.float64)
+
+
+def frame_camera(scene, world):
+    return scene.camera or auto_camera(world.positions.min(axis=0), world.positions.max(axis=0),
+                                       scene.width / scene.height)
+
+
+def _oriented_face_normals(world):
+    # Geometric normals, turned to agree with the vertex normals so flat shading of a mesh with
+    # inconsistent winding is not dark on the flipped faces.
+    fn = face_normals(world.positions, world.faces)
+    mean_vn = world.normals[world.faces].sum(axis=1)
+    flip = np.einsum("ij,ij->i", fn, mean_vn) < 0
+    fn[flip] *= -1.0
+    return fn
+
+
+def _split(shading, world, materials, lights, eye, settings, stats):
+    """The place for the highlight methods: a new indexed mesh for paper / adaptive."""
+    from . import highlight
+
+    args = (world.positions, world.normals, world.vertex_material, world.faces,
+            world.face_material, materials, lights, eye)
+    if shading == "paper":
+        result = highlight.split_paper(*args, settings.q)
+    else:
+        depth = highlight.DEFAULT_MAX_DEPTH if settings.max_depth is None else settings.max_depth
+        result = highlight.split_adaptive(*args, settings.q, depth)
+    stats.update(result.stats)
+    split_world = WorldMesh(result.positions, result.normals, result.faces,
+                            result.vertex_material, world.face_material[result.face_parent])
+    return split_world, result
+
+
+def render(scene, world=None):
+    """RenderResult for a validated Scene. `world` may be passed in to skip loading."""
+    timings = {}
+    warnings = []
+    extras = {}
+    t_start = time.perf_counter()
+    settings = scene.render
+    shading = settings.shading
+    width, height = scene.width, scene.height
+
+    # Load
+    t = time.perf_counter()
+    if world is None:
+        world = load_world(scene, warnings)
+    timings["load"] = (time.perf_counter() - t) * 1e3
+
+    # Prepare: camera, highlight split, vertex lighting, projection and clipping.
+    t = time.perf_counter()
+    camera = frame_camera(scene, world)
+    eye = np.asarray(camera.eye, np.float64)
+    materials, lights, ambient = scene_arrays(scene)
+    with_specular = bool(len(lights.kind) and np.any(materials.ks > 0))
+    triangles_in = len(world.faces)
+    stats = {}
+    timings["split"] = 0.0
+    if shading in ("paper", "adaptive"):
+        ts = time.perf_counter()
+        world, split = _split(shading, world, materials, lights, eye, settings, stats)
+        extras["split"] = split
+        timings["split"] = (time.perf_counter() - ts) * 1e3
+
+    face_normal = _oriented_face_normals(world)
+    two_sided = bool(materials.two_sided.any())
+    empty = np.zeros((0, 3))
+    face_rgb = vertex_rgb = (empty, empty)
+    if shading == "flat":
+        centroids = world.positions[world.faces].mean(axis=1)
+        front = np.empty((len(world.faces), 3))
+        shade_vertices(centroids, face_normal, world.face_material, materials, lights, ambient,
+                       eye, with_specular, False, front)
+        back = front
+        if two_sided:
+            back = np.empty_like(front)
+            shade_vertices(centroids, face_normal, world.face_material, materials, lights,
+                           ambient, eye, with_specular, True, back)
+        face_rgb = (front, back)
+    elif PIXEL_MODE[shading] == MODE_GOURAUD:
+        front = np.empty((len(world.positions), 3))
+        shade_vertices(world.positions, world.normals, world.vertex_material, materials, lights,
+                       ambient, eye, with_specular, False, front)
+        back = front
+        if two_sided:
+            back = np.empty_like(front)
+            shade_vertices(world.positions, world.normals, world.vertex_material, materials,
+                           lights, ambient, eye, with_specular, True, back)
+        vertex_rgb = (front, back)
+
+    clip_from_world = (cam.clip_from_view(camera.fov_y, width / height, camera.near, camera.far)
+                       @ cam.view_from_world(camera.eye, camera.target, camera.up))
+    raster_tris = clip_triangles(to_clip(clip_from_world, world.positions), world.faces)
+    timings["prepare"] = (time.perf_counter() - t) * 1e3 - timings["split"]
+    if len(raster_tris.source_face) == 0:
+        warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
+                        "background only")
+
+    # Rasterize
+    t = time.perf_counter()
+    setup = setup_triangles(raster_tris.clip_xyzw, width, height, settings.cull_backfaces)
+    vis = rasterize(setup, width, height)
+    timings["raster"] = (time.perf_counter() - t) * 1e3
+
+    # Shade pixels
+    t = time.perf_counter()
+    image = resolve_pixels(PIXEL_MODE[shading], vis, setup, raster_tris, world.faces,
+                           world.face_material, face_rgb, vertex_rgb, world.positions,
+                           world.normals, face_normal, materials, lights, ambient, eye,
+                           with_specular, scene.background)
+    timings["shade"] = (time.perf_counter() - t) * 1e3
+    if not np.isfinite(image).all():
+        # A guarded kernel never produces these; refuse rather than write a corrupt image.
+        raise RuntimeError("non-finite pixel values; this is a bug, please report it")
+    extras["vis"] = vis
+    extras["raster_source_face"] = raster_tris.source_face
+    extras["world"] = world
+
+    timings["total"] = (time.perf_counter() - t_start) * 1e3
+    stats.update(shading=shading, width=width, height=height, triangles_in=triangles_in,
+                 triangles_rasterized=int(len(raster_tris.source_face)),
+                 pixels_covered=int((vis.triangle >= 0).sum()),
+                 camera=dict(eye=list(map(float, camera.eye)), target=list(map(float, camera.target)),
+                             fov_y=camera.fov_y, near=camera.near, far=camera.far),
+                 timings_ms=timings)
+    return RenderResult(image, stats, warnings, extras)
+
+
+def warm_up(scene):
+    """Compile (or load from Numba's cache) every kernel `render(scene)` will call, on a
+    one-triangle scene with the same dtypes. Returns the time it took in ms."""
+    from dataclasses import replace
+
+    t = time.perf_counter()
+    world = WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
+                      np.array([[0.0, 0.0, 1.0]] * 3), np.array([[0, 1, 2]], np.int32),
+                      np.zeros(3, np.int32), np.zeros(1, np.int32))
+    tiny = replace(scene, width=8, height=8, camera=cam_default_for_warmup())
+    render(tiny, world=world)
+    return (time.perf_counter() - t) * 1e3
+
+
+def cam_default_for_warmup():
+    from .scene import Camera
+    return Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)

@@ -1,0 +1,336 @@
+"""Parse and validate scene files (TOML) and build the default scene for a bare mesh file.
+
+Every error names the file and the key (dotted, e.g. `lights[1].direction`) and is a UserError.
+"""
+import difflib
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .errors import UserError
+
+SHADING_MODES = ("flat", "gouraud", "paper", "adaptive", "phong")
+OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits")
+
+
+@dataclass(frozen=True)
+class Camera:
+    eye: tuple
+    target: tuple
+    up: tuple = (0.0, 1.0, 0.0)
+    fov_y: float = 40.0
+    near: float = 0.1
+    far: float = 100.0
+
+
+@dataclass(frozen=True)
+class Material:
+    color: tuple = (0.8, 0.8, 0.8)
+    ka: float = 1.0
+    kd: float = 0.7
+    ks: float = 0.35
+    shininess: float = 64.0
+    specular_color: tuple = (1.0, 1.0, 1.0)
+    two_sided: bool = False
+
+
+@dataclass(frozen=True)
+class Light:
+    type: str
+    vector: tuple          # direction the light travels (directional) or position (point)
+    color: tuple = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    mesh: str              # absolute path
+    translate: tuple = (0.0, 0.0, 0.0)
+    rotate_deg: tuple = (0.0, 0.0, 0.0)
+    scale: tuple = (1.0, 1.0, 1.0)
+    material: Material = Material()
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    shading: str = "gouraud"
+    q: float = 0.02
+    max_depth: int | None = None     # None: the adaptive method's measured default
+    threads: int | None = None       # None: all cores
+    cull_backfaces: bool = False
+    outputs: tuple = ("color",)
+
+
+@dataclass(frozen=True)
+class Scene:
+    source: str                      # the file the scene came from (for messages)
+    width: int = 800
+    height: int = 600
+    background: tuple = (0.0, 0.0, 0.0)
+    camera: Camera | None = None     # None: frame the objects automatically
+    ambient: tuple = (0.05, 0.05, 0.05)   # color * intensity
+    lights: tuple = ()
+    objects: tuple = ()
+    render: RenderSettings = field(default_factory=RenderSettings)
+
+
+# Default key light for auto-framed meshes: from the upper left, in front, towards the origin.
+KEY_LIGHT = Light("directional", (1.0, -1.0, -1.0), (1.0, 1.0, 1.0), 1.0)
+
+
+class _Checker:
+    """Type and range checks that name the file and the dotted key."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def fail(self, key, message):
+        raise UserError(f"{self.path}: {key}: {message}")
+
+    def table(self, value, key, allowed):
+        if not isinstance(value, dict):
+            self.fail(key, f"expected a table, got {_kind(value)}")
+        for k in value:
+            if k not in allowed:
+                close = difflib.get_close_matches(k, allowed, n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                where = f"{key}.{k}" if key else k
+                self.fail(where, f"unknown key{hint}; allowed: {', '.join(allowed)}")
+        return value
+
+    def number(self, value, key, lo=-math.inf, hi=math.inf, lo_open=False, hi_open=False):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(key, f"expected a number, got {_kind(value)}")
+        v = float(value)
+        if not math.isfinite(v):
+            self.fail(key, f"must be finite, got {value}")
+        if v < lo or (lo_open and v == lo) or v > hi or (hi_open and v == hi):
+            left = "(" if lo_open else "["
+            right = ")" if hi_open else "]"
+            self.fail(key, f"{value} is out of range {left}{lo:g}, {hi:g}{right}")
+        return v
+
+    def integer(self, value, key, lo, hi):
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(key, f"expected an integer, got {_kind(value)}")
+        if not lo <= value <= hi:
+            self.fail(key, f"{value} is out of range [{lo}, {hi}]")
+        return value
+
+    def vec3(self, value, key, lo=-math.inf):
+        if not isinstance(value, list) or len(value) != 3:
+            self.fail(key, f"expected a list of 3 numbers, got {_kind(value)}")
+        return tuple(self.number(x, f"{key}[{i}]", lo=lo) for i, x in enumerate(value))
+
+    def color(self, value, key):
+        return self.vec3(value, key, lo=0.0)
+
+    def boolean(self, value, key):
+        if not isinstance(value, bool):
+            self.fail(key, f"expected true or false, got {_kind(value)}")
+        return value
+
+    def choice(self, value, key, choices):
+        if not isinstance(value, str):
+            self.fail(key, f"expected a string, got {_kind(value)}")
+        if value not in choices:
+            close = difflib.get_close_matches(value, choices, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            self.fail(key, f"'{value}' is not one of {', '.join(choices)}{hint}")
+        return value
+
+
+def _kind(value):
+    return {dict: "a table", list: "a list", str: "a string", bool: "a boolean", int: "an integer",
+            float: "a number"}.get(type(value), type(value).__name__)
+
+
+def _nonzero(check, v, key):
+    if np.linalg.norm(v) == 0.0:
+        check.fail(key, "must not be the zero vector")
+    return v
+
+
+def parse_scene_text(text, path):
+    """Scene from TOML text; `path` names the file in messages and anchors relative mesh paths."""
+    check = _Checker(path)
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: TOML syntax error: {exc}") from None
+    check.table(doc, "", ["image", "camera", "ambient", "lights", "objects", "render"])
+    base = os.path.dirname(os.path.abspath(path))
+    scene = Scene(source=path)
+
+    image = check.table(doc.get("image", {}), "image", ["width", "height", "background"])
+    width = check.integer(image.get("width", scene.width), "image.width", 1, 16384)
+    height = check.integer(image.get("height", scene.height), "image.height", 1, 16384)
+    background = check.color(image.get("background", list(scene.background)), "image.background")
+
+    camera = None
+    if "camera" in doc:
+        c = check.table(doc["camera"], "camera", ["eye", "target", "up", "fov_y", "near", "far"])
+        for k in ("eye", "target"):
+            if k not in c:
+                check.fail(f"camera.{k}", "missing (required in [camera])")
+        eye = check.vec3(c["eye"], "camera.eye")
+        target = check.vec3(c["target"], "camera.target")
+        up = _nonzero(check, check.vec3(c.get("up", [0.0, 1.0, 0.0]), "camera.up"), "camera.up")
+        view = np.subtract(target, eye)
+        if np.linalg.norm(view) == 0.0:
+            check.fail("camera.target", "equals camera.eye; the camera has no view direction")
+        if np.linalg.norm(np.cross(view / np.linalg.norm(view), np.asarray(up) / np.linalg.norm(up))) < 1e-9:
+            check.fail("camera.up", "is parallel to the view direction (target - eye)")
+        fov = check.number(c.get("fov_y", 40.0), "camera.fov_y", 0.0, 180.0, True, True)
+        near = check.number(c.get("near", 0.1), "camera.near", 0.0, lo_open=True)
+        far = check.number(c.get("far", 100.0), "camera.far", 0.0, lo_open=True)
+        if near >= far:
+            check.fail("camera.near", f"must be less than camera.far ({near:g} >= {far:g})")
+        camera = Camera(eye, target, up, fov, near, far)
+
+    a = check.table(doc.get("ambient", {}), "ambient", ["color", "intensity"])
+    ambient_color = check.color(a.get("color", [1.0, 1.0, 1.0]), "ambient.color")
+    ambient_intensity = check.number(a.get("intensity", 0.05), "ambient.intensity", 0.0)
+    ambient = tuple(x * ambient_intensity for x in ambient_color)
+
+    lights = []
+    raw_lights = doc.get("lights", [])
+    if not isinstance(raw_lights, list):
+        check.fail("lights", "expected an array of tables ([[lights]])")
+    for i, raw in enumerate(raw_lights):
+        key = f"lights[{i}]"
+        lt = check.table(raw, key, ["type", "direction", "position", "color", "intensity"])
+        kind = check.choice(lt.get("type", "directional"), f"{key}.type", ["directional", "point"])
+        vec_key = "direction" if kind == "directional" else "position"
+        wrong = "position" if kind == "directional" else "direction"
+        if wrong in lt:
+            check.fail(f"{key}.{wrong}", f"not used by a {kind} light (give {vec_key})")
+        if vec_key not in lt:
+            check.fail(f"{key}.{vec_key}", f"missing (required for a {kind} light)")
+        vec = check.vec3(lt[vec_key], f"{key}.{vec_key}")
+        if kind == "directional":
+            _nonzero(check, vec, f"{key}.direction")
+        lights.append(Light(kind, vec, check.color(lt.get("color", [1.0, 1.0, 1.0]), f"{key}.color"),
+                            check.number(lt.get("intensity", 1.0), f"{key}.intensity", 0.0)))
+
+    objects = []
+    raw_objects = doc.get("objects", [])
+    if not isinstance(raw_objects, list) or not raw_objects:
+        check.fail("objects", "expected at least one [[objects]] table with a mesh")
+    for i, raw in enumerate(raw_objects):
+        key = f"objects[{i}]"
+        ob = check.table(raw, key, ["mesh", "transform", "material"])
+        if "mesh" not in ob:
+            check.fail(f"{key}.mesh", "missing (path to a mesh file, relative to the scene file)")
+        if not isinstance(ob["mesh"], str):
+            check.fail(f"{key}.mesh", f"expected a string, got {_kind(ob['mesh'])}")
+        mesh_path = os.path.normpath(os.path.join(base, ob["mesh"]))
+        if not os.path.isfile(mesh_path):
+            check.fail(f"{key}.mesh", f"file not found: {mesh_path}")
+        tr = check.table(ob.get("transform", {}), f"{key}.transform",
+                         ["translate", "rotate_deg", "scale"])
+        translate = check.vec3(tr.get("translate", [0.0, 0.0, 0.0]), f"{key}.transform.translate")
+        rotate = check.vec3(tr.get("rotate_deg", [0.0, 0.0, 0.0]), f"{key}.transform.rotate_deg")
+        raw_scale = tr.get("scale", 1.0)
+        if isinstance(raw_scale, list):
+            scale = check.vec3(raw_scale, f"{key}.transform.scale")
+        else:
+            s = check.number(raw_scale, f"{key}.transform.scale")
+            scale = (s, s, s)
+        if any(s == 0.0 for s in scale):
+            check.fail(f"{key}.transform.scale", "must not be zero (the mesh would be flat)")
+        objects.append(SceneObject(mesh_path, translate, rotate, scale,
+                                   _material(check, ob.get("material", {}), f"{key}.material")))
+
+    render = _render_settings(check, doc.get("render", {}))
+    return Scene(path, width, height, background, camera, ambient, tuple(lights), tuple(objects),
+                 render)
+
+
+def _material(check, raw, key):
+    m = check.table(raw, key, ["color", "ka", "kd", "ks", "shininess", "specular_color",
+                               "two_sided"])
+    d = Material()
+    return Material(
+        color=check.color(m.get("color", list(d.color)), f"{key}.color"),
+        ka=check.number(m.get("ka", d.ka), f"{key}.ka", 0.0),
+        kd=check.number(m.get("kd", d.kd), f"{key}.kd", 0.0),
+        ks=check.number(m.get("ks", d.ks), f"{key}.ks", 0.0),
+        shininess=check.number(m.get("shininess", d.shininess), f"{key}.shininess", 0.0),
+        specular_color=check.color(m.get("specular_color", list(d.specular_color)),
+                                   f"{key}.specular_color"),
+        two_sided=check.boolean(m.get("two_sided", d.two_sided), f"{key}.two_sided"))
+
+
+def _render_settings(check, raw):
+    r = check.table(raw, "render", ["shading", "q", "max_depth", "threads", "cull_backfaces",
+                                    "outputs"])
+    d = RenderSettings()
+    outputs = r.get("outputs", list(d.outputs))
+    if not isinstance(outputs, list):
+        check.fail("render.outputs", f"expected a list of strings, got {_kind(outputs)}")
+    outputs = tuple(check.choice(o, f"render.outputs[{i}]", OUTPUT_KINDS)
+                    for i, o in enumerate(outputs))
+    if "color" not in outputs:
+        outputs = ("color",) + outputs
+    return RenderSettings(
+        shading=check.choice(r.get("shading", d.shading), "render.shading", SHADING_MODES),
+        q=check.number(r.get("q", d.q), "render.q", 0.0),
+        max_depth=(check.integer(r["max_depth"], "render.max_depth", 0, 16)
+                   if "max_depth" in r else None),
+        threads=(check.integer(r["threads"], "render.threads", 1, 1024) if "threads" in r else None),
+        cull_backfaces=check.boolean(r.get("cull_backfaces", d.cull_backfaces),
+                                     "render.cull_backfaces"),
+        outputs=outputs)
+
+
+def load_scene(path):
+    """Scene from a TOML file."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise UserError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a directory, not a scene file")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+        text = data.decode("utf-8")
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not UTF-8 text, so not a TOML scene file") from None
+    return parse_scene_text(text, path)
+
+
+def scene_for_mesh(mesh_path):
+    """The default scene for a bare mesh file: default material, key light from the upper left,
+    camera framed automatically (camera=None)."""
+    path = os.path.abspath(os.fspath(mesh_path))
+    return Scene(source=path, lights=(KEY_LIGHT,), objects=(SceneObject(path),))
+
+
+def with_overrides(scene, **overrides):
+    """Scene with command-line values replacing the file's; None means not given."""
+    image = {k: v for k, v in overrides.items() if k in ("width", "height") and v is not None}
+    render = {k: v for k, v in overrides.items()
+              if k in ("shading", "q", "max_depth", "threads", "cull_backfaces", "outputs")
+              and v is not None}
+    if "outputs" in render:
+        render["outputs"] = tuple(dict.fromkeys(("color",) + tuple(render["outputs"])))
+    return replace(scene, **image, render=replace(scene.render, **render))
+
+
+def auto_camera(lo, hi, aspect, fov_y=40.0):
+    """Camera on +Z looking at the bounding-sphere centre of the box [lo, hi], far enough that the
+    sphere fits the narrower field of view."""
+    centre = (np.asarray(lo) + np.asarray(hi)) / 2.0
+    radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-12)
+    half = math.radians(fov_y) / 2.0
+    half_narrow = min(half, math.atan(math.tan(half) * aspect))
+    distance = radius / math.sin(half_narrow) * 1.05
+    eye = centre + np.array([0.0, 0.0, distance])
+    return Camera(tuple(eye), tuple(centre), (0.0, 1.0, 0.0), fov_y,
+                  near=max(distance - radius * 1.5, distance * 1e-3), far=distance + radius * 1.5)

@@ -1,0 +1,150 @@
+"""Blinn-Phong lighting: the one lighting function every shading mode calls.
+
+Conventions (README "Lighting"): per light,
+    ambient  ka * Ia * albedo
+  + Il * (kd * albedo * max(0, N.L) + ks * specular_color * max(0, N.H)^n),
+specular only where N.L > 0; local viewer (V from the surface point to the eye);
+directional lights have no falloff, point lights have no distance attenuation.
+"""
+from typing import NamedTuple
+
+import numpy as np
+
+from .jit import njit
+
+LIGHT_DIRECTIONAL = 0
+LIGHT_POINT = 1
+
+
+class Materials(NamedTuple):
+    """Structure of arrays, one row per material (M rows)."""
+    albedo: np.ndarray          # (M, 3) float64, linear RGB
+    ka: np.ndarray              # (M,) float64
+    kd: np.ndarray              # (M,) float64
+    ks: np.ndarray              # (M,) float64
+    shininess: np.ndarray       # (M,) float64, Blinn-Phong exponent n >= 0
+    specular_color: np.ndarray  # (M, 3) float64, linear RGB
+    two_sided: np.ndarray       # (M,) bool
+
+
+class Lights(NamedTuple):
+    """Structure of arrays, one row per light (L rows, L may be 0)."""
+    kind: np.ndarray      # (L,) int32: LIGHT_DIRECTIONAL or LIGHT_POINT
+    vector: np.ndarray    # (L, 3) float64: unit vector towards the light (directional) or position
+    radiance: np.ndarray  # (L, 3) float64: color * intensity
+
+
+def make_materials(rows):
+    """Materials from a list of dicts with keys albedo, ka, kd, ks, shininess, specular_color,
+    two_sided."""
+    def col(key, dtype, shape=()):
+        return np.array([r[key] for r in rows], dtype=dtype).reshape((len(rows),) + shape)
+    return Materials(col("albedo", np.float64, (3,)), col("ka", np.float64), col("kd", np.float64),
+                     col("ks", np.float64), col("shininess", np.float64),
+                     col("specular_color", np.float64, (3,)), col("two_sided", np.bool_))
+
+
+def make_lights(rows):
+    """Lights from a list of dicts with keys kind ('directional'|'point'), vector, radiance.
+    A directional light's vector is the direction it travels; it is stored negated and unit."""
+    n = len(rows)
+    kind = np.zeros(n, np.int32)
+    vector = np.zeros((n, 3), np.float64)
+    radiance = np.zeros((n, 3), np.float64)
+    for i, r in enumerate(rows):
+        v = np.asarray(r["vector"], np.float64)
+        if r["kind"] == "directional":
+            kind[i] = LIGHT_DIRECTIONAL
+            vector[i] = -v / np.linalg.norm(v)
+        else:
+            kind[i] = LIGHT_POINT
+            vector[i] = v
+        radiance[i] = r["radiance"]
+    return Lights(kind, vector, radiance)
+
+
+@njit
+def light_direction(lights, j, px, py, pz):
+    """Unit vector from the point towards light j; (0, 0, 0) if the point sits on a point light."""
+    if lights.kind[j] == LIGHT_DIRECTIONAL:
+        return lights.vector[j, 0], lights.vector[j, 1], lights.vector[j, 2]
+    lx = lights.vector[j, 0] - px
+    ly = lights.vector[j, 1] - py
+    lz = lights.vector[j, 2] - pz
+    d = np.sqrt(lx * lx + ly * ly + lz * lz)
+    if d < 1e-300:  # guarded: on the light itself there is no direction
+        return 0.0, 0.0, 0.0
+    return lx / d, ly / d, lz / d
+
+
+@njit
+def unit3(x, y, z):
+    """(x, y, z) / |(x, y, z)|, and (0, 0, 0) for a zero or non-finite length (guarded)."""
+    d = np.sqrt(x * x + y * y + z * z)
+    if not (d > 1e-300) or not np.isfinite(d):
+        return 0.0, 0.0, 0.0
+    return x / d, y / d, z / d
+
+
+@njit
+def specular_power(cos_nh, shininess):
+    """max(0, cos)^n with 0^0 = 1 and the cosine clamped to 1 (dot products of unit vectors can
+    round above 1, which a large n would amplify)."""
+    c = min(max(cos_nh, 0.0), 1.0)
+    if shininess == 0.0:
+        return 1.0
+    if c == 0.0:
+        return 0.0
+    return c ** shininess
+
+
+@njit
+def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, with_specular):
+    """Linear RGB at point p with unit normal n, material row m.
+
+    ambient: (3,) float64 = ambient color * intensity; eye: (3,) float64.
+    with_specular=False skips the specular term for every light (the scene has none)."""
+    ar = materials.albedo[m, 0]
+    ag = materials.albedo[m, 1]
+    ab = materials.albedo[m, 2]
+    ka = materials.ka[m]
+    r = ka * ambient[0] * ar
+    g = ka * ambient[1] * ag
+    b = ka * ambient[2] * ab
+    kd = materials.kd[m]
+    ks = materials.ks[m]
+    n_exp = materials.shininess[m]
+    vx, vy, vz = unit3(eye[0] - px, eye[1] - py, eye[2] - pz)
+    for j in range(lights.kind.shape[0]):
+        lx, ly, lz = light_direction(lights, j, px, py, pz)
+        ndl = nx * lx + ny * ly + nz * lz
+        if ndl <= 0.0:
+            continue
+        ndl = min(ndl, 1.0)
+        dr = kd * ndl
+        sr = 0.0
+        if with_specular and ks > 0.0:
+            hx, hy, hz = unit3(lx + vx, ly + vy, lz + vz)
+            sr = ks * specular_power(nx * hx + ny * hy + nz * hz, n_exp)
+        lr = lights.radiance[j, 0]
+        lg = lights.radiance[j, 1]
+        lb = lights.radiance[j, 2]
+        r += lr * (dr * ar + sr * materials.specular_color[m, 0])
+        g += lg * (dr * ag + sr * materials.specular_color[m, 1])
+        b += lb * (dr * ab + sr * materials.specular_color[m, 2])
+    return r, g, b
+
+
+@njit
+def shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
+                   with_specular, flip_normals, out):
+    """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
+    int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces)."""
+    s = -1.0 if flip_normals else 1.0
+    for i in range(positions.shape[0]):
+        r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],
+                              s * normals[i, 0], s * normals[i, 1], s * normals[i, 2],
+                              vertex_material[i], materials, lights, ambient, eye, with_specular)
+        out[i, 0] = r
+        out[i, 1] = g
+        out[i, 2] = b
