@@ -64,7 +64,7 @@ def _parts(path):
     if isinstance(loaded, trimesh.Trimesh):
         return [(np.asarray(loaded.vertices, np.float64), _file_normals(loaded),
                  np.asarray(loaded.faces, np.int64))]
-    raise UserError(f"{path}: holds a {type(loaded).__name__}, not a triangle mesh")
+    raise UserError(f"{path}: holds a {type(loaded).__name__} with no triangles, not a mesh")
 
 
 def face_normals(positions, faces):

@@ -1,0 +1,88 @@
+"""The command line: exit codes, one-line errors, and a real render read back."""
+import json
+import os
+
+import numpy as np
+from click.testing import CliRunner
+
+from gouraud_cli.main import main
+from renderer.image_io import read_image, srgb_encode
+from tests.conftest import SCENES
+from tests.render_helpers import quad_scene
+
+
+def run(*args):
+    return CliRunner().invoke(main, list(args))
+
+
+def test_missing_file():
+    r = run("render", "/no/such/file.obj")
+    assert r.exit_code == 1
+    assert r.output.strip() == "error: /no/such/file.obj: no such file"
+
+
+def test_unknown_extension(tmp_path):
+    p = tmp_path / "model.xyz123"
+    p.write_text("hello")
+    r = run("render", str(p))
+    assert r.exit_code == 1 and "unknown file type '.xyz123'" in r.output
+    assert "Traceback" not in r.output
+
+
+def test_bad_scene_key(tmp_path):
+    path = quad_scene(str(tmp_path), extra="[render]\nshadding = 'phong'")
+    r = run("render", path, "-o", str(tmp_path / "x.png"))
+    assert r.exit_code == 1
+    assert r.output.startswith(f"error: {path}: render.shadding: unknown key (did you mean")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_usage_error_is_exit_2():
+    assert run("render").exit_code == 2
+    assert run("render", "x.obj", "--shading", "nope").exit_code == 2
+    assert run("render", "x.obj", "--threads", "0").exit_code == 2
+
+
+def test_unwritable_extension(tmp_path):
+    path = quad_scene(str(tmp_path))
+    r = run("render", path, "-o", str(tmp_path / "out.notaformat"))
+    assert r.exit_code == 1 and "cannot write '.notaformat'" in r.output
+
+
+def test_render_writes_image_and_stats(tmp_path):
+    path = quad_scene(str(tmp_path), material="color = [1.0, 1.0, 1.0]\nka = 0.5\nkd = 0.7\nks = 0.0")
+    out = tmp_path / "quad.png"
+    stats_path = tmp_path / "stats.json"
+    r = run("render", path, "-o", str(out), "--shading", "phong", "--width", "40", "--height", "30",
+            "--stats-json", str(stats_path))
+    assert r.exit_code == 0, r.output
+    img = read_image(str(out))
+    assert img.shape == (30, 40, 3)
+    # Centre pixel is the analytic value, sRGB-encoded to 8 bits.
+    expected = float(srgb_encode(np.array(0.5 * 0.3 + 0.7 * 0.9)))
+    assert abs(img[15, 20, 0] - expected) <= 0.5 / 255 + 1e-6
+    stats = json.loads(stats_path.read_text())
+    for key in ("shading", "width", "height", "triangles_in", "triangles_rasterized"):
+        assert key in stats
+    assert stats["shading"] == "phong" and (stats["width"], stats["height"]) == (40, 30)
+    assert set(stats["timings_ms"]) >= {"load", "prepare", "raster", "shade", "write", "total"}
+    assert "compile_ms" in stats
+    assert [f for f in os.listdir(tmp_path) if f.startswith(".tmp-")] == []
+
+
+def test_exr_is_linear(tmp_path):
+    path = quad_scene(str(tmp_path), material="color = [1.0, 1.0, 1.0]\nka = 0.5\nkd = 0.7\nks = 0.0")
+    out = tmp_path / "quad.exr"
+    assert run("render", path, "-o", str(out), "--width", "40", "--height", "30").exit_code == 0
+    img = read_image(str(out))
+    assert abs(img[15, 20, 0] - (0.5 * 0.3 + 0.7 * 0.9)) < 1e-3  # half float
+
+
+def test_shipped_scenes_render(tmp_path):
+    for name in sorted(os.listdir(SCENES)):
+        if name.endswith(".toml"):
+            out = tmp_path / (name + ".png")
+            r = run("render", os.path.join(SCENES, name), "-o", str(out), "--width", "64",
+                    "--height", "48")
+            assert r.exit_code == 0, (name, r.output)
+            assert read_image(str(out)).std() > 0.01  # not a blank image

@@ -1,0 +1,211 @@
+"""Rasterizer: coverage against the integer twin, the fill rule, clipping, determinism."""
+import numba
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from renderer import raster
+from renderer.clip import clip_triangles
+from tests import naive
+
+
+def clip_from_px(tri_px, width, height, z=0.0):
+    """(T, 3, 4) clip coordinates (w = 1) of triangles given in pixel coordinates."""
+    tri_px = np.asarray(tri_px, np.float64)
+    out = np.ones(tri_px.shape[:2] + (4,))
+    out[..., 0] = tri_px[..., 0] / width * 2.0 - 1.0
+    out[..., 1] = 1.0 - tri_px[..., 1] / height * 2.0
+    out[..., 2] = z
+    return out
+
+
+def raster_px(tri_px, width, height, z=0.0):
+    s = raster.setup_triangles(clip_from_px(tri_px, width, height, z), width, height)
+    return raster.rasterize(s, width, height), s
+
+
+def hit_count(tri_px, width, height):
+    """How many of the triangles cover each pixel, each rasterized on its own."""
+    hits = np.zeros((height, width), np.int32)
+    for tri in tri_px:
+        vis, _ = raster_px([tri], width, height)
+        hits += vis.triangle >= 0
+    return hits
+
+
+def test_subpixel_matches_twin():
+    assert raster.SUBPIXEL == naive.SUB
+
+
+coord = st.floats(-4.0, 36.0, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(coord, min_size=8, max_size=8))
+def test_shared_edge_covers_each_pixel_once(c):
+    # Quad a b c d split along a-c: every pixel centre inside the quad is hit exactly once.
+    a, b, cc, d = (c[0], c[1]), (c[2], c[3]), (c[4], c[5]), (c[6], c[7])
+    tris = [[a, b, cc], [a, cc, d]]
+    w, h = 32, 32
+    hits = hit_count(tris, w, h)
+    ref_ids, ref_hits = naive.coverage(tris, w, h)
+    np.testing.assert_array_equal(hits, ref_hits)
+    # Shared edge: no pixel is hit twice when the two triangles lie on opposite sides of it.
+    def side(p):
+        return (cc[0] - a[0]) * (p[1] - a[1]) - (cc[1] - a[1]) * (p[0] - a[0])
+    if side(b) * side(d) < 0:
+        assert hits.max() <= 1
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(3.0, 29.0), st.floats(3.0, 29.0), st.integers(3, 17),
+       st.floats(0.0, 6.283))
+def test_fan_covers_disc_once(cx, cy, n, phase):
+    # A fan around a centre point: each covered pixel is hit exactly once, and the union equals
+    # the twin's coverage of the polygon.
+    angles = phase + np.arange(n) * 2 * np.pi / n
+    ring = [(cx + 12 * np.cos(t), cy + 12 * np.sin(t)) for t in angles]
+    tris = [[(cx, cy), ring[i], ring[(i + 1) % n]] for i in range(n)]
+    hits = hit_count(tris, 32, 32)
+    assert hits.max() == 1
+    _, ref_hits = naive.coverage(tris, 32, 32)
+    np.testing.assert_array_equal(hits, ref_hits)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-8.0, 40.0, allow_nan=False), min_size=6, max_size=6))
+def test_single_triangle_matches_twin(c):
+    tri = [[(c[0], c[1]), (c[2], c[3]), (c[4], c[5])]]
+    vis, _ = raster_px(tri, 32, 24)
+    ref, _ = naive.coverage(tri, 32, 24)
+    np.testing.assert_array_equal(vis.triangle, ref)
+
+
+def test_top_left_rule_cases():
+    # Pixel centres exactly on edges: a 4x4 square of pixel centres split along its diagonal.
+    # Square corners sit on pixel centres (x.5), so the edges pass through centres.
+    sq = [(0.5, 0.5), (4.5, 0.5), (4.5, 4.5), (0.5, 4.5)]
+    tris = [[sq[0], sq[1], sq[2]], [sq[0], sq[2], sq[3]]]
+    hits = hit_count(tris, 6, 6)
+    # Top edge (y = 0.5) and left edge (x = 0.5) are in; bottom (4.5) and right (4.5) are out.
+    expected = np.zeros((6, 6), np.int32)
+    expected[0:4, 0:4] = 1
+    np.testing.assert_array_equal(hits, expected)
+    # Both windings give the same coverage.
+    flipped = [[t[0], t[2], t[1]] for t in tris]
+    np.testing.assert_array_equal(hit_count(flipped, 6, 6), expected)
+
+
+def test_tiny_and_sliver_triangles():
+    # A triangle smaller than a pixel that contains no centre covers nothing; one around a
+    # centre covers exactly that pixel; a long sliver covers only pixels the twin says.
+    vis, _ = raster_px([[(3.1, 3.1), (3.4, 3.1), (3.1, 3.4)]], 8, 8)
+    assert (vis.triangle >= 0).sum() == 0
+    vis, _ = raster_px([[(3.3, 3.3), (3.9, 3.4), (3.4, 3.9)]], 8, 8)
+    assert (vis.triangle >= 0).sum() == 1 and vis.triangle[3, 3] == 0
+    sliver = [[(0.2, 0.4), (31.7, 5.6), (31.7, 5.61)]]
+    vis, _ = raster_px(sliver, 32, 8)
+    ref, _ = naive.coverage(sliver, 32, 8)
+    np.testing.assert_array_equal(vis.triangle, ref)
+
+
+def test_zero_area_in_screen_space_draws_nothing():
+    vis, _ = raster_px([[(1.0, 1.0), (5.0, 5.0), (9.0, 9.0)]], 12, 12)
+    assert (vis.triangle < 0).all()
+
+
+def test_depth_test_nearer_wins_regardless_of_order():
+    big = [(0.0, 0.0), (16.0, 0.0), (0.0, 16.0)]
+    for order in ((0.5, -0.5), (-0.5, 0.5)):
+        clip = np.concatenate([clip_from_px([big], 16, 16, order[0]),
+                               clip_from_px([big], 16, 16, order[1])])
+        s = raster.setup_triangles(clip, 16, 16)
+        vis = raster.rasterize(s, 16, 16)
+        nearer = int(np.argmin(order))
+        covered = vis.triangle >= 0
+        assert covered.any() and (vis.triangle[covered] == nearer).all()
+        assert np.allclose(vis.depth[covered], min(order))
+
+
+def test_perspective_correct_barycentrics():
+    # One triangle with different w per corner: b1 at a pixel must equal the perspective-correct
+    # value (l1/w1) / sum(l/w) computed from its screen-space barycentrics l.
+    clip = np.array([[[-1.0, -1.0, 0.0, 1.0], [4.0, -4.0, 0.0, 4.0], [-2.0, 2.0, 0.0, 2.0]]])
+    s = raster.setup_triangles(clip, 20, 20)
+    vis = raster.rasterize(s, 20, 20)
+    ndc = clip[0, :, :2] / clip[0, :, 3:]
+    px = np.stack([(ndc[:, 0] + 1) / 2 * 20, (1 - ndc[:, 1]) / 2 * 20], axis=1)
+    w = clip[0, :, 3]
+    ys, xs = np.nonzero(vis.triangle >= 0)
+    assert len(ys) > 20
+    for y, x in zip(ys, xs):
+        p = np.array([x + 0.5, y + 0.5])
+        m = np.column_stack([px[1] - px[0], px[2] - px[0]])
+        l1, l2 = np.linalg.solve(m, p - px[0])
+        l = np.array([1 - l1 - l2, l1, l2])
+        q = l / w
+        b = q / q.sum()
+        # setup reorders corners of a front-facing triangle as (0, 2, 1)
+        inv = {int(c): k for k, c in enumerate(s.corner[0])}
+        got = {1: vis.b1[y, x], 2: vis.b2[y, x]}
+        for orig in (1, 2):
+            k = inv[orig]
+            val = got[k] if k else 1 - vis.b1[y, x] - vis.b2[y, x]
+            assert abs(val - b[orig]) < 2e-3  # snapping moves corners up to 1/512 px
+
+
+def test_near_plane_clipping_never_divides_by_nonpositive_w():
+    # A triangle with one corner behind the eye (w < 0) and one on the eye plane (w = 0).
+    clip_pos = np.array([[0.0, 0.0, 0.5, 1.0], [0.5, 0.2, -3.0, -2.0], [-0.4, 0.3, 0.0, 0.0]])
+    faces = np.array([[0, 1, 2]], np.int32)
+    tris = clip_triangles(clip_pos, faces)
+    assert len(tris.source_face) >= 1
+    w = tris.clip_xyzw[..., 3]
+    z = tris.clip_xyzw[..., 2]
+    assert (w > 0).all() and (z >= -w - 1e-12).all()
+    # The clipped corners' barycentrics reproduce their clip positions.
+    recon = np.einsum("tij,jk->tik", tris.source_bary, clip_pos)
+    np.testing.assert_allclose(recon, tris.clip_xyzw, atol=1e-12)
+    s = raster.setup_triangles(tris.clip_xyzw, 32, 32)
+    vis = raster.rasterize(s, 32, 32)
+    covered = vis.triangle >= 0
+    assert covered.any()
+    assert np.isfinite(vis.depth[covered]).all() and (np.abs(vis.depth[covered]) <= 1 + 1e-6).all()
+
+
+def test_triangle_behind_the_eye_is_culled():
+    clip_pos = np.array([[0.0, 0.0, -2.0, -1.0], [0.5, 0.0, -2.0, -1.0], [0.0, 0.5, -2.0, -1.0]])
+    tris = clip_triangles(clip_pos, np.array([[0, 1, 2]], np.int32))
+    assert len(tris.source_face) == 0
+
+
+def test_guard_band_clipping_keeps_coverage():
+    # A huge triangle reaching far outside the guard band covers the whole screen exactly once.
+    clip_pos = np.array([[-1e4, -1e4, 0.0, 1.0], [1e4, -1e4, 0.0, 1.0], [0.0, 1e4, 0.0, 1.0]])
+    tris = clip_triangles(clip_pos, np.array([[0, 1, 2]], np.int32))
+    hits = np.zeros((16, 16), np.int32)
+    for k in range(len(tris.source_face)):
+        s = raster.setup_triangles(tris.clip_xyzw[k:k + 1], 16, 16)
+        hits += raster.rasterize(s, 16, 16).triangle >= 0
+    assert (hits == 1).all()
+
+
+def test_same_image_for_one_and_two_threads(rng):
+    tris = rng.uniform(-10, 138, size=(400, 3, 2))
+    z = rng.uniform(-0.9, 0.9, size=(400, 3))
+    clip = clip_from_px(tris, 128, 96)
+    clip[..., 2] = z
+    results = []
+    for threads in (1, 2):
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        s = raster.setup_triangles(clip, 128, 96)
+        results.append(raster.rasterize(s, 128, 96))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for a, b in zip(*results):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_kernels_compile_once():
+    raster_px([[(0, 0), (5, 0), (0, 5)]], 8, 8)
+    assert len(raster._raster_tiles.signatures) == 1
+    assert len(raster._setup.signatures) == 1

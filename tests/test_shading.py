@@ -1,0 +1,70 @@
+"""The lighting kernel against the numpy twin, and its guarded cases."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from renderer.shading import blinn_phong, make_lights, make_materials, shade_vertices, specular_power
+from tests import naive
+from tests.tolerances import LIGHTING_ATOL, LIGHTING_RTOL
+
+
+def unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from([0.0, 1.0, 7.5, 64.0, 1000.0]),
+       st.integers(0, 3))
+def test_vertex_lighting_matches_twin(seed, shininess, n_lights):
+    rng = np.random.default_rng(seed)
+    n = 200
+    p = rng.normal(size=(n, 3))
+    nrm = unit(rng.normal(size=(n, 3)))
+    mat = dict(albedo=rng.uniform(0, 1, 3), ka=0.3, kd=0.8, ks=0.5, shininess=shininess,
+               specular_color=rng.uniform(0, 1, 3), two_sided=False)
+    dirs = unit(rng.normal(size=(n_lights, 3)))
+    rad = rng.uniform(0, 2, size=(n_lights, 3))
+    lights = make_lights([dict(kind="directional", vector=-d, radiance=r)
+                          for d, r in zip(dirs, rad)])
+    ambient = rng.uniform(0, 0.2, 3)
+    eye = np.array([0.3, -0.2, 9.0])
+    out = np.empty((n, 3))
+    shade_vertices(p, nrm, np.zeros(n, np.int32), make_materials([mat]), lights, ambient, eye,
+                   True, False, out)
+    ref = naive.blinn_phong(p, nrm, mat["albedo"], 0.3, 0.8, 0.5, shininess,
+                            mat["specular_color"], dirs.reshape(-1, 3), rad.reshape(-1, 3),
+                            ambient, eye)
+    np.testing.assert_allclose(out, ref, rtol=LIGHTING_RTOL, atol=LIGHTING_ATOL)
+    # The flipped side is the twin with negated normals.
+    shade_vertices(p, nrm, np.zeros(n, np.int32), make_materials([mat]), lights, ambient, eye,
+                   True, True, out)
+    ref = naive.blinn_phong(p, -nrm, mat["albedo"], 0.3, 0.8, 0.5, shininess,
+                            mat["specular_color"], dirs.reshape(-1, 3), rad.reshape(-1, 3),
+                            ambient, eye)
+    np.testing.assert_allclose(out, ref, rtol=LIGHTING_RTOL, atol=LIGHTING_ATOL)
+
+
+def test_specular_power_guards():
+    assert specular_power(0.3, 0.0) == 1.0        # 0^0 convention: n = 0 means constant
+    assert specular_power(-0.5, 3.0) == 0.0       # facing away
+    assert specular_power(1.0 + 1e-15, 1e6) == 1.0  # rounding above 1 is clamped, not amplified
+    assert specular_power(0.0, 0.0) == 1.0
+    assert np.isfinite(specular_power(1e-300, 1e6))
+
+
+def test_point_light_at_the_surface_point_is_finite():
+    mat = make_materials([dict(albedo=(1, 1, 1), ka=0.1, kd=1, ks=1, shininess=10,
+                               specular_color=(1, 1, 1), two_sided=False)])
+    lights = make_lights([dict(kind="point", vector=(0, 0, 0), radiance=(1, 1, 1))])
+    rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.ones(3),
+                      np.zeros(3), True)  # the eye sits there too
+    assert np.isfinite(rgb).all() and rgb == pytest.approx((0.1, 0.1, 0.1))
+
+
+def test_no_lights_is_ambient_only():
+    mat = make_materials([dict(albedo=(0.5, 0.25, 1), ka=0.4, kd=1, ks=1, shininess=10,
+                               specular_color=(1, 1, 1), two_sided=False)])
+    lights = make_lights([])
+    rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.array([1.0, 2.0, 0.5]),
+                      np.array([0, 0, 5.0]), True)
+    assert rgb == pytest.approx((0.2, 0.2, 0.2))
