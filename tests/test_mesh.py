@@ -104,3 +104,25 @@ def test_bad_mesh_content_is_a_user_error(tmp_path, content, message):
     path = write(str(tmp_path / "bad.obj"), content)
     with pytest.raises(UserError, match=message):
         load_mesh(path)
+
+
+def test_multi_part_scene_is_flattened_with_transforms(tmp_path):
+    import trimesh
+
+    box = trimesh.creation.box()
+    scene = trimesh.Scene()
+    scene.add_geometry(box, node_name="a", transform=trimesh.transformations.translation_matrix([5, 0, 0]))
+    scene.add_geometry(box, node_name="b",
+                       transform=trimesh.transformations.rotation_matrix(np.pi / 2, [0, 0, 1]) @
+                       trimesh.transformations.translation_matrix([0, 0, -5]))
+    path = str(tmp_path / "two.glb")
+    scene.export(path)
+    mesh, _ = load_mesh(path)
+    assert len(mesh.faces) == 24
+    centres = sorted(map(tuple, np.round([mesh.positions[mesh.positions[:, 0] > 2].mean(0),
+                                          mesh.positions[mesh.positions[:, 2] < -2].mean(0)], 6)))
+    assert centres == [(0.0, 0.0, -5.0), (5.0, 0.0, 0.0)]
+    # Normals stay outward after the transforms.
+    for sel in (mesh.positions[:, 0] > 2, mesh.positions[:, 2] < -2):
+        c = mesh.positions[sel].mean(0)
+        assert (np.einsum("ij,ij->i", mesh.normals[sel], mesh.positions[sel] - c) > 0).all()
