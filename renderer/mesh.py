@@ -45,8 +45,13 @@ def _parts(path):
 
     try:
         loaded = trimesh.load(path, process=False)
+    except PermissionError:
+        raise UserError(f"{path}: permission denied") from None
+    except IndexError:
+        raise UserError(f"{path}: face indices out of range (file corrupt or truncated?)") from None
     except Exception as exc:  # trimesh raises many types for bad files; all are user input errors
-        raise UserError(f"{path}: cannot read mesh ({type(exc).__name__}: {exc})".splitlines()[0])
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UserError(f"{path}: cannot read mesh ({detail})") from None
     if isinstance(loaded, trimesh.Scene):
         parts = []
         for node in loaded.graph.nodes_geometry:
@@ -137,7 +142,7 @@ def load_mesh(path):
         faces.append(f + offset)
         offset += len(v)
     if not faces:
-        raise UserError(f"{path}: contains no triangles")
+        raise UserError(f"{path}: contains no triangles (empty, truncated or not a mesh file)")
     positions = np.concatenate(positions)
     faces = np.concatenate(faces)
     normals = np.concatenate(normals)
