@@ -7,7 +7,7 @@ import threading
 import click
 
 MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
-SHADINGS = ["flat", "gouraud", "paper", "adaptive", "phong"]
+SHADINGS = ["flat", "gouraud", "paper", "adaptive", "phong", "hybrid"]
 
 
 def _fail(message, verbose):

@@ -9,13 +9,14 @@ from . import camera as cam
 from .clip import clip_triangles, to_clip
 from .errors import UserError
 from .mesh import face_normals, load_mesh
-from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_PHONG, resolve_pixels
+from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, resolve_pixels
 from .raster import rasterize, setup_triangles
 from .scene import auto_camera
-from .shading import make_lights, make_materials, shade_vertices
+from .shading import (TERMS_ALL, TERMS_AMBIENT_DIFFUSE, make_lights, make_materials,
+                      shade_vertices)
 
 PIXEL_MODE = {"flat": MODE_FLAT, "gouraud": MODE_GOURAUD, "paper": MODE_GOURAUD,
-              "adaptive": MODE_GOURAUD, "phong": MODE_PHONG}
+              "adaptive": MODE_GOURAUD, "phong": MODE_PHONG, "hybrid": MODE_HYBRID}
 
 
 class WorldMesh(NamedTuple):
@@ -110,11 +111,37 @@ def _split(shading, world, materials, lights, eye, settings, stats):
     return split_world, result
 
 
+def _highlight_faces(world, materials, lights, eye, settings):
+    """(F,) bool: faces the robust classifier says hold a highlight (the hybrid baseline's
+    test), from one level of adaptive classification."""
+    from . import highlight
+
+    result = highlight.split_adaptive(world.positions, world.normals, world.vertex_material,
+                                      world.faces, world.face_material, materials, lights, eye,
+                                      settings.q, 1)
+    flags = np.zeros(len(world.faces), np.bool_)
+    flags[result.face_parent[result.face_class > 0]] = True
+    return flags
+
+
+def _light_corners(points, normals, material, materials, lights, ambient, eye, terms, two_sided):
+    """(front, back) colours at points (N, 3) with normals (N, 3); back lights -N and is the
+    same array when no material is two-sided."""
+    front = np.empty((len(points), 3))
+    shade_vertices(points, normals, material, materials, lights, ambient, eye, terms, False, front)
+    if not two_sided:
+        return front, front
+    back = np.empty_like(front)
+    shade_vertices(points, normals, material, materials, lights, ambient, eye, terms, True, back)
+    return front, back
+
+
 def render(scene, world=None):
     """RenderResult for a validated Scene. `world` may be passed in to skip loading."""
     timings = {}
     warnings = []
     extras = {}
+    stats = {}
     t_start = time.perf_counter()
     settings = scene.render
     shading = settings.shading
@@ -132,8 +159,8 @@ def render(scene, world=None):
     eye = np.asarray(camera.eye, np.float64)
     materials, lights, ambient = scene_arrays(scene)
     with_specular = bool(len(lights.kind) and np.any(materials.ks > 0))
+    terms = TERMS_ALL if with_specular else TERMS_AMBIENT_DIFFUSE
     triangles_in = len(world.faces)
-    stats = {}
     timings["split"] = 0.0
     if shading in ("paper", "adaptive"):
         ts = time.perf_counter()
@@ -145,27 +172,21 @@ def render(scene, world=None):
     two_sided = bool(materials.two_sided.any())
     empty = np.zeros((0, 3))
     face_rgb = vertex_rgb = (empty, empty)
+    face_flag = np.zeros(0, np.bool_)
     if shading == "flat":
         centroids = world.positions[world.faces].mean(axis=1)
-        front = np.empty((len(world.faces), 3))
-        shade_vertices(centroids, face_normal, world.face_material, materials, lights, ambient,
-                       eye, with_specular, False, front)
-        back = front
-        if two_sided:
-            back = np.empty_like(front)
-            shade_vertices(centroids, face_normal, world.face_material, materials, lights,
-                           ambient, eye, with_specular, True, back)
-        face_rgb = (front, back)
-    elif PIXEL_MODE[shading] == MODE_GOURAUD:
-        front = np.empty((len(world.positions), 3))
-        shade_vertices(world.positions, world.normals, world.vertex_material, materials, lights,
-                       ambient, eye, with_specular, False, front)
-        back = front
-        if two_sided:
-            back = np.empty_like(front)
-            shade_vertices(world.positions, world.normals, world.vertex_material, materials,
-                           lights, ambient, eye, with_specular, True, back)
-        vertex_rgb = (front, back)
+        face_rgb = _light_corners(centroids, face_normal, world.face_material, materials, lights,
+                                  ambient, eye, terms, two_sided)
+    elif shading in ("gouraud", "paper", "adaptive"):
+        vertex_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
+                                    materials, lights, ambient, eye, terms, two_sided)
+    elif shading == "hybrid":
+        vertex_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
+                                    materials, lights, ambient, eye, TERMS_AMBIENT_DIFFUSE,
+                                    two_sided)
+        face_flag = (_highlight_faces(world, materials, lights, eye, settings) if with_specular
+                     else np.zeros(len(world.faces), np.bool_))
+        stats["highlight_faces"] = int(face_flag.sum())
 
     clip_from_world = (cam.clip_from_view(camera.fov_y, width / height, camera.near, camera.far)
                        @ cam.view_from_world(camera.eye, camera.target, camera.up))
@@ -185,14 +206,28 @@ def render(scene, world=None):
     t = time.perf_counter()
     image = resolve_pixels(PIXEL_MODE[shading], vis, setup, raster_tris, world.faces,
                            world.face_material, face_rgb, vertex_rgb, world.positions,
-                           world.normals, face_normal, materials, lights, ambient, eye,
-                           with_specular, scene.background)
+                           world.normals, face_normal, face_flag, materials, lights, ambient, eye,
+                           terms, scene.background)
     timings["shade"] = (time.perf_counter() - t) * 1e3
     if not np.isfinite(image).all():
         # A guarded kernel never produces these; refuse rather than write a corrupt image.
         raise RuntimeError("non-finite pixel values; this is a bug, please report it")
+
+    # Optional outputs, only when asked for.
+    piece = np.where(vis.triangle >= 0, raster_tris.source_face[np.maximum(vis.triangle, 0)], -1)
+    if "debug_splits" in settings.outputs:
+        from .debug_view import split_debug_image
+
+        split = extras.get("split")
+        if split is None:
+            face_class = np.zeros(len(world.faces), np.int8)
+            face_depth = face_class
+        else:
+            face_class, face_depth = split.face_class, split.face_depth
+        extras["debug_splits"] = split_debug_image(piece, face_class, face_depth, image,
+                                                   scene.background)
     extras["vis"] = vis
-    extras["raster_source_face"] = raster_tris.source_face
+    extras["piece"] = piece
     extras["world"] = world
 
     timings["total"] = (time.perf_counter() - t_start) * 1e3

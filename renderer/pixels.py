@@ -2,24 +2,26 @@
 
 Flat takes one colour per face, Gouraud interpolates vertex colours, Phong interpolates position
 and normal and lights every pixel with the same blinn_phong the vertices use, so the modes differ
-only in what is interpolated, never in coverage.
+only in what is interpolated, never in coverage. Hybrid (a benchmark baseline) is Gouraud's
+ambient + diffuse plus the specular term lit per pixel on faces flagged as holding a highlight.
 """
 import numpy as np
 from numba import prange
 
 from .jit import njit_parallel
-from .shading import blinn_phong, unit3
+from .shading import TERMS_SPECULAR, blinn_phong, unit3
 
 MODE_FLAT = 0
 MODE_GOURAUD = 1
 MODE_PHONG = 2
+MODE_HYBRID = 3
 
 
 
 @njit_parallel
 def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, face_material,
              face_rgb_front, face_rgb_back, vertex_rgb_front, vertex_rgb_back, positions, normals,
-             face_normal, materials, lights, ambient, eye, with_specular, background, out):
+             face_normal, face_flag, materials, lights, ambient, eye, terms, background, out):
     height, width = tri.shape
     for y in prange(height):
         for x in range(width):
@@ -48,11 +50,17 @@ def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, 
                 out[y, x, 2] = rgb[f, 2]
                 continue
             i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
-            if mode == MODE_GOURAUD:
+            r = g = b = 0.0
+            if mode == MODE_GOURAUD or mode == MODE_HYBRID:
                 rgb = vertex_rgb_back if back else vertex_rgb_front
-                for k in range(3):
-                    out[y, x, k] = s0 * rgb[i0, k] + s1 * rgb[i1, k] + s2 * rgb[i2, k]
-                continue
+                r = s0 * rgb[i0, 0] + s1 * rgb[i1, 0] + s2 * rgb[i2, 0]
+                g = s0 * rgb[i0, 1] + s1 * rgb[i1, 1] + s2 * rgb[i2, 1]
+                b = s0 * rgb[i0, 2] + s1 * rgb[i1, 2] + s2 * rgb[i2, 2]
+                if mode == MODE_GOURAUD or not face_flag[f]:
+                    out[y, x, 0] = r
+                    out[y, x, 1] = g
+                    out[y, x, 2] = b
+                    continue
             # Phong: interpolate, renormalize (a zero-length blend falls back to the face normal).
             px = s0 * positions[i0, 0] + s1 * positions[i1, 0] + s2 * positions[i2, 0]
             py = s0 * positions[i0, 1] + s1 * positions[i1, 1] + s2 * positions[i2, 1]
@@ -64,24 +72,26 @@ def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, 
                 nx, ny, nz = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2]
             if back:
                 nx, ny, nz = -nx, -ny, -nz
-            r, g, b = blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye,
-                                  with_specular)
-            out[y, x, 0] = r
-            out[y, x, 1] = g
-            out[y, x, 2] = b
+            pixel_terms = TERMS_SPECULAR if mode == MODE_HYBRID else terms
+            lr, lg, lb = blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye,
+                                     pixel_terms)
+            out[y, x, 0] = r + lr
+            out[y, x, 1] = g + lg
+            out[y, x, 2] = b + lb
 
 
 def resolve_pixels(mode, vis, setup, raster_tris, mesh_faces, face_material, face_rgb,
-                   vertex_rgb, positions, normals, face_normal, materials, lights, ambient, eye,
-                   with_specular, background):
+                   vertex_rgb, positions, normals, face_normal, face_flag, materials, lights,
+                   ambient, eye, terms, background):
     """(H, W, 3) float32 linear RGB. face_rgb / vertex_rgb: (front, back) pairs of (N, 3)
     float64 arrays (back is the same array as front when no material is two-sided); the arrays
-    a mode does not read may be empty."""
+    a mode does not read may be empty. face_flag: (F,) bool, hybrid's highlight faces.
+    terms: the TERMS_* mask per-pixel lighting evaluates (Phong)."""
     h, w = vis.triangle.shape
     out = np.empty((h, w, 3), np.float32)
     _resolve(mode, vis.triangle, vis.b1, vis.b2, setup.corner, setup.front,
              raster_tris.source_face, raster_tris.source_bary, mesh_faces, face_material,
              face_rgb[0], face_rgb[1], vertex_rgb[0], vertex_rgb[1], positions, normals,
-             face_normal, materials, lights, ambient, eye, with_specular,
+             face_normal, face_flag, materials, lights, ambient, eye, terms,
              np.asarray(background, np.float64), out)
     return out

@@ -15,6 +15,13 @@ from .jit import njit
 LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1
 
+# Which terms blinn_phong evaluates (a bit mask): the effect plan picks one per scene, so a
+# diffuse-only scene never computes a halfway vector, and the hybrid mode can light the
+# specular term alone per pixel.
+TERMS_AMBIENT_DIFFUSE = 1
+TERMS_SPECULAR = 2
+TERMS_ALL = 3
+
 
 class Materials(NamedTuple):
     """Structure of arrays, one row per material (M rows)."""
@@ -99,19 +106,21 @@ def specular_power(cos_nh, shininess):
 
 
 @njit
-def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, with_specular):
+def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, terms):
     """Linear RGB at point p with unit normal n, material row m.
 
     ambient: (3,) float64 = ambient color * intensity; eye: (3,) float64.
-    with_specular=False skips the specular term for every light (the scene has none)."""
+    terms: TERMS_* mask of the terms to evaluate (the others count as zero)."""
+    with_base = (terms & TERMS_AMBIENT_DIFFUSE) != 0
+    with_specular = (terms & TERMS_SPECULAR) != 0
     ar = materials.albedo[m, 0]
     ag = materials.albedo[m, 1]
     ab = materials.albedo[m, 2]
-    ka = materials.ka[m]
+    ka = materials.ka[m] if with_base else 0.0
     r = ka * ambient[0] * ar
     g = ka * ambient[1] * ag
     b = ka * ambient[2] * ab
-    kd = materials.kd[m]
+    kd = materials.kd[m] if with_base else 0.0
     ks = materials.ks[m]
     n_exp = materials.shininess[m]
     vx, vy, vz = unit3(eye[0] - px, eye[1] - py, eye[2] - pz)
@@ -137,14 +146,14 @@ def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, with
 
 @njit
 def shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
-                   with_specular, flip_normals, out):
+                   terms, flip_normals, out):
     """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
     int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces)."""
     s = -1.0 if flip_normals else 1.0
     for i in range(positions.shape[0]):
         r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],
                               s * normals[i, 0], s * normals[i, 1], s * normals[i, 2],
-                              vertex_material[i], materials, lights, ambient, eye, with_specular)
+                              vertex_material[i], materials, lights, ambient, eye, terms)
         out[i, 0] = r
         out[i, 1] = g
         out[i, 2] = b

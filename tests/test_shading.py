@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from renderer.shading import blinn_phong, make_lights, make_materials, shade_vertices, specular_power
+from renderer.shading import TERMS_ALL, blinn_phong, make_lights, make_materials, shade_vertices, specular_power
 from tests import naive
 from tests.tolerances import LIGHTING_ATOL, LIGHTING_RTOL
 
@@ -30,14 +30,14 @@ def test_vertex_lighting_matches_twin(seed, shininess, n_lights):
     eye = np.array([0.3, -0.2, 9.0])
     out = np.empty((n, 3))
     shade_vertices(p, nrm, np.zeros(n, np.int32), make_materials([mat]), lights, ambient, eye,
-                   True, False, out)
+                   TERMS_ALL, False, out)
     ref = naive.blinn_phong(p, nrm, mat["albedo"], 0.3, 0.8, 0.5, shininess,
                             mat["specular_color"], dirs.reshape(-1, 3), rad.reshape(-1, 3),
                             ambient, eye)
     np.testing.assert_allclose(out, ref, rtol=LIGHTING_RTOL, atol=LIGHTING_ATOL)
     # The flipped side is the twin with negated normals.
     shade_vertices(p, nrm, np.zeros(n, np.int32), make_materials([mat]), lights, ambient, eye,
-                   True, True, out)
+                   TERMS_ALL, True, out)
     ref = naive.blinn_phong(p, -nrm, mat["albedo"], 0.3, 0.8, 0.5, shininess,
                             mat["specular_color"], dirs.reshape(-1, 3), rad.reshape(-1, 3),
                             ambient, eye)
@@ -57,7 +57,7 @@ def test_point_light_at_the_surface_point_is_finite():
                                specular_color=(1, 1, 1), two_sided=False)])
     lights = make_lights([dict(kind="point", vector=(0, 0, 0), radiance=(1, 1, 1))])
     rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.ones(3),
-                      np.zeros(3), True)  # the eye sits there too
+                      np.zeros(3), TERMS_ALL)  # the eye sits there too
     assert np.isfinite(rgb).all() and rgb == pytest.approx((0.1, 0.1, 0.1))
 
 
@@ -66,5 +66,5 @@ def test_no_lights_is_ambient_only():
                                specular_color=(1, 1, 1), two_sided=False)])
     lights = make_lights([])
     rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.array([1.0, 2.0, 0.5]),
-                      np.array([0, 0, 5.0]), True)
+                      np.array([0, 0, 5.0]), TERMS_ALL)
     assert rgb == pytest.approx((0.2, 0.2, 0.2))
