@@ -39,21 +39,25 @@ def main():
 @click.option("--cull-backfaces/--no-cull-backfaces", default=None,
               help="Skip triangles facing away from the camera.")
 @click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
+@click.option("--debug-splits", type=click.Path(dir_okay=False),
+              help="Also write an image colouring each triangle by how it was split (Fig. 4).")
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
-           stats_json, verbose):
+           stats_json, debug_splits, verbose):
     """Render INPUT (a scene TOML or a mesh file) to an image."""
     from renderer import api
     from renderer.errors import UserError
 
     try:
         scene = api.load_input(input_path)
+        extra_outputs = {"debug_splits": debug_splits} if debug_splits else {}
         scene = api.with_overrides(scene, width=width, height=height, shading=shading,
                                    threads=threads, q=q, max_depth=max_depth,
-                                   cull_backfaces=cull_backfaces)
+                                   cull_backfaces=cull_backfaces,
+                                   outputs=tuple(extra_outputs) or None)
         if output is None:
             output = os.path.splitext(os.path.basename(input_path))[0] + ".png"
-        api.check_outputs(output, stats_json)
+        api.check_outputs(output, stats_json, *extra_outputs.values())
         api.set_threads(scene.render.threads)
 
         # Say so when the kernels compile rather than load from the cache (a first run).
@@ -65,7 +69,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         finally:
             notice.cancel()
         result = api.render(scene)
-        write_ms = api.write_outputs(result, output)
+        write_ms = api.write_outputs(result, output, extra_outputs)
         stats = api.finish_stats(result, scene, compile_ms, write_ms, output)
         if stats_json:
             api.write_json(stats_json, stats)

@@ -35,9 +35,11 @@ def load_input(path):
 COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}
 
 
-def check_outputs(image_path, stats_path=None):
+def check_outputs(image_path, stats_path=None, *extra_images):
     """Refuse before rendering if an output cannot be written."""
     check_writable(image_path)
+    for path in extra_images:
+        check_writable(path)
     if stats_path:
         folder = os.path.dirname(os.path.abspath(stats_path))
         if not os.path.isdir(folder):
@@ -56,10 +58,13 @@ def set_threads(threads):
     return n
 
 
-def write_outputs(result, image_path):
-    """Write the colour image; returns the time it took in ms."""
+def write_outputs(result, image_path, extra_outputs=None):
+    """Write the colour image and each requested extra output {kind: path}; returns the time it
+    took in ms."""
     t = time.perf_counter()
     write_image(image_path, result.image)
+    for kind, path in (extra_outputs or {}).items():
+        write_image(path, result.extras[kind])
     return (time.perf_counter() - t) * 1e3
 
 
