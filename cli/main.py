@@ -80,6 +80,9 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         sys.exit(130)
     except MemoryError:
         _fail("out of memory; try a smaller --width/--height", verbose)
+    except Exception as exc:  # a bug, not a user mistake: still one line unless --verbose
+        _fail(f"internal error: {type(exc).__name__}: {exc} (re-run with --verbose for a "
+              "traceback and please report it)", verbose)
     for warning in result.warnings:
         click.echo(f"warning: {warning}", err=True)
     click.echo(api.summary(stats, output), err=True)

@@ -69,7 +69,7 @@ def write_image(path, rgb):
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
     os.close(fd)
     try:
-        out = oiio.ImageOutput.create(tmp)
+        out = _create_output(tmp)
         spec = oiio.ImageSpec(width, height, channels, fmt)
         spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
         if not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
@@ -78,6 +78,12 @@ def write_image(path, rgb):
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def _create_output(path):
+    import OpenImageIO as oiio
+
+    return oiio.ImageOutput.create(path)
 
 
 def read_image(path):

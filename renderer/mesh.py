@@ -21,10 +21,29 @@ class MeshData(NamedTuple):
 
 
 class LoadReport(NamedTuple):
-    """What loading repaired, for the user's warning line."""
+    """What loading repaired or noticed, for the user's warning line (README "Mesh defects")."""
     dropped_degenerate_faces: int
     repaired_normals: int
     had_file_normals: bool
+    dropped_duplicate_faces: int = 0
+    non_manifold_edges: int = 0
+    inconsistent_winding_edges: int = 0
+
+    def warning(self, path):
+        """One line listing what was repaired or noticed, or None."""
+        parts = []
+        if self.dropped_degenerate_faces:
+            parts.append(f"dropped {self.dropped_degenerate_faces} zero-area faces")
+        if self.dropped_duplicate_faces:
+            parts.append(f"dropped {self.dropped_duplicate_faces} duplicate faces")
+        if self.repaired_normals:
+            parts.append(f"repaired {self.repaired_normals} zero-length or non-finite normals")
+        if self.non_manifold_edges:
+            parts.append(f"{self.non_manifold_edges} non-manifold edges (rendered as they are)")
+        if self.inconsistent_winding_edges:
+            parts.append(f"{self.inconsistent_winding_edges} edges with inconsistent winding "
+                         "(rendered as they are; back-face culling may drop faces)")
+        return f"{path}: " + ", ".join(parts) if parts else None
 
 
 def _file_normals(geometry):
@@ -156,6 +175,13 @@ def load_mesh(path):
     faces = faces[keep]
     if len(faces) == 0:
         raise UserError(f"{path}: every triangle has zero area")
+    # Exact duplicates (same corners, same winding) draw the same pixels twice: drop them.
+    # A face repeated with the opposite winding is a two-sided "fin" and is kept.
+    canonical = _rotate_min_first(faces)
+    _, first = np.unique(canonical, axis=0, return_index=True)
+    duplicates = len(faces) - len(first)
+    faces = faces[np.sort(first)]
+    non_manifold, inconsistent = edge_defects(faces)
     # Unreferenced vertices carry no shading and would only inflate the counts below.
     used = np.zeros(len(positions), bool)
     used[faces.reshape(-1)] = True
@@ -173,7 +199,26 @@ def load_mesh(path):
     normals, repaired = repair_normals(normals, positions, faces)
     positions, normals, faces = weld(positions, normals, faces)
     return (MeshData(positions, normals, faces),
-            LoadReport(dropped, max(repaired, bad_before), had_file_normals))
+            LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
+                       non_manifold, inconsistent))
+
+
+def _rotate_min_first(faces):
+    """Each face's corners rotated (winding kept) so the smallest index comes first."""
+    k = np.argmin(faces, axis=1)
+    idx = (k[:, None] + np.arange(3)[None, :]) % 3
+    return np.take_along_axis(faces, idx, axis=1)
+
+
+def edge_defects(faces):
+    """(non-manifold edge count, inconsistently wound edge count) over vertex indices: an
+    undirected edge used by more than two faces; a directed edge used twice (its two faces
+    disagree on the winding)."""
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    undirected = np.sort(directed, axis=1)
+    _, counts = np.unique(undirected, axis=0, return_counts=True)
+    _, dcounts = np.unique(directed, axis=0, return_counts=True)
+    return int((counts > 2).sum()), int((dcounts > 1).sum())
 
 
 def weld(positions, normals, faces):

@@ -8,6 +8,7 @@ import numpy as np
 from . import camera as cam
 from .clip import clip_triangles, to_clip
 from .errors import UserError
+from .memory import check_fits
 from .mesh import face_normals, load_mesh
 from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, resolve_pixels
 from .raster import rasterize, setup_triangles
@@ -48,9 +49,8 @@ def load_world(scene, warnings):
         if obj.mesh not in cache:
             mesh, report = load_mesh(obj.mesh)
             cache[obj.mesh] = mesh
-            if report.dropped_degenerate_faces or report.repaired_normals:
-                warnings.append(f"{obj.mesh}: dropped {report.dropped_degenerate_faces} "
-                                f"zero-area faces, repaired {report.repaired_normals} normals")
+            if report.warning(obj.mesh):
+                warnings.append(report.warning(obj.mesh))
         mesh = cache[obj.mesh]
         world = cam.world_from_object(obj.translate, obj.rotate_deg, obj.scale)
         positions = mesh.positions @ world[:3, :3].T + world[:3, 3]
@@ -92,6 +92,13 @@ def _oriented_face_normals(world):
     flip = np.einsum("ij,ij->i", fn, mean_vn) < 0
     fn[flip] *= -1.0
     return fn
+
+
+def piece_ids(vis, source_face):
+    """(H, W) int32: the mesh face drawn at each pixel, -1 for background."""
+    if len(source_face) == 0:
+        return np.full(vis.triangle.shape, -1, np.int32)
+    return np.where(vis.triangle >= 0, source_face[np.maximum(vis.triangle, 0)], -1).astype(np.int32)
 
 
 def _split(shading, world, materials, lights, eye, settings, stats):
@@ -188,6 +195,7 @@ def render(scene, world=None):
                      else np.zeros(len(world.faces), np.bool_))
         stats["highlight_faces"] = int(face_flag.sum())
 
+    check_fits(width, height, len(world.faces), len(world.positions), scene.source)
     clip_from_world = (cam.clip_from_view(camera.fov_y, width / height, camera.near, camera.far)
                        @ cam.view_from_world(camera.eye, camera.target, camera.up))
     raster_tris = clip_triangles(to_clip(clip_from_world, world.positions), world.faces)
@@ -214,7 +222,7 @@ def render(scene, world=None):
         raise RuntimeError("non-finite pixel values; this is a bug, please report it")
 
     # Optional outputs, only when asked for.
-    piece = np.where(vis.triangle >= 0, raster_tris.source_face[np.maximum(vis.triangle, 0)], -1)
+    piece = piece_ids(vis, raster_tris.source_face)
     if "debug_splits" in settings.outputs:
         from .debug_view import split_debug_image
 
