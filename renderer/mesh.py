@@ -152,6 +152,9 @@ def load_mesh(path):
     for v, n, f in parts:
         if len(f) == 0:
             continue
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
+            raise UserError(f"{path}: malformed vertex or face records (expected 3 coordinates "
+                            "per vertex, 3 indices per triangle)")
         if f.min() < 0 or f.max() >= len(v):
             raise UserError(f"{path}: face indices out of range (0..{len(v) - 1})")
         if not np.isfinite(v).all():

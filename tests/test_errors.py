@@ -52,6 +52,8 @@ def test_unreadable_file(tmp_path):
     ("nan.obj", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "NaN"),
     ("inf.obj", b"v inf 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "NaN or Inf"),
     ("flat.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n", "zero area"),
+    # Found by the fuzz test: a vertex line with two coordinates.
+    ("short.obj", b"v 0 0 0\nv 1 0 \nv 0 0 1\nvn 0 0 1\nf 1//1 2//1 3//1\nfU\xf5\xcd", "malformed"),
     ("strips.ply", b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
                    b"property float z\nelement tristrips 1\nproperty list int int vertex_indices\n"
                    b"end_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n", "no triangles"),

@@ -67,7 +67,8 @@ def test_quads_and_ngons_are_triangulated():
 
 def test_ply_and_zero_length_normals_repaired():
     mesh, report = load_mesh(shared_mesh("bunny.ply"))
-    assert len(mesh.faces) == 16301
+    assert len(mesh.faces) == 16301 - 6  # 6 exact duplicates (same corners, same winding) dropped
+    assert report.dropped_duplicate_faces == 6
     assert report.repaired_normals == 22  # the used vertices SOURCES.md lists as zero-length
     assert np.isfinite(mesh.normals).all()
     np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-12)
