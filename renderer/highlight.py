@@ -16,8 +16,9 @@ Conventions
   centroid, new vertices per triangle (so neighbours can crack). With several lights an edge is
   crossed if it is crossed for any light, at the peak of the light with the largest peak value.
 - Adaptive mode (split_adaptive) decides per undirected edge, from data both neighbours share,
-  splits where Gouraud's error at the true edge peak exceeds q, inserts interior peaks, and
-  repeats up to max_depth passes.
+  splits where Gouraud's specular error |S - lerp(S)| along the edge exceeds q (at the true edge
+  peak, or at the worst overshoot beside a lit vertex), inserts interior peaks, and repeats up to
+  max_depth passes.
 - Two crossed edges leave a quadrilateral; both modes cut it along its shorter 3D diagonal
   (ties: the diagonal from the split point of the first crossed edge).
 """
@@ -29,14 +30,26 @@ from numba import prange
 from .jit import njit, njit_parallel
 from .shading import Lights, Materials, light_direction, specular_power, unit3
 
-# Measured with the sweep described in split_adaptive's notes (sphere meshes, shininess 20..2000,
-# q = 0.01): see DEFAULT_MAX_DEPTH below.
+# Chosen by measurement: icospheres of 320 and 1280 faces, a directional and a point light,
+# shininess 20, 200, 2000, q = 0.01 and 0.05, max_depth 0..8; error = max and area-weighted mean
+# |Gouraud - Phong| of the specular term over random points of every piece (the twin
+# tests/naive_highlight.py:gouraud_specular_error). By depth 4 every series is within ~10% of its
+# converged error (e.g. 320 faces, n = 200, q = 0.01: max error 0.90 unsplit, 0.46/0.25/0.10/
+# 0.033 at depths 1-4, 0.026 at 5-8) while depths 5-8 add 5-40% more triangles for no gain.
 DEFAULT_MAX_DEPTH = 4
 
 # A split point closer than this (in the edge parameter t, or in barycentric weight for interior
 # peaks) to a vertex is not made: the vertex already sees the peak, the piece would be a sliver,
 # and refusing guarantees progress, so recursion ends (METHOD.md shortfall 5).
 T_EPS = 1e-6
+
+# Gouraud's worst error along an edge is searched on EDGE_SAMPLES cell centres uniform in t and
+# as many uniform in arc angle, then EDGE_REFINE_LEVELS times on EDGE_REFINE points around the
+# best so far, each level within one step of the previous (final resolution: the best sample's
+# bracket / 9 / 4.5).
+EDGE_SAMPLES = 16
+EDGE_REFINE = 8
+EDGE_REFINE_LEVELS = 2
 
 CLASS_UNSPLIT = 0
 CLASS_INTERIOR = 5
@@ -107,7 +120,10 @@ def _arc_peak_t(ax, ay, az, bx, by, bz, hx, hy, hz):
     h_b = hx * bx + hy * by + hz * bz
     p = h_d + one_minus_cos * h_a
     r = one_minus_cos * h_b - h_d
-    if not (p > 0.0 and r > 0.0):
+    # A p or r at the rounding level of its terms has a meaningless sign: the peak is at a
+    # vertex (H = A gives p = 0), or the normals are antiparallel to rounding and f is flat.
+    noise = 1e-15 * (abs(h_d) + one_minus_cos * (abs(h_a) + abs(h_b)))
+    if not (p > noise and r > noise):
         return -1.0
     return p / (p + r)
 
@@ -324,55 +340,164 @@ def _paper_vertices(faces, split_t, vertex_offsets, n_vertices, positions, norma
 # Adaptive mode
 # ---------------------------------------------------------------------------------------------
 
+@njit
+def _gouraud_error(t, ax, ay, az, bx, by, bz, s_a, s_b, scale, n_exp, hx, hy, hz, lx, ly, lz):
+    """S(N(t)) - lerp(S_a, S_b, t): what plain Gouraud misses (> 0) or overshoots (< 0) at t."""
+    nx, ny, nz = unit3(ax + t * (bx - ax), ay + t * (by - ay), az + t * (bz - az))
+    s = _specular(scale, n_exp, nx, ny, nz, hx, hy, hz, lx, ly, lz)
+    return s - ((1.0 - t) * s_a + t * s_b)
+
+
+@njit
+def _t_of_angle(psi, phi):
+    """Chord parameter t whose direction unit(N(t)) is psi from A on the arc A->B of angle phi
+    (law of sines in the triangle O, A, B); 1/2 when the arc is degenerate."""
+    sa = np.sin(psi)
+    sb = np.sin(phi - psi)
+    if not (sa + sb > 0.0):
+        return 0.5
+    return sa / (sa + sb)
+
+
+@njit
+def _edge_worst(ax, ay, az, bx, by, bz, scale, n_exp, hx, hy, hz, lx, ly, lz, floor):
+    """(|error|, t) of Gouraud's largest specular error along edge A->B for one light, or
+    (floor, -1) when it cannot exceed floor.
+
+    Candidates: the true peak of f (closed form, _arc_peak_t), where a highlight between dark
+    vertices is lost; and the largest |S - lerp| elsewhere (Gouraud smearing a vertex's
+    highlight along the edge, or the jump of S where N.L turns positive), searched on fixed
+    samples (EDGE_SAMPLES and the refinement), so both neighbours of an edge get the same bits."""
+    s_a = _specular(scale, n_exp, ax, ay, az, hx, hy, hz, lx, ly, lz)
+    s_b = _specular(scale, n_exp, bx, by, bz, hx, hy, hz, lx, ly, lz)
+    t_peak = _arc_peak_t(ax, ay, az, bx, by, bz, hx, hy, hz)
+    has_peak = t_peak > T_EPS and t_peak < 1.0 - T_EPS
+    # Largest N.H along the edge (the N.L cut ignored: S can jump up where N.L turns positive).
+    f_max = max(ax * hx + ay * hy + az * hz, bx * hx + by * hy + bz * hz)
+    peak_error = 0.0
+    if has_peak:
+        nx, ny, nz = unit3(ax + t_peak * (bx - ax), ay + t_peak * (by - ay),
+                           az + t_peak * (bz - az))
+        f_max = max(f_max, nx * hx + ny * hy + nz * hz)
+        peak_error = _gouraud_error(t_peak, ax, ay, az, bx, by, bz, s_a, s_b, scale, n_exp,
+                                    hx, hy, hz, lx, ly, lz)
+    # S and its interpolation both lie in [0, scale f_max^n], so |error| is no larger: most
+    # edges stop here.
+    if not (scale * specular_power(f_max, n_exp) > floor):
+        return floor, -1.0
+    best = floor
+    best_t = -1.0
+    if has_peak and peak_error > best:
+        best = peak_error
+        best_t = t_peak
+    # Coarse grids, uniform in t (where lerp is linear) and uniform in the angle psi from A
+    # (where Phong's normal moves evenly; on a wide edge N(t) sweeps most of the arc in a short
+    # stretch of t), then a finer grid in t twice around the worst sample.
+    cross_x = ay * bz - az * by
+    cross_y = az * bx - ax * bz
+    cross_z = ax * by - ay * bx
+    phi = np.arctan2(np.sqrt(cross_x * cross_x + cross_y * cross_y + cross_z * cross_z),
+                     ax * bx + ay * by + az * bz)
+    cell = 1.0 / EDGE_SAMPLES
+    grid_best = -1.0
+    grid_t = -1.0
+    grid_lo = 0.0
+    grid_hi = 1.0
+    # Where N(t).L crosses 0, S jumps (no specular on the unlit side): the lit side of the
+    # crossing is a candidate too, as a lit window can be narrower than any grid.
+    l_a = ax * lx + ay * ly + az * lz
+    l_b = bx * lx + by * ly + bz * lz
+    t_cut = -1.0
+    if (l_a > 0.0) != (l_b > 0.0):
+        t_cut = l_a / (l_a - l_b)
+        t_cut += 1e-9 if l_b > 0.0 else -1e-9
+    for i in range(2 * EDGE_SAMPLES + 1):
+        if i == 2 * EDGE_SAMPLES:
+            if not (t_cut > T_EPS and t_cut < 1.0 - T_EPS):
+                continue
+            t = t_cut
+            lo = t_cut - cell
+            hi = t_cut + cell
+        elif i < EDGE_SAMPLES:
+            t = (i + 0.5) * cell
+            lo = t - cell
+            hi = t + cell
+        else:
+            psi = (i - EDGE_SAMPLES + 0.5) * cell * phi
+            t = _t_of_angle(psi, phi)
+            lo = _t_of_angle(max(psi - cell * phi, 0.0), phi)
+            hi = _t_of_angle(min(psi + cell * phi, phi), phi)
+        e = abs(_gouraud_error(t, ax, ay, az, bx, by, bz, s_a, s_b, scale, n_exp,
+                               hx, hy, hz, lx, ly, lz))
+        if e > grid_best:
+            grid_best = e
+            grid_t = t
+            grid_lo = lo
+            grid_hi = hi
+    for level in range(EDGE_REFINE_LEVELS):
+        step = (grid_hi - grid_lo) / (EDGE_REFINE + 1)
+        start = grid_lo
+        centre = grid_t
+        for i in range(EDGE_REFINE):
+            t = start + (i + 1) * step
+            if not (t > T_EPS and t < 1.0 - T_EPS):
+                continue
+            e = abs(_gouraud_error(t, ax, ay, az, bx, by, bz, s_a, s_b, scale, n_exp,
+                                   hx, hy, hz, lx, ly, lz))
+            if e > grid_best:
+                grid_best = e
+                centre = t
+        grid_t = centre
+        grid_lo = centre - step
+        grid_hi = centre + step
+    if grid_best > best:
+        best = grid_best
+        best_t = grid_t
+    return best, best_t
+
+
 @njit_parallel
 def _decide_edges(edge_lo, edge_hi, positions, normals, vertex_material, materials, lights, eye,
-                  q, split_t):
-    """split_t (E,) float64: where to split edge lo->hi (canonical orientation), or -1.
+                  q, split_t, split_error):
+    """split_t (E,) float64: where to split edge lo->hi (canonical orientation), or -1;
+    split_error (E,) float64: Gouraud's specular error there (q when not split).
 
     Decided from the edge alone (endpoints, their normals and materials, H at the edge's 3D
-    midpoint), so both faces sharing it agree bit for bit. Split where Gouraud's error at the
-    true peak, S(peak) - lerp(S_lo, S_hi, t), exceeds q for any light (METHOD.md shortfalls 1,
-    3, 4); the t of the largest error is kept."""
+    midpoint), so both faces sharing it agree bit for bit. Split where Gouraud's largest error
+    along the edge exceeds q for any light, at the point of the largest error (METHOD.md
+    shortfalls 1, 3, 4): the true peak, or the worst overshoot next to a lit vertex."""
     for e in prange(edge_lo.shape[0]):
-        split_t[e] = -1.0
         a = edge_lo[e]
         b = edge_hi[e]
-        if not (_dist2(positions, a, b) > 0.0):
-            continue  # zero-length edge: nothing to split, and never a reason to recurse
-        ax, ay, az = normals[a, 0], normals[a, 1], normals[a, 2]
-        bx, by, bz = normals[b, 0], normals[b, 1], normals[b, 2]
-        mx = 0.5 * (positions[a, 0] + positions[b, 0])
-        my = 0.5 * (positions[a, 1] + positions[b, 1])
-        mz = 0.5 * (positions[a, 2] + positions[b, 2])
         best_error = q
         best_t = -1.0
-        for j in range(lights.kind.shape[0]):
-            hx0, hy0, hz0, lx0, ly0, lz0 = _halfway(lights, j, mx, my, mz, eye)
-            for end in range(2):
-                m = vertex_material[a] if end == 0 else vertex_material[b]
-                if end == 1 and m == vertex_material[a]:
-                    continue
-                scale = _specular_scale(materials, lights, m, j)
-                if not (scale > 0.0):
-                    continue
-                n_exp = materials.shininess[m]
-                n_sides = 2 if materials.two_sided[m] else 1
-                for side in range(n_sides):
-                    sg = 1.0 if side == 0 else -1.0
-                    hx, hy, hz = sg * hx0, sg * hy0, sg * hz0
-                    lx, ly, lz = sg * lx0, sg * ly0, sg * lz0
-                    t = _arc_peak_t(ax, ay, az, bx, by, bz, hx, hy, hz)
-                    if not (t > T_EPS and t < 1.0 - T_EPS):
+        if _dist2(positions, a, b) > 0.0:  # zero-length edge: nothing to split
+            ax, ay, az = normals[a, 0], normals[a, 1], normals[a, 2]
+            bx, by, bz = normals[b, 0], normals[b, 1], normals[b, 2]
+            mx = 0.5 * (positions[a, 0] + positions[b, 0])
+            my = 0.5 * (positions[a, 1] + positions[b, 1])
+            mz = 0.5 * (positions[a, 2] + positions[b, 2])
+            for j in range(lights.kind.shape[0]):
+                hx0, hy0, hz0, lx0, ly0, lz0 = _halfway(lights, j, mx, my, mz, eye)
+                for end in range(2):
+                    m = vertex_material[a] if end == 0 else vertex_material[b]
+                    if end == 1 and m == vertex_material[a]:
                         continue
-                    nx, ny, nz = unit3(ax + t * (bx - ax), ay + t * (by - ay), az + t * (bz - az))
-                    peak = _specular(scale, n_exp, nx, ny, nz, hx, hy, hz, lx, ly, lz)
-                    s_a = _specular(scale, n_exp, ax, ay, az, hx, hy, hz, lx, ly, lz)
-                    s_b = _specular(scale, n_exp, bx, by, bz, hx, hy, hz, lx, ly, lz)
-                    error = peak - ((1.0 - t) * s_a + t * s_b)
-                    if error > best_error:
-                        best_error = error
-                        best_t = t
+                    scale = _specular_scale(materials, lights, m, j)
+                    if not (scale > 0.0):
+                        continue
+                    n_sides = 2 if materials.two_sided[m] else 1
+                    for side in range(n_sides):
+                        sg = 1.0 if side == 0 else -1.0
+                        error, t = _edge_worst(ax, ay, az, bx, by, bz, scale,
+                                               materials.shininess[m], sg * hx0, sg * hy0,
+                                               sg * hz0, sg * lx0, sg * ly0, sg * lz0,
+                                               best_error)
+                        if t >= 0.0 and error > best_error:
+                            best_error = error
+                            best_t = t
         split_t[e] = best_t
+        split_error[e] = best_error
 
 
 @njit_parallel
@@ -671,8 +796,9 @@ def split_adaptive(positions, normals, vertex_material, faces, face_material, ma
         # Decide per unique edge, then per face for interior peaks.
         edge_lo, edge_hi, face_edge = _unique_edges(act_faces, n_v)
         split_t = np.empty(edge_lo.shape[0], np.float64)
+        split_error = np.empty(edge_lo.shape[0], np.float64)
         _decide_edges(edge_lo, edge_hi, cur_positions, cur_unit_normals, cur_material, materials,
-                      lights, eye, q, split_t)
+                      lights, eye, q, split_t, split_error)
         edge_split = split_t > 0.0
         split_count = np.count_nonzero(edge_split[face_edge], axis=1)
         weights = np.empty((act_faces.shape[0], 3), np.float64)

@@ -20,3 +20,70 @@ ANALYTIC_ATOL = 1e-6
 # across the face, so the images may differ by the change of the specular term across a face.
 # Compared here with ks = 0 so the only difference is interpolation rounding (float32 output).
 FLAT_NORMALS_ATOL = 2e-6
+
+# ---- Highlight classification and splitting (renderer/highlight.py) -------------------------
+
+# Dense sampling used by the highlight twins: edge samples (t step 5e-5) and the barycentric
+# grid for interior peaks (step 1/300). Enough to put a sampled maximum of f within ~1e-6 of
+# the true one for the normals the tests draw (at most ~170 degrees apart).
+HL_EDGE_SAMPLES = 20001
+HL_INTERIOR_GRID = 300
+
+# The true edge maximum (kernel) can sit below a sampled value only by rounding in the two
+# normalizations and dot products: a few ulps of values <= 1.
+HL_PEAK_ROUNDING_ATOL = 1e-12
+
+# Kernel peak value vs METHOD.md's closed form sqrt(1 - (H.m)^2): the square root amplifies a
+# rounding of (H.m)^2 near 1 to ~sqrt(eps) ~ 1.5e-8; 1e-7 keeps a margin over that.
+HL_PEAK_CLOSED_FORM_ATOL = 1e-7
+
+# Sampled maximum vs true maximum from above: f near its peak is quadratic, so the gap is
+# <= |f''| dt^2 / 8 with dt = 5e-5, |f''| <= ~1e2 for normals <= 170 degrees apart: ~3e-8.
+HL_PEAK_SAMPLING_ATOL = 1e-6
+
+# The kernel finds Gouraud's worst edge error on 16 samples uniform in t, 16 uniform in arc
+# angle and the lit side of the N.L = 0 cut, refined twice by 8 points (plus the exact peak); a
+# narrow lobe between samples can be missed by a little. Measured worst over 3200 random edges
+# drawn like the twin test's (shininess 1..1e4, point lights, two-sided, up to 169 degrees
+# apart): 0.92 of the dense maximum; 0.85 leaves a margin.
+HL_EDGE_SEARCH_RATIO = 0.85
+
+# Decisions near the threshold are not compared between kernel and twin: within this relative
+# band around q (or absolute 1e-6 for q ~ 0), the sampled and exact answers may legitimately
+# fall on either side (the ratio above, sampling of t, rounding).
+HL_DECISION_BAND = 0.15
+
+# The kernel's reported error vs the twin's error evaluated at the kernel's own t: the same
+# float64 formula, up to fastmath contraction and the pow() approximation (relative 1e-9 of
+# the specular scale, amplified by shininess <= 1e4 through pow).
+HL_ERROR_AT_T_ATOL = 1e-7
+
+# Sum of piece areas vs parent area: each area is a cross product of differences of coordinates
+# of magnitude R; rounding gives ~1e-15 R^2 per piece, times a few hundred pieces at most.
+HL_AREA_RTOL = 1e-9
+
+# Point-in-piece tests: barycentric coordinates computed in float64 by a least-squares solve in
+# the parent's plane; 1e-9 is far above their rounding and far below any real gap or overlap.
+HL_BARYCENTRIC_ATOL = 1e-9
+
+# Quality bar (icosphere of 320 faces, shininess 200, q = 0.01, default depth): the largest
+# |Gouraud - Phong| of the specular term after adaptive splitting. Measured 0.03 (unsplit:
+# 0.9, paper: 0.9); 0.1 fails if any of the error-driven refinements regresses.
+HL_ADAPTIVE_MAX_ERROR = 0.1
+
+# ---- Adaptive method through the renderer (tests/test_adaptive_render.py) -------------------
+
+# Pixels whose coverage may differ between the split and unsplit mesh, as a fraction of the
+# covered pixels: new vertices lie exactly on the parent's edges in 3D, but are snapped to the
+# 1/256-pixel grid after projection, which can move a silhouette edge by up to 1/512 px and
+# flip a pixel centre lying that close to it. Interior edges are split identically from both
+# sides, so they cannot open; 0.2% bounds the silhouette effect with margin.
+WATERTIGHT_COVERAGE_DIFF = 0.002
+
+# The bar: adaptive recovers at least 90% of Phong's peak where the paper misses it.
+PEAK_RECOVERY = 0.9
+# "Missed": the method shows less than half of Phong's peak value.
+PEAK_MISSED = 0.5
+
+# The bar: adaptive's RMSE against Phong is at most 0.3x plain Gouraud's.
+ACCURACY_RMSE_RATIO = 0.3
