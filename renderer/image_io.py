@@ -97,3 +97,17 @@ def read_image(path):
         return np.asarray(inp.read_image("float"), np.float32)
     finally:
         inp.close()
+
+
+def draw_labels(image, labels, size):
+    """(H, W, 3) float32 copy of image with white text drawn by OpenImageIO (its wheel ships its
+    own fonts, so this works offline), or None if text rendering failed. labels: [(x, y, text)],
+    y the text's baseline in pixels."""
+    import OpenImageIO as oiio
+
+    buf = oiio.ImageBuf(np.ascontiguousarray(image, np.float32))
+    for x, y, text in labels:
+        if not oiio.ImageBufAlgo.render_text(buf, x, y, text, size, "", (1.0, 1.0, 1.0)):
+            buf.geterror()  # clear the pending message
+            return None
+    return np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(image.shape)

@@ -1,5 +1,13 @@
 """The one Numba preset every kernel uses."""
-import numba
+import os
+
+# Numba's OpenMP layer lets idle worker threads spin (libgomp's "active" default). On a machine
+# shared with other processes a spinning thread steals the core the working one needs: measured
+# here, a 64x48 render took 36 ms on 2 threads with another process busy, 0.4 ms with passive
+# waiting. Set before numba starts its threads; the user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402
 
 # Deliberate fastmath set: no 'nnan'/'ninf', so +inf in the z-buffer and NaN guards still behave,
 # and no 'reassoc', so a kernel gives the same bits for the same inputs on every call (the

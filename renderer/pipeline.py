@@ -175,24 +175,28 @@ def render(scene, world=None):
         extras["split"] = split
         timings["split"] = (time.perf_counter() - ts) * 1e3
 
-    face_normal = _oriented_face_normals(world)
     two_sided = bool(materials.two_sided.any())
     empty = np.zeros((0, 3))
-    face_rgb = vertex_rgb = (empty, empty)
+    face_rgb = vertex_rgb = base_rgb = (empty, empty)
+    # Face normals: flat shading's normal, and per-pixel lighting's fallback where interpolated
+    # normals cancel; the vertex-lit modes never read them.
+    face_normal = (_oriented_face_normals(world) if shading in ("flat", "phong", "hybrid")
+                   else empty)
     face_flag = np.zeros(0, np.bool_)
     if shading == "flat":
         centroids = world.positions[world.faces].mean(axis=1)
         face_rgb = _light_corners(centroids, face_normal, world.face_material, materials, lights,
                                   ambient, eye, terms, two_sided)
-    elif shading in ("gouraud", "paper", "adaptive"):
+    elif shading in ("gouraud", "paper", "adaptive", "hybrid"):
         vertex_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
                                     materials, lights, ambient, eye, terms, two_sided)
-    elif shading == "hybrid":
-        vertex_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
-                                    materials, lights, ambient, eye, TERMS_AMBIENT_DIFFUSE,
-                                    two_sided)
+    if shading == "hybrid":
         face_flag = (_highlight_faces(world, materials, lights, eye, settings) if with_specular
                      else np.zeros(len(world.faces), np.bool_))
+        if face_flag.any():
+            base_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
+                                      materials, lights, ambient, eye, TERMS_AMBIENT_DIFFUSE,
+                                      two_sided)
         stats["highlight_faces"] = int(face_flag.sum())
 
     check_fits(width, height, len(world.faces), len(world.positions), scene.source)
@@ -213,7 +217,7 @@ def render(scene, world=None):
     # Shade pixels
     t = time.perf_counter()
     image = resolve_pixels(PIXEL_MODE[shading], vis, setup, raster_tris, world.faces,
-                           world.face_material, face_rgb, vertex_rgb, world.positions,
+                           world.face_material, face_rgb, vertex_rgb, base_rgb, world.positions,
                            world.normals, face_normal, face_flag, materials, lights, ambient, eye,
                            terms, scene.background)
     timings["shade"] = (time.perf_counter() - t) * 1e3
@@ -222,8 +226,8 @@ def render(scene, world=None):
         raise RuntimeError("non-finite pixel values; this is a bug, please report it")
 
     # Optional outputs, only when asked for.
-    piece = piece_ids(vis, raster_tris.source_face)
     if "debug_splits" in settings.outputs:
+        piece = piece_ids(vis, raster_tris.source_face)
         from .debug_view import split_debug_image
 
         split = extras.get("split")
@@ -235,7 +239,7 @@ def render(scene, world=None):
         extras["debug_splits"] = split_debug_image(piece, face_class, face_depth, image,
                                                    scene.background)
     extras["vis"] = vis
-    extras["piece"] = piece
+    extras["raster_source_face"] = raster_tris.source_face
     extras["world"] = world
 
     timings["total"] = (time.perf_counter() - t_start) * 1e3

@@ -20,7 +20,8 @@ MODE_HYBRID = 3
 
 @njit_parallel
 def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, face_material,
-             face_rgb_front, face_rgb_back, vertex_rgb_front, vertex_rgb_back, positions, normals,
+             face_rgb_front, face_rgb_back, vertex_rgb_front, vertex_rgb_back, base_rgb_front,
+             base_rgb_back, positions, normals,
              face_normal, face_flag, materials, lights, ambient, eye, terms, background, out):
     height, width = tri.shape
     for y in prange(height):
@@ -53,6 +54,9 @@ def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, 
             r = g = b = 0.0
             if mode == MODE_GOURAUD or mode == MODE_HYBRID:
                 rgb = vertex_rgb_back if back else vertex_rgb_front
+                if mode == MODE_HYBRID and face_flag[f]:
+                    # Flagged: ambient + diffuse from the vertices, specular per pixel below.
+                    rgb = base_rgb_back if back else base_rgb_front
                 r = s0 * rgb[i0, 0] + s1 * rgb[i1, 0] + s2 * rgb[i2, 0]
                 g = s0 * rgb[i0, 1] + s1 * rgb[i1, 1] + s2 * rgb[i2, 1]
                 b = s0 * rgb[i0, 2] + s1 * rgb[i1, 2] + s2 * rgb[i2, 2]
@@ -81,17 +85,19 @@ def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, 
 
 
 def resolve_pixels(mode, vis, setup, raster_tris, mesh_faces, face_material, face_rgb,
-                   vertex_rgb, positions, normals, face_normal, face_flag, materials, lights,
-                   ambient, eye, terms, background):
-    """(H, W, 3) float32 linear RGB. face_rgb / vertex_rgb: (front, back) pairs of (N, 3)
-    float64 arrays (back is the same array as front when no material is two-sided); the arrays
-    a mode does not read may be empty. face_flag: (F,) bool, hybrid's highlight faces.
-    terms: the TERMS_* mask per-pixel lighting evaluates (Phong)."""
+                   vertex_rgb, base_rgb, positions, normals, face_normal, face_flag, materials,
+                   lights, ambient, eye, terms, background):
+    """(H, W, 3) float32 linear RGB. face_rgb / vertex_rgb / base_rgb: (front, back) pairs of
+    (N, 3) float64 arrays (back is the same array as front when no material is two-sided); the
+    arrays a mode does not read may be empty. base_rgb: hybrid's ambient + diffuse vertex
+    colours for faces flagged in face_flag (F,) bool. terms: the TERMS_* mask per-pixel
+    lighting evaluates (Phong)."""
     h, w = vis.triangle.shape
     out = np.empty((h, w, 3), np.float32)
     _resolve(mode, vis.triangle, vis.b1, vis.b2, setup.corner, setup.front,
              raster_tris.source_face, raster_tris.source_bary, mesh_faces, face_material,
-             face_rgb[0], face_rgb[1], vertex_rgb[0], vertex_rgb[1], positions, normals,
+             face_rgb[0], face_rgb[1], vertex_rgb[0], vertex_rgb[1], base_rgb[0], base_rgb[1],
+             positions, normals,
              face_normal, face_flag, materials, lights, ambient, eye, terms,
              np.asarray(background, np.float64), out)
     return out

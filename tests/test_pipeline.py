@@ -33,3 +33,22 @@ def test_mirroring_scale_keeps_faces_front(tmp_path):
     a = render(scene).extras["vis"].triangle >= 0
     b = render(plain).extras["vis"].triangle >= 0
     assert a.sum() > 100 and abs(int(a.sum()) - int(b.sum())) < 0.02 * b.sum()
+
+
+def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_is():
+    scene = with_overrides(load_scene(f"{SCENES}/lowpoly_sphere.toml"), width=160, height=120)
+    g = render(with_overrides(scene, shading="gouraud"))
+    h = render(with_overrides(scene, shading="hybrid"))
+    p = render(with_overrides(scene, shading="phong"))
+    assert 0 < h.stats["highlight_faces"] < 120
+    piece = g.extras["raster_source_face"][np.maximum(g.extras["vis"].triangle, 0)]
+    covered = g.extras["vis"].triangle >= 0
+    from renderer.pipeline import _highlight_faces, scene_arrays, frame_camera
+    world = g.extras["world"]
+    materials, lights, _ = scene_arrays(scene)
+    flags = _highlight_faces(world, materials, lights, np.asarray(frame_camera(scene, world).eye),
+                             scene.render)
+    unflagged = covered & ~flags[piece]
+    np.testing.assert_array_equal(h.image[unflagged], g.image[unflagged])
+    # The highlight lies on flagged faces: hybrid shows Phong's peak there, Gouraud does not.
+    assert h.image.max() >= 0.9 * p.image.max() > g.image.max()

@@ -1,0 +1,179 @@
+"""Render one scene with several shading methods and compare each against Phong: images, error
+heat maps, a labelled contact sheet and a table (the library side of `gouraud compare`).
+
+Files written to out_dir, with <stem> the scene file's stem:
+    <stem>_<method>.png        each method's image (sRGB 8-bit)
+    <stem>_<method>_error.png  heat map of the luminance of |image - phong|, linear luminance 0
+                               (black) to ERROR_MAP_SCALE (white) through blue, red, yellow;
+                               larger errors are clipped to white
+    <stem>_sheet.png           all images (top row) and heat maps (bottom row), one label each
+    <stem>_compare.json        {"scene", "width", "height", "threads", "highlight_level",
+                               "error_map_scale", "labels", "rows": [...]}, non-finite -> null
+
+Times are of `render` with the mesh already loaded and the kernels warmed up (warm_up, then one
+untimed render of the scene itself; no compile, no file I/O); with repeats > 1 the median.
+Errors are renderer.metrics.image_errors against a Phong render of the same scene (the highlight
+mask from Phong minus Phong with ks = 0).
+"""
+import dataclasses
+import json
+import math
+import os
+import statistics
+
+import numpy as np
+
+from . import metrics
+from .errors import UserError
+from .image_io import draw_labels, srgb_decode, write_image
+from .pipeline import load_world, render, warm_up
+from .scene import SHADING_MODES, with_overrides
+
+DEFAULT_METHODS = ("gouraud", "paper", "adaptive", "phong")
+
+# Heat-map scale: an error luminance of 0.25 (a quarter of display white, linear) or more is
+# white. Highlights that Gouraud loses are 0.1..0.6 here, diffuse interpolation errors ~0.01, so
+# both stay readable.
+ERROR_MAP_SCALE = 0.25
+
+# Colour ramp of the heat map: (position in [0, 1], display sRGB colour). Monotonic in
+# brightness, so the map also reads in grey.
+ERROR_MAP_STOPS = ((0.0, (0.0, 0.0, 0.0)), (0.25, (0.15, 0.15, 0.75)), (0.5, (0.85, 0.1, 0.15)),
+                   (0.75, (1.0, 0.8, 0.1)), (1.0, (1.0, 1.0, 1.0)))
+
+# Contact sheet layout, in sheet pixels.
+PANEL_MAX_WIDTH = 480
+PANEL_MIN_WIDTH = 240
+LABEL_HEIGHT = 22
+LABEL_FONT_SIZE = 15
+GAP = 4
+SHEET_BACKGROUND = 0.1
+
+
+def without_specular(scene):
+    """The scene with every material's ks = 0 (for the Phong specular term: see metrics)."""
+    return dataclasses.replace(scene, objects=tuple(
+        dataclasses.replace(o, material=dataclasses.replace(o.material, ks=0.0))
+        for o in scene.objects))
+
+
+def error_map(image, reference, scale=ERROR_MAP_SCALE):
+    """(H, W, 3) float32 linear image whose sRGB encoding shows the heat map of
+    Y(|image - reference|) / scale through ERROR_MAP_STOPS (so write_image's PNG has exactly
+    the ramp's colours)."""
+    err = metrics.luminance(np.abs(np.subtract(image, reference, dtype=np.float64)))
+    x = np.clip(err / scale, 0.0, 1.0)
+    positions = [s[0] for s in ERROR_MAP_STOPS]
+    display = np.stack([np.interp(x, positions, [s[1][c] for s in ERROR_MAP_STOPS])
+                        for c in range(3)], axis=-1)
+    return srgb_decode(display).astype(np.float32)
+
+
+def _fit(image):
+    # Integer factors only: a box filter shrinks a large panel without aliasing stripes, pixel
+    # repetition enlarges a tiny one so its label fits and its pixels stay visible as pixels.
+    h, w = image.shape[:2]
+    if w > PANEL_MAX_WIDTH:
+        f = math.ceil(w / PANEL_MAX_WIDTH)
+        h, w = (h // f) * f, (w // f) * f
+        return image[:h, :w].reshape(h // f, f, w // f, f, 3).mean(axis=(1, 3))
+    f = max(1, PANEL_MIN_WIDTH // w)
+    return np.repeat(np.repeat(image, f, axis=0), f, axis=1)
+
+
+def contact_sheet(columns):
+    """(sheet (H, W, 3) float32 linear, labeller) from columns [(label_top, image, label_bottom,
+    heat_map)]: images on the top row, heat maps below, a label bar above each panel.
+    labeller is "openimageio", or "none" if OpenImageIO could not draw text (no labels)."""
+    panels = [(_fit(np.asarray(img, np.float64)), _fit(np.asarray(err, np.float64)))
+              for _, img, _, err in columns]
+    ph, pw = panels[0][0].shape[:2]
+    cell_h = LABEL_HEIGHT + ph
+    sheet = np.full((GAP + 2 * (cell_h + GAP), GAP + len(panels) * (pw + GAP), 3),
+                    SHEET_BACKGROUND, np.float32)
+    labels = []
+    for i, ((top, _, bottom, _), (img, err)) in enumerate(zip(columns, panels)):
+        x = GAP + i * (pw + GAP)
+        for row, (panel, text) in enumerate(((img, top), (err, bottom))):
+            y = GAP + row * (cell_h + GAP)
+            sheet[y + LABEL_HEIGHT:y + LABEL_HEIGHT + ph, x:x + pw] = panel[:ph, :pw]
+            labels.append((x + 4, y + LABEL_HEIGHT - 6, text))
+    labelled = draw_labels(sheet, labels, LABEL_FONT_SIZE)
+    if labelled is not None:
+        return labelled, "openimageio"
+    return sheet, "none"
+
+
+def _timed_render(scene, world, repeats):
+    # One untimed render of the real scene first: its first render still pays one-off costs
+    # (first touch of its buffers, any kernel warm_up's one-triangle scene did not reach).
+    render(scene, world=world)
+    results = [render(scene, world=world) for _ in range(max(1, repeats))]
+    time_ms = statistics.median(r.stats["timings_ms"]["total"] for r in results)
+    return results[-1], time_ms
+
+
+def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=1,
+            with_flip=True):
+    """Render `scene` with each shading method, write the files listed in the module docstring
+    to out_dir and return one dict per method: method, time_ms, triangles_rasterized, rmse,
+    max_abs, highlight_rmse, psnr, flip, peak_recovery, highlight_pixels (floats may be nan or
+    inf in the returned rows; the JSON has null there). Uses Numba's current thread count.
+    progress: optional callable taking one short status string per step."""
+    import numba
+
+    say = progress or (lambda message: None)
+    methods = tuple(methods)
+    unknown = [m for m in methods if m not in SHADING_MODES]
+    if unknown or not methods:
+        raise UserError(f"unknown shading method(s) {', '.join(unknown) or '(none given)'}; "
+                        f"choose from {', '.join(SHADING_MODES)}")
+    if not os.path.isdir(out_dir):
+        raise UserError(f"{out_dir}: output folder does not exist")
+    stem = os.path.splitext(os.path.basename(scene.source))[0] or "scene"
+
+    say("loading mesh")
+    warnings = []
+    world = load_world(scene, warnings)
+    say("compiling or loading kernels")
+    for m in dict.fromkeys(methods + ("phong",)):
+        warm_up(with_overrides(scene, shading=m))
+
+    say("rendering the phong reference")
+    phong = with_overrides(scene, shading="phong")
+    reference = render(phong, world=world).image
+    reference_ks0 = render(without_specular(phong), world=world).image
+
+    rows, columns = [], []
+    for m in methods:
+        say(f"rendering {m}")
+        result, time_ms = _timed_render(with_overrides(scene, shading=m), world, repeats)
+        errors = metrics.image_errors(result.image, reference, reference_ks0,
+                                      with_flip=with_flip)
+        rows.append(dict(method=m, time_ms=time_ms,
+                         triangles_rasterized=result.stats["triangles_rasterized"],
+                         rmse=errors["rmse"], max_abs=errors["max_abs"],
+                         highlight_rmse=errors["highlight_rmse"], psnr=errors["psnr"],
+                         flip=errors["flip"], peak_recovery=errors["peak_recovery"],
+                         highlight_pixels=errors["highlight_pixels"]))
+        heat = error_map(result.image, reference)
+        write_image(os.path.join(out_dir, f"{stem}_{m}.png"), result.image)
+        write_image(os.path.join(out_dir, f"{stem}_{m}_error.png"), heat)
+        columns.append((f"{m}  {time_ms:.1f} ms  {result.stats['triangles_rasterized']} tris",
+                        result.image, f"{m} |error| 0..{ERROR_MAP_SCALE:g}, RMSE "
+                        f"{errors['rmse']:.4f}", heat))
+
+    say("writing the contact sheet")
+    sheet, labeller = contact_sheet(columns)
+    write_image(os.path.join(out_dir, f"{stem}_sheet.png"), sheet)
+    if labeller == "none":
+        warnings.append("OpenImageIO could not render text: the "
+                        "contact sheet has no labels")
+    summary = dict(scene=scene.source, width=scene.width, height=scene.height,
+                   threads=numba.get_num_threads(), highlight_level=metrics.HIGHLIGHT_LEVEL,
+                   error_map_scale=ERROR_MAP_SCALE, labels=labeller, warnings=warnings,
+                   rows=[{k: metrics.json_number(v) for k, v in row.items()} for row in rows])
+    with open(os.path.join(out_dir, f"{stem}_compare.json"), "w") as fh:
+        json.dump(summary, fh, indent=2, allow_nan=False)
+        fh.write("\n")
+    return rows

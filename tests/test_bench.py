@@ -1,0 +1,136 @@
+"""benchmarks/bench_shading.py --tiny, in-process: records complete and sane, outputs written."""
+import importlib.util
+import json
+import os
+
+import numba
+import pytest
+from click.testing import CliRunner
+
+from tests.conftest import PROJECT
+
+RUN_KEYS = {"record", "case", "sweep", "method", "shading", "params", "mesh", "mesh_origin",
+            "triangles_in", "triangles_rendered", "triangles_rasterized", "width", "height",
+            "pixels", "threads", "shininess", "repeats", "timings_ms", "preprocess_ms",
+            "speedup_vs_phong", "errors", "split_stats"}
+ERROR_KEYS = {"rmse", "psnr", "max_abs", "highlight_rmse", "peak_recovery", "flip",
+              "highlight_pixels", "highlight_level"}
+SPREAD_KEYS = {"median", "q1", "q3", "min", "max"}
+HEADER_KEYS = {"record", "date", "command", "config", "repeats", "flip_max_pixels",
+               "threading_layer", "omp_wait_policy",
+               "highlight_level", "hybrid_available", "compile_ms", "machine",
+               "load_average_before", "load_average_after", "notes"}
+MACHINE_KEYS = {"platform", "cpu_count", "python", "numba", "numpy"}
+
+
+def load_bench():
+    path = os.path.join(PROJECT, "benchmarks", "bench_shading.py")
+    spec = importlib.util.spec_from_file_location("bench_shading", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return load_bench()
+
+
+@pytest.fixture(scope="module")
+def tiny_run(bench, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    threads_before = numba.get_num_threads()
+    bench.run_benchmark(bench.config_tiny(), str(out), argv=["bench_shading.py", "--tiny"],
+                        progress=False)
+    with open(out / "results.jsonl") as fh:
+        lines = [json.loads(line) for line in fh]
+    return out, lines[0], lines[1:], threads_before
+
+
+def test_outputs_written(tiny_run):
+    out, _, _, _ = tiny_run
+    assert (out / "results.md").read_text().count("\n| ") > 10
+    for name in ("error_vs_time_rmse.png", "error_vs_time_highlight_rmse.png",
+                 "time_vs_triangles.png", "time_vs_pixels.png", "speedup_vs_phong.png"):
+        assert (out / "plots" / name).stat().st_size > 1000, name
+
+
+def test_header(tiny_run):
+    _, head, _, _ = tiny_run
+    assert set(head) == HEADER_KEYS and head["record"] == "header"
+    assert MACHINE_KEYS <= set(head["machine"])
+    assert head["config"] == "tiny" and "--tiny" in head["command"]
+    assert all(ms > 0 for ms in head["compile_ms"].values())
+
+
+def test_records_complete(bench, tiny_run):
+    _, _, records, _ = tiny_run
+    config = bench.config_tiny()
+    assert len(records) == sum(len(c.methods) for c in config["cases"])
+    for r in records:
+        assert set(r) == RUN_KEYS, r["method"]
+        assert set(r["errors"]) == ERROR_KEYS
+        assert set(r["timings_ms"]) == set(bench.STAGES)
+        for stage, spread in r["timings_ms"].items():
+            assert set(spread) == SPREAD_KEYS
+            assert (spread["min"] <= spread["q1"] <= spread["median"] <= spread["q3"]
+                    <= spread["max"]), stage
+        assert r["timings_ms"]["total"]["min"] > 0 and r["timings_ms"]["raster"]["min"] > 0
+        assert r["repeats"] == 2 and r["pixels"] == r["width"] * r["height"]
+    assert {r["threads"] for r in records if r["sweep"] == "threads"} == {1}
+    assert {r["sweep"] for r in records} == {"meshes", "threads", "resolution", "triangles"}
+
+
+def test_phong_exactly_zero_others_finite(tiny_run):
+    _, _, records, _ = tiny_run
+    for r in records:
+        e = r["errors"]
+        if r["method"] == "phong":
+            assert (e["rmse"], e["max_abs"], e["flip"]) == (0.0, 0.0, 0.0)
+            assert e["psnr"] is None            # infinite PSNR is written as null
+            assert e["highlight_rmse"] == 0.0 and e["peak_recovery"] == 1.0
+            assert r["speedup_vs_phong"] == 1.0
+        else:
+            for key in ("rmse", "psnr", "max_abs", "flip", "highlight_rmse", "peak_recovery"):
+                assert e[key] is not None, (r["case"], r["method"], key)
+            assert e["rmse"] > 0 and r["speedup_vs_phong"] > 0
+        # The shipped sphere scene always shows its highlight, so the mask is never empty.
+        assert e["highlight_pixels"] > 0
+
+
+def test_uniform_matches_adaptive_budget(tiny_run):
+    _, _, records, _ = tiny_run
+    by_case = {}
+    for r in records:
+        by_case.setdefault(r["case"], {})[r["method"]] = r
+    checked = 0
+    for case in by_case.values():
+        if "uniform" in case:
+            u, a = case["uniform"], case["adaptive"]
+            assert u["params"]["target_triangles"] == a["triangles_rendered"]
+            k = u["params"]["subdivision_levels"]
+            assert u["triangles_rendered"] == u["triangles_in"] * 4 ** k
+            assert u["preprocess_ms"] >= 0 and u["shading"] == "gouraud"
+            checked += 1
+    assert checked >= 3
+
+
+def test_threads_restored(tiny_run):
+    *_, threads_before = tiny_run
+    assert numba.get_num_threads() == threads_before
+
+
+def test_pareto_front(bench):
+    # (time, error): 1 is dominated by 0 (slower and worse), 3's error is unknown.
+    points = [(1.0, 0.5), (2.0, 0.6), (3.0, 0.1), (0.5, None), (4.0, 0.1)]
+    assert bench.pareto_front(points) == [0, 2]
+
+
+def test_slope_fit(bench):
+    assert bench.fit_slope([10, 100, 1000], [3, 30, 300]) == pytest.approx(1.0)
+    assert bench.fit_slope([10, 10], [1, 2]) is None
+
+
+def test_cli_rejects_full_with_tiny(bench):
+    result = CliRunner().invoke(bench.main, ["--full", "--tiny"])
+    assert result.exit_code == 2 and "exclude" in result.output
