@@ -88,5 +88,51 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
     click.echo(api.summary(stats, output), err=True)
 
 
+@main.command()
+@click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
+@click.option("--methods", default="gouraud,paper,adaptive,phong", show_default=True,
+              help="Comma-separated shading methods to compare against phong.")
+@click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True,
+              help="Folder for the images, error maps, contact sheet and JSON table.")
+@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
+@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@click.option("--q", "q", type=click.FloatRange(min=0.0), help="Highlight threshold.")
+@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+@click.option("--repeats", type=click.IntRange(1, 100), default=3, show_default=True,
+              help="Timed renders per method (the median is reported).")
+@click.option("--flip/--no-flip", default=True, show_default=True,
+              help="Compute the FLIP metric (about 3 s per 1920x1080 image).")
+@click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
+def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, repeats, flip,
+            verbose):
+    """Render INPUT with several methods; write images, error maps against phong, a contact
+    sheet and a table of time and error per method."""
+    from renderer import api
+    from renderer.errors import UserError
+
+    try:
+        scene = api.load_input(input_path)
+        scene = api.with_overrides(scene, width=width, height=height, threads=threads, q=q,
+                                   max_depth=max_depth)
+        api.set_threads(scene.render.threads)
+        method_list = [m.strip() for m in methods.split(",") if m.strip()]
+        # Steps: load, compile, the reference, one per method, the sheet.
+        with click.progressbar(length=len(method_list) + 4, label="compare", file=sys.stderr,
+                               item_show_func=lambda s: s) as bar:
+            rows = api.compare(scene, method_list, out_dir,
+                               progress=lambda step: bar.update(1, step), repeats=repeats,
+                               with_flip=flip)
+    except UserError as exc:
+        _fail(str(exc), verbose)
+    except KeyboardInterrupt:
+        click.echo("error: interrupted", err=True)
+        sys.exit(130)
+    except Exception as exc:  # a bug, not a user mistake
+        _fail(f"internal error: {type(exc).__name__}: {exc} (re-run with --verbose for a "
+              "traceback and please report it)", verbose)
+    click.echo(api.compare_table(rows))
+
+
 if __name__ == "__main__":
     main()

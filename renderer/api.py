@@ -108,3 +108,25 @@ def summary(stats, image_path):
             f"render {t['total'] - t['write'] - t['load']:.1f} ms (load {t['load']:.1f}, "
             f"write {t['write']:.1f}, compile/cache {stats['compile_ms']:.0f} ms, "
             f"{stats['threads']} threads)")
+
+
+def compare(scene, methods, out_dir, progress=None, repeats=3, with_flip=True):
+    from .compare import compare as run_compare
+
+    return run_compare(scene, methods, out_dir, progress=progress, repeats=repeats,
+                       with_flip=with_flip)
+
+
+def compare_table(rows):
+    """A Markdown table of compare() rows."""
+    def fmt(v, spec):
+        return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, spec)
+
+    lines = ["| method | time ms | triangles | RMSE | max abs | highlight RMSE | PSNR dB | FLIP |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['method']} | {fmt(r['time_ms'], '.1f')} | {r['triangles_rasterized']} "
+                     f"| {fmt(r['rmse'], '.5f')} | {fmt(r['max_abs'], '.4f')} "
+                     f"| {fmt(r['highlight_rmse'], '.5f')} | {fmt(r['psnr'], '.2f')} "
+                     f"| {fmt(r['flip'], '.4f')} |")
+    return "\n".join(lines)

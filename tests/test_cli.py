@@ -86,3 +86,24 @@ def test_shipped_scenes_render(tmp_path):
                     "--height", "48")
             assert r.exit_code == 0, (name, r.output)
             assert read_image(str(out)).std() > 0.01  # not a blank image
+
+
+def test_compare_command_writes_everything(tmp_path):
+    scene = os.path.join(SCENES, "lowpoly_sphere.toml")
+    r = run("compare", scene, "--out-dir", str(tmp_path), "--width", "64", "--height", "48",
+            "--methods", "gouraud,adaptive,phong", "--repeats", "1", "--no-flip")
+    assert r.exit_code == 0, r.output
+    for m in ("gouraud", "adaptive", "phong"):
+        assert (tmp_path / f"lowpoly_sphere_{m}.png").exists()
+        assert (tmp_path / f"lowpoly_sphere_{m}_error.png").exists()
+    assert (tmp_path / "lowpoly_sphere_sheet.png").exists()
+    table = json.loads((tmp_path / "lowpoly_sphere_compare.json").read_text())
+    rows = {row["method"]: row for row in table["rows"]}
+    assert rows["phong"]["rmse"] == 0.0 and rows["adaptive"]["rmse"] < rows["gouraud"]["rmse"]
+    assert "| adaptive |" in r.output
+
+
+def test_compare_unknown_method(tmp_path):
+    r = run("compare", os.path.join(SCENES, "lowpoly_sphere.toml"), "--out-dir", str(tmp_path),
+            "--methods", "gouraud,nope")
+    assert r.exit_code == 1 and "nope" in r.output and "Traceback" not in r.output
