@@ -41,23 +41,35 @@ def main():
 @click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
+@click.option("--depth", "depth_path", type=click.Path(dir_okay=False),
+              help="Also write the depth buffer (window depth 0..1; EXR keeps it exact).")
+@click.option("--normals", "normals_path", type=click.Path(dir_okay=False),
+              help="Also write per-pixel world normals (EXR: -1..1; 8-bit: mapped to 0..1).")
+@click.option("--error-map", type=click.Path(dir_okay=False),
+              help="Also write a heat map of |image - phong| (renders the Phong reference).")
+@click.option("--explain", is_flag=True,
+              help="Print the effect plan: what will be simulated and what is skipped, and why.")
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
-           stats_json, debug_splits, verbose):
+           stats_json, debug_splits, depth_path, normals_path, error_map, explain, verbose):
     """Render INPUT (a scene TOML or a mesh file) to an image."""
     from renderer import api
     from renderer.errors import UserError
 
     try:
         scene = api.load_input(input_path)
-        extra_outputs = {"debug_splits": debug_splits} if debug_splits else {}
+        flags = {k: v for k, v in (("debug_splits", debug_splits), ("depth", depth_path),
+                                   ("normals", normals_path), ("error", error_map)) if v}
         scene = api.with_overrides(scene, width=width, height=height, shading=shading,
                                    threads=threads, q=q, max_depth=max_depth,
                                    cull_backfaces=cull_backfaces,
-                                   outputs=tuple(extra_outputs) or None)
+                                   outputs=scene.render.outputs + tuple(flags))
         if output is None:
             output = os.path.splitext(os.path.basename(input_path))[0] + ".png"
+        extra_outputs = api.output_paths(scene, output, flags)
         api.check_outputs(output, stats_json, *extra_outputs.values())
+        if explain:
+            click.echo(api.explain(scene), err=True)
         api.set_threads(scene.render.threads)
 
         # Say so when the kernels compile rather than load from the cache (a first run).

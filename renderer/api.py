@@ -64,8 +64,35 @@ def write_outputs(result, image_path, extra_outputs=None):
     t = time.perf_counter()
     write_image(image_path, result.image)
     for kind, path in (extra_outputs or {}).items():
-        write_image(path, result.extras[kind])
+        values = result.extras[kind]
+        if kind in DATA_OUTPUTS:
+            float_format = os.path.splitext(path)[1].lower() in FLOAT_EXTENSIONS
+            if kind == "normals" and not float_format:
+                values = values * 0.5 + 0.5  # [-1, 1] -> [0, 1] for 8-bit files
+            write_image(path, values, data=True)
+        else:
+            write_image(path, values)
     return (time.perf_counter() - t) * 1e3
+
+
+# Outputs holding data, not pictures: written without the sRGB curve.
+DATA_OUTPUTS = ("depth", "normals")
+FLOAT_EXTENSIONS = {".exr", ".tif", ".tiff", ".hdr", ".pfm"}
+# Default file for an output requested in the scene's [render] outputs but not on the command
+# line: the colour image's stem plus this suffix.
+DEFAULT_SUFFIX = {"depth": "_depth.exr", "normals": "_normals.exr",
+                  "debug_splits": "_debug_splits.png", "error": "_error.png"}
+
+
+def output_paths(scene, image_path, flags):
+    """{kind: path} for every extra output: the CLI's flags, else the scene's [render] outputs
+    with default names beside the colour image."""
+    stem = os.path.splitext(image_path)[0]
+    paths = {}
+    for kind in scene.render.outputs:
+        if kind != "color":
+            paths[kind] = flags.get(kind) or stem + DEFAULT_SUFFIX[kind]
+    return paths
 
 
 def finish_stats(result, scene, compile_ms, write_ms, image_path):
@@ -130,3 +157,9 @@ def compare_table(rows):
                      f"| {fmt(r['highlight_rmse'], '.5f')} | {fmt(r['psnr'], '.2f')} "
                      f"| {fmt(r['flip'], '.4f')} |")
     return "\n".join(lines)
+
+
+def explain(scene):
+    from .plan import plan_effects
+
+    return plan_effects(scene).explain()

@@ -27,19 +27,10 @@ from . import metrics
 from .errors import UserError
 from .image_io import draw_labels, srgb_decode, write_image
 from .pipeline import load_world, render, warm_up
+from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
 from .scene import SHADING_MODES, with_overrides
 
 DEFAULT_METHODS = ("gouraud", "paper", "adaptive", "phong")
-
-# Heat-map scale: an error luminance of 0.25 (a quarter of display white, linear) or more is
-# white. Highlights that Gouraud loses are 0.1..0.6 here, diffuse interpolation errors ~0.01, so
-# both stay readable.
-ERROR_MAP_SCALE = 0.25
-
-# Colour ramp of the heat map: (position in [0, 1], display sRGB colour). Monotonic in
-# brightness, so the map also reads in grey.
-ERROR_MAP_STOPS = ((0.0, (0.0, 0.0, 0.0)), (0.25, (0.15, 0.15, 0.75)), (0.5, (0.85, 0.1, 0.15)),
-                   (0.75, (1.0, 0.8, 0.1)), (1.0, (1.0, 1.0, 1.0)))
 
 # Contact sheet layout, in sheet pixels.
 PANEL_MAX_WIDTH = 480
@@ -55,18 +46,6 @@ def without_specular(scene):
     return dataclasses.replace(scene, objects=tuple(
         dataclasses.replace(o, material=dataclasses.replace(o.material, ks=0.0))
         for o in scene.objects))
-
-
-def error_map(image, reference, scale=ERROR_MAP_SCALE):
-    """(H, W, 3) float32 linear image whose sRGB encoding shows the heat map of
-    Y(|image - reference|) / scale through ERROR_MAP_STOPS (so write_image's PNG has exactly
-    the ramp's colours)."""
-    err = metrics.luminance(np.abs(np.subtract(image, reference, dtype=np.float64)))
-    x = np.clip(err / scale, 0.0, 1.0)
-    positions = [s[0] for s in ERROR_MAP_STOPS]
-    display = np.stack([np.interp(x, positions, [s[1][c] for s in ERROR_MAP_STOPS])
-                        for c in range(3)], axis=-1)
-    return srgb_decode(display).astype(np.float32)
 
 
 def _fit(image):

@@ -1,6 +1,21 @@
-"""The debug-splits image: each rasterized piece coloured by how its parent triangle was split,
-as the paper's Fig. 4 draws the cases, with piece outlines, so a user can see the method work."""
+"""Diagnostic images: the debug-splits image (each rasterized piece coloured by how its parent
+triangle was split, as the paper's Fig. 4 draws the cases, with piece outlines) and the error
+heat map against the Phong reference."""
 import numpy as np
+
+from .image_io import srgb_decode
+from .metrics import luminance
+
+# Heat-map scale: an error luminance of 0.25 (a quarter of display white, linear) or more is
+# white. Highlights that Gouraud loses are 0.1..0.6 here, diffuse interpolation errors ~0.01, so
+# both stay readable.
+ERROR_MAP_SCALE = 0.25
+
+# Colour ramp of the heat map: (position in [0, 1], display sRGB colour). Monotonic in
+# brightness, so the map also reads in grey.
+ERROR_MAP_STOPS = ((0.0, (0.0, 0.0, 0.0)), (0.25, (0.15, 0.15, 0.75)), (0.5, (0.85, 0.1, 0.15)),
+                   (0.75, (1.0, 0.8, 0.1)), (1.0, (1.0, 1.0, 1.0)))
+
 
 # Linear RGB per split class (SplitResult.face_class): unsplit grey; Fig. 4 case b (2 pieces)
 # blue; cases c/d (3 pieces) green; case a (4 pieces) red; interior-peak insertion yellow.
@@ -39,3 +54,15 @@ def split_debug_image(piece_id, face_class, face_depth, shaded, background):
     colour[edge & covered] *= 0.25
     out = np.where(covered[..., None], colour, np.asarray(background, np.float64))
     return out.astype(np.float32)
+
+
+def error_map(image, reference, scale=ERROR_MAP_SCALE):
+    """(H, W, 3) float32 linear image whose sRGB encoding shows the heat map of
+    Y(|image - reference|) / scale through ERROR_MAP_STOPS (so write_image's PNG has exactly
+    the ramp's colours)."""
+    err = luminance(np.abs(np.subtract(image, reference, dtype=np.float64)))
+    x = np.clip(err / scale, 0.0, 1.0)
+    positions = [s[0] for s in ERROR_MAP_STOPS]
+    display = np.stack([np.interp(x, positions, [s[1][c] for s in ERROR_MAP_STOPS])
+                        for c in range(3)], axis=-1)
+    return srgb_decode(display).astype(np.float32)

@@ -51,8 +51,9 @@ def check_writable(path):
         raise UserError(f"{path}: OpenImageIO cannot write '{ext}' files")
 
 
-def write_image(path, rgb):
-    """Write (H, W, C) float linear image to path; format by extension."""
+def write_image(path, rgb, data=False):
+    """Write (H, W, C) float linear image to path; format by extension. data=True writes values
+    as they are (depth, normals): floats unchanged, 8-bit formats without the sRGB curve."""
     import OpenImageIO as oiio
 
     path = os.fspath(path)
@@ -63,6 +64,8 @@ def write_image(path, rgb):
         pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.HALF
     elif ext in LINEAR_FLOAT:
         pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.FLOAT
+    elif data:
+        pixels, fmt = np.round(np.clip(np.nan_to_num(rgb), 0.0, 1.0) * 255.0).astype(np.uint8), oiio.UINT8
     else:
         pixels, fmt = to_8bit(rgb), oiio.UINT8
     folder = os.path.dirname(os.path.abspath(path))
@@ -71,7 +74,8 @@ def write_image(path, rgb):
     try:
         out = _create_output(tmp)
         spec = oiio.ImageSpec(width, height, channels, fmt)
-        spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
+        if not data:
+            spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
         if not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
             raise UserError(f"{path}: cannot write image ({out.geterror() or oiio.geterror()})")
         os.replace(tmp, path)

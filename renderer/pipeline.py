@@ -13,8 +13,9 @@ from .mesh import face_normals, load_mesh
 from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, resolve_pixels
 from .raster import rasterize, setup_triangles
 from .scene import auto_camera
-from .shading import (TERMS_ALL, TERMS_AMBIENT_DIFFUSE, make_lights, make_materials,
-                      shade_vertices)
+from .plan import plan_effects
+from .shading import (TERMS_AMBIENT, TERMS_AMBIENT_DIFFUSE, TERMS_DIFFUSE, TERMS_SPECULAR,
+                      make_lights, make_materials, shade_vertices)
 
 PIXEL_MODE = {"flat": MODE_FLAT, "gouraud": MODE_GOURAUD, "paper": MODE_GOURAUD,
               "adaptive": MODE_GOURAUD, "phong": MODE_PHONG, "hybrid": MODE_HYBRID}
@@ -67,15 +68,17 @@ def load_world(scene, warnings):
         np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]))
 
 
-def scene_arrays(scene):
-    """(Materials, Lights, ambient (3,)) as the kernels take them; one material per object."""
+def scene_arrays(scene, active_lights=None):
+    """(Materials, Lights, ambient (3,)) as the kernels take them; one material per object;
+    only the lights in active_lights (indices; None: all)."""
+    chosen = scene.lights if active_lights is None else [scene.lights[i] for i in active_lights]
     materials = make_materials([dict(albedo=o.material.color, ka=o.material.ka,
                                      kd=o.material.kd, ks=o.material.ks,
                                      shininess=o.material.shininess,
                                      specular_color=o.material.specular_color,
                                      two_sided=o.material.two_sided) for o in scene.objects])
     lights = make_lights([dict(kind=l.type, vector=l.vector,
-                               radiance=np.multiply(l.color, l.intensity)) for l in scene.lights])
+                               radiance=np.multiply(l.color, l.intensity)) for l in chosen])
     return materials, lights, np.asarray(scene.ambient, np.float64)
 
 
@@ -94,6 +97,31 @@ def _oriented_face_normals(world):
     return fn
 
 
+def pixel_normals(vis, setup, raster_tris, world):
+    """(H, W, 3) float32 unit world-space normals as Phong interpolates them; 0 on background."""
+    out = np.zeros(vis.triangle.shape + (3,), np.float32)
+    covered = vis.triangle >= 0
+    t = vis.triangle[covered]
+    b = np.stack([1.0 - vis.b1[covered] - vis.b2[covered], vis.b1[covered], vis.b2[covered]],
+                 axis=1).astype(np.float64)
+    rows = np.arange(len(t))[:, None]
+    corner_bary = raster_tris.source_bary[t[:, None], setup.corner[t].astype(np.int64)]
+    source_bary = np.einsum("nk,nkj->nj", b, corner_bary)
+    corner_normals = world.normals[world.faces[raster_tris.source_face[t]]]
+    n = np.einsum("nj,njc->nc", source_bary, corner_normals)
+    del rows
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    out[covered] = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    return out
+
+
+def terms_name(terms):
+    """'ambient+diffuse+specular' style name of a TERMS_* mask (the kernel specialisation)."""
+    names = [n for bit, n in ((TERMS_AMBIENT, "ambient"), (TERMS_DIFFUSE, "diffuse"),
+                              (TERMS_SPECULAR, "specular")) if terms & bit]
+    return "+".join(names) or "none"
+
+
 def piece_ids(vis, source_face):
     """(H, W) int32: the mesh face drawn at each pixel, -1 for background."""
     if len(source_face) == 0:
@@ -101,18 +129,31 @@ def piece_ids(vis, source_face):
     return np.where(vis.triangle >= 0, source_face[np.maximum(vis.triangle, 0)], -1).astype(np.int32)
 
 
-def _split(shading, world, materials, lights, eye, settings, stats):
-    """The place for the highlight methods: a new indexed mesh for paper / adaptive."""
+def _split(shading, world, materials, lights, eye, settings, split_objects):
+    """The place for the highlight methods: (split WorldMesh, SplitResult aligned with its
+    faces). Only faces of `split_objects` are classified; the others pass through whole."""
     from . import highlight
 
-    args = (world.positions, world.normals, world.vertex_material, world.faces,
-            world.face_material, materials, lights, eye)
+    chosen = np.isin(world.face_material, np.asarray(split_objects, np.int32))
+    every = bool(chosen.all())
+    faces = world.faces if every else world.faces[chosen]
+    face_material = world.face_material if every else world.face_material[chosen]
+    args = (world.positions, world.normals, world.vertex_material, faces, face_material,
+            materials, lights, eye)
     if shading == "paper":
         result = highlight.split_paper(*args, settings.q)
     else:
         depth = highlight.DEFAULT_MAX_DEPTH if settings.max_depth is None else settings.max_depth
         result = highlight.split_adaptive(*args, settings.q, depth)
-    stats.update(result.stats)
+    if not every:
+        # Reattach the faces that were not classified, as unsplit pieces of themselves.
+        chosen_index = np.flatnonzero(chosen).astype(np.int32)
+        kept = np.flatnonzero(~chosen).astype(np.int32)
+        result = result._replace(
+            faces=np.concatenate([result.faces, world.faces[kept]]),
+            face_parent=np.concatenate([chosen_index[result.face_parent], kept]),
+            face_class=np.concatenate([result.face_class, np.zeros(len(kept), np.int8)]),
+            face_depth=np.concatenate([result.face_depth, np.zeros(len(kept), np.int8)]))
     split_world = WorldMesh(result.positions, result.normals, result.faces,
                             result.vertex_material, world.face_material[result.face_parent])
     return split_world, result
@@ -162,20 +203,24 @@ def render(scene, world=None):
 
     # Prepare: camera, highlight split, vertex lighting, projection and clipping.
     t = time.perf_counter()
+    plan = plan_effects(scene)
     camera = frame_camera(scene, world)
     eye = np.asarray(camera.eye, np.float64)
-    materials, lights, ambient = scene_arrays(scene)
-    with_specular = bool(len(lights.kind) and np.any(materials.ks > 0))
-    terms = TERMS_ALL if with_specular else TERMS_AMBIENT_DIFFUSE
+    materials, lights, ambient = scene_arrays(scene, plan.active_lights)
+    terms = plan.terms
+    with_specular = bool(terms & TERMS_SPECULAR)
     triangles_in = len(world.faces)
+    source_world = world
     timings["split"] = 0.0
-    if shading in ("paper", "adaptive"):
+    if plan.split_objects:
         ts = time.perf_counter()
-        world, split = _split(shading, world, materials, lights, eye, settings, stats)
+        world, split = _split(shading, world, materials, lights, eye, settings,
+                              plan.split_objects)
+        stats.update(split.stats)
         extras["split"] = split
         timings["split"] = (time.perf_counter() - ts) * 1e3
 
-    two_sided = bool(materials.two_sided.any())
+    two_sided = plan.two_sided
     empty = np.zeros((0, 3))
     face_rgb = vertex_rgb = base_rgb = (empty, empty)
     # Face normals: flat shading's normal, and per-pixel lighting's fallback where interpolated
@@ -195,8 +240,8 @@ def render(scene, world=None):
                      else np.zeros(len(world.faces), np.bool_))
         if face_flag.any():
             base_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
-                                      materials, lights, ambient, eye, TERMS_AMBIENT_DIFFUSE,
-                                      two_sided)
+                                      materials, lights, ambient, eye,
+                                      terms & TERMS_AMBIENT_DIFFUSE, two_sided)
         stats["highlight_faces"] = int(face_flag.sum())
 
     check_fits(width, height, len(world.faces), len(world.positions), scene.source)
@@ -238,11 +283,27 @@ def render(scene, world=None):
             face_class, face_depth = split.face_class, split.face_depth
         extras["debug_splits"] = split_debug_image(piece, face_class, face_depth, image,
                                                    scene.background)
+    if "depth" in settings.outputs:
+        # NDC depth mapped to [0, 1] (OpenGL's window depth), 1 where nothing was drawn.
+        extras["depth"] = np.where(np.isfinite(vis.depth), (vis.depth + 1.0) * 0.5,
+                                   1.0).astype(np.float32)[..., None]
+    if "normals" in settings.outputs:
+        extras["normals"] = pixel_normals(vis, setup, raster_tris, world)
+    if "error" in settings.outputs:
+        from .debug_view import error_map
+        from .scene import with_overrides
+
+        # The Phong reference is rendered only here, when the error map is asked for.
+        reference = render(with_overrides(scene, shading="phong", outputs=("color",)),
+                           world=source_world).image
+        extras["error"] = error_map(image, reference)
     extras["vis"] = vis
     extras["raster_source_face"] = raster_tris.source_face
     extras["world"] = world
 
     timings["total"] = (time.perf_counter() - t_start) * 1e3
+    stats.update(plan.as_dict())
+    stats["lighting_terms"] = terms_name(terms)
     stats.update(shading=shading, width=width, height=height, triangles_in=triangles_in,
                  triangles_rasterized=int(len(raster_tris.source_face)),
                  pixels_covered=int((vis.triangle >= 0).sum()),

@@ -5,6 +5,7 @@ and normal and lights every pixel with the same blinn_phong the vertices use, so
 only in what is interpolated, never in coverage. Hybrid (a benchmark baseline) is Gouraud's
 ambient + diffuse plus the specular term lit per pixel on faces flagged as holding a highlight.
 """
+import numba
 import numpy as np
 from numba import prange
 
@@ -23,6 +24,9 @@ def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, 
              face_rgb_front, face_rgb_back, vertex_rgb_front, vertex_rgb_back, base_rgb_front,
              base_rgb_back, positions, normals,
              face_normal, face_flag, materials, lights, ambient, eye, terms, background, out):
+    # One compiled specialisation per effect set (plan.py): terms a scene does not call for are
+    # constant-folded out of the pixel loop.
+    numba.literally(terms)
     height, width = tri.shape
     for y in prange(height):
         for x in range(width):
@@ -76,9 +80,12 @@ def _resolve(mode, tri, b1, b2, corner, front, source_face, source_bary, faces, 
                 nx, ny, nz = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2]
             if back:
                 nx, ny, nz = -nx, -ny, -nz
-            pixel_terms = TERMS_SPECULAR if mode == MODE_HYBRID else terms
-            lr, lg, lb = blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye,
-                                     pixel_terms)
+            if mode == MODE_HYBRID:
+                lr, lg, lb = blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient,
+                                         eye, TERMS_SPECULAR)
+            else:
+                lr, lg, lb = blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient,
+                                         eye, terms)
             out[y, x, 0] = r + lr
             out[y, x, 1] = g + lg
             out[y, x, 2] = b + lb

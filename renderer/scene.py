@@ -13,7 +13,7 @@ import numpy as np
 from .errors import UserError
 
 SHADING_MODES = ("flat", "gouraud", "paper", "adaptive", "phong", "hybrid")
-OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits")
+OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits", "error")
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ directional lights have no falloff, point lights have no distance attenuation.
 """
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from .jit import njit
@@ -15,12 +16,14 @@ from .jit import njit
 LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1
 
-# Which terms blinn_phong evaluates (a bit mask): the effect plan picks one per scene, so a
-# diffuse-only scene never computes a halfway vector, and the hybrid mode can light the
-# specular term alone per pixel.
-TERMS_AMBIENT_DIFFUSE = 1
-TERMS_SPECULAR = 2
-TERMS_ALL = 3
+# Which terms blinn_phong evaluates (a bit mask): the effect plan (plan.py) picks one per scene
+# and the kernels are compiled for it as a constant (numba.literally), so a term a scene does
+# not call for is not in the machine code at all; hybrid lights the specular term alone.
+TERMS_AMBIENT = 1
+TERMS_DIFFUSE = 2
+TERMS_SPECULAR = 4
+TERMS_AMBIENT_DIFFUSE = TERMS_AMBIENT | TERMS_DIFFUSE
+TERMS_ALL = TERMS_AMBIENT | TERMS_DIFFUSE | TERMS_SPECULAR
 
 
 class Materials(NamedTuple):
@@ -111,16 +114,21 @@ def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, term
 
     ambient: (3,) float64 = ambient color * intensity; eye: (3,) float64.
     terms: TERMS_* mask of the terms to evaluate (the others count as zero)."""
-    with_base = (terms & TERMS_AMBIENT_DIFFUSE) != 0
+    with_ambient = (terms & TERMS_AMBIENT) != 0
+    with_diffuse = (terms & TERMS_DIFFUSE) != 0
     with_specular = (terms & TERMS_SPECULAR) != 0
     ar = materials.albedo[m, 0]
     ag = materials.albedo[m, 1]
     ab = materials.albedo[m, 2]
-    ka = materials.ka[m] if with_base else 0.0
-    r = ka * ambient[0] * ar
-    g = ka * ambient[1] * ag
-    b = ka * ambient[2] * ab
-    kd = materials.kd[m] if with_base else 0.0
+    r = g = b = 0.0
+    if with_ambient:
+        ka = materials.ka[m]
+        r = ka * ambient[0] * ar
+        g = ka * ambient[1] * ag
+        b = ka * ambient[2] * ab
+    if not (with_diffuse or with_specular):
+        return r, g, b
+    kd = materials.kd[m] if with_diffuse else 0.0
     ks = materials.ks[m]
     n_exp = materials.shininess[m]
     vx, vy, vz = unit3(eye[0] - px, eye[1] - py, eye[2] - pz)
@@ -148,7 +156,9 @@ def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, term
 def shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
                    terms, flip_normals, out):
     """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
-    int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces)."""
+    int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces).
+    Compiled once per `terms` value (a literal), so unused terms cost nothing."""
+    numba.literally(terms)
     s = -1.0 if flip_normals else 1.0
     for i in range(positions.shape[0]):
         r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],

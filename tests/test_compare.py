@@ -6,6 +6,7 @@ import os
 import numpy as np
 import pytest
 
+from renderer import debug_view
 from renderer import compare as cmp
 from renderer.errors import UserError
 from renderer.image_io import read_image, srgb_encode
@@ -76,11 +77,11 @@ def test_phong_heat_map_is_black(compared):
 def test_error_map_colours():
     ref = np.zeros((1, 3, 3))
     img = np.array([[[0.0] * 3, [cmp.ERROR_MAP_SCALE / 2] * 3, [5.0] * 3]])
-    shown = srgb_encode(cmp.error_map(img, ref))
+    shown = srgb_encode(debug_view.error_map(img, ref))
     # 0 -> the first stop, scale/2 -> the middle stop, beyond the scale -> clipped to the last.
-    np.testing.assert_allclose(shown[0, 0], cmp.ERROR_MAP_STOPS[0][1], atol=1e-6)
-    np.testing.assert_allclose(shown[0, 1], cmp.ERROR_MAP_STOPS[2][1], atol=1e-6)
-    np.testing.assert_allclose(shown[0, 2], cmp.ERROR_MAP_STOPS[-1][1], atol=1e-6)
+    np.testing.assert_allclose(shown[0, 0], debug_view.ERROR_MAP_STOPS[0][1], atol=1e-6)
+    np.testing.assert_allclose(shown[0, 1], debug_view.ERROR_MAP_STOPS[2][1], atol=1e-6)
+    np.testing.assert_allclose(shown[0, 2], debug_view.ERROR_MAP_STOPS[-1][1], atol=1e-6)
 
 
 def test_unknown_method_and_missing_folder(tmp_path):

@@ -1,0 +1,130 @@
+"""The effect plan: which effects a scene and command call for, derived once, followed by the
+pipeline, and reported (what ran as `effects`, what did not and why as `skipped`)."""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .shading import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR
+
+SPLIT_MODES = ("paper", "adaptive")
+PER_PIXEL_MODES = ("phong", "hybrid")
+
+
+@dataclass(frozen=True)
+class EffectPlan:
+    effects: tuple            # names of the effects that run, in pipeline order
+    skipped: tuple            # (name, reason) for every effect that does not
+    active_lights: tuple      # indices into scene.lights that contribute any light
+    terms: int                # shading.TERMS_* mask the lighting kernels are specialised for
+    split_objects: tuple      # object indices whose faces are classified and split
+    per_pixel_lighting: bool
+    two_sided: bool
+    outputs: tuple            # image outputs written: "color" first
+
+    def as_dict(self):
+        return {"effects": list(self.effects),
+                "skipped": [{"effect": e, "reason": r} for e, r in self.skipped]}
+
+    def explain(self):
+        """Human-readable plan, one effect a line (for `gouraud render --explain`)."""
+        lines = ["effects:"] + [f"  + {e}" for e in self.effects]
+        lines += ["skipped:"] + [f"  - {e}: {r}" for e, r in self.skipped]
+        return "\n".join(lines)
+
+
+def _specular_material(material):
+    # Specular needs ks > 0 and a finite exponent (the parser rejects inf; kept for API users).
+    return material.ks > 0.0 and np.isfinite(material.shininess)
+
+
+def plan_effects(scene):
+    """EffectPlan for a validated Scene and its [render] settings."""
+    settings = scene.render
+    shading = settings.shading
+    materials = [o.material for o in scene.objects]
+    effects, skipped = [], []
+
+    # Ambient
+    ambient_on = any(c > 0 for c in scene.ambient)
+    if not ambient_on:
+        skipped.append(("ambient", "ambient intensity is 0"))
+    elif not any(m.ka > 0 and any(c > 0 for c in m.color) for m in materials):
+        skipped.append(("ambient", "no material has ka > 0 and a non-black colour"))
+        ambient_on = False
+    else:
+        effects.append("ambient")
+
+    # Lights: a light with zero radiance contributes nothing and is dropped from the kernels.
+    any_diffuse = any(m.kd > 0 and any(c > 0 for c in m.color) for m in materials)
+    any_specular = any(_specular_material(m) and any(c > 0 for c in m.specular_color)
+                       for m in materials)
+    active = []
+    if not scene.lights:
+        skipped.append(("diffuse", "the scene has no lights"))
+        skipped.append(("specular", "the scene has no lights"))
+    for i, light in enumerate(scene.lights):
+        if light.intensity <= 0 or not any(c > 0 for c in light.color):
+            skipped.append((f"light[{i}]", "its intensity or colour is zero"))
+            continue
+        active.append(i)
+        if any_diffuse:
+            effects.append(f"diffuse[light {i}]")
+        else:
+            skipped.append((f"diffuse[light {i}]", "no material has kd > 0"))
+        if any_specular:
+            effects.append(f"specular[light {i}]")
+        else:
+            skipped.append((f"specular[light {i}]", "no material has ks > 0"))
+    with_specular = bool(active) and any_specular
+    terms = ((TERMS_AMBIENT if ambient_on else 0) | (TERMS_DIFFUSE if active and any_diffuse else 0)
+             | (TERMS_SPECULAR if with_specular else 0))
+
+    # Highlight classification and splitting: only the split modes, only with specular, only
+    # on objects whose material has specular.
+    split_objects = ()
+    if shading not in SPLIT_MODES:
+        skipped.append(("highlight_split", f"shading '{shading}' does not split triangles"))
+    elif not with_specular:
+        skipped.append(("highlight_split", "the scene has no specular light"))
+    else:
+        split_objects = tuple(i for i, m in enumerate(materials) if _specular_material(m))
+        effects.append(f"highlight_split[{shading}]")
+        for i, m in enumerate(materials):
+            if i not in split_objects:
+                skipped.append((f"highlight_split[object {i}]", "its material has ks = 0"))
+
+    # Lighting frequency
+    if shading == "flat":
+        effects.append("face_lighting")
+    else:
+        effects.append("vertex_lighting" if shading != "phong" else "per_pixel_lighting")
+    if shading == "hybrid":
+        if with_specular:
+            effects.append("highlight_classification[hybrid]")
+            effects.append("per_pixel_specular[flagged faces]")
+        else:
+            skipped.append(("per_pixel_specular", "the scene has no specular light"))
+    elif shading != "phong":
+        skipped.append(("per_pixel_lighting", f"shading '{shading}' lights "
+                        f"{'faces' if shading == 'flat' else 'vertices'}"))
+
+    two_sided = any(m.two_sided for m in materials)
+    if two_sided:
+        effects.append("two_sided_lighting")
+    else:
+        skipped.append(("two_sided_lighting", "no material is two-sided"))
+
+    outputs = tuple(settings.outputs)
+    for kind in outputs:
+        effects.append(f"output[{kind}]")
+    from .scene import OUTPUT_KINDS
+    for kind in OUTPUT_KINDS:
+        if kind not in outputs:
+            skipped.append((f"output[{kind}]", "not requested"))
+    if "error" in outputs:
+        effects.append("phong_reference[error map]")
+    else:
+        skipped.append(("phong_reference", "no comparison or metric was requested "
+                        "(the error output and `gouraud compare` render it)"))
+    return EffectPlan(tuple(effects), tuple(skipped), tuple(active), terms, split_objects,
+                      shading in PER_PIXEL_MODES, two_sided, outputs)
