@@ -9,13 +9,13 @@ from . import camera as cam
 from .clip import clip_triangles, to_clip
 from .errors import UserError
 from .memory import check_fits
-from .mesh import face_normals, load_mesh
+from .mesh import load_mesh
 from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, resolve_pixels
 from .raster import rasterize, setup_triangles
 from .scene import auto_camera
 from .plan import plan_effects
 from .shading import (TERMS_AMBIENT, TERMS_AMBIENT_DIFFUSE, TERMS_DIFFUSE, TERMS_SPECULAR,
-                      make_lights, make_materials, shade_vertices)
+                      make_lights, make_materials, oriented_face_normals, shade_vertices)
 
 PIXEL_MODE = {"flat": MODE_FLAT, "gouraud": MODE_GOURAUD, "paper": MODE_GOURAUD,
               "adaptive": MODE_GOURAUD, "phong": MODE_PHONG, "hybrid": MODE_HYBRID}
@@ -88,13 +88,9 @@ def frame_camera(scene, world):
 
 
 def _oriented_face_normals(world):
-    # Geometric normals, turned to agree with the vertex normals so flat shading of a mesh with
-    # inconsistent winding is not dark on the flipped faces.
-    fn = face_normals(world.positions, world.faces)
-    mean_vn = world.normals[world.faces].sum(axis=1)
-    flip = np.einsum("ij,ij->i", fn, mean_vn) < 0
-    fn[flip] *= -1.0
-    return fn
+    out = np.empty((len(world.faces), 3))
+    oriented_face_normals(world.positions, world.normals, world.faces, out)
+    return out
 
 
 def pixel_normals(vis, setup, raster_tris, world):

@@ -8,10 +8,13 @@ directional lights have no falloff, point lights have no distance attenuation.
 """
 from typing import NamedTuple
 
-import numba
+import functools
+
 import numpy as np
 
-from .jit import njit
+from numba import prange
+
+from .jit import njit, njit_parallel
 
 LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1
@@ -152,18 +155,63 @@ def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, term
     return r, g, b
 
 
-@njit
+@njit_parallel
+def oriented_face_normals(positions, normals, faces, out):
+    """out (F, 3) float64: unit geometric face normals, turned to agree with the face's vertex
+    normals (so flat shading of inconsistently wound faces is not dark); zero for zero area."""
+    for f in prange(faces.shape[0]):
+        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux = positions[i1, 0] - positions[i0, 0]
+        uy = positions[i1, 1] - positions[i0, 1]
+        uz = positions[i1, 2] - positions[i0, 2]
+        vx = positions[i2, 0] - positions[i0, 0]
+        vy = positions[i2, 1] - positions[i0, 1]
+        vz = positions[i2, 2] - positions[i0, 2]
+        cx = uy * vz - uz * vy
+        cy = uz * vx - ux * vz
+        cz = ux * vy - uy * vx
+        # Relative guard: with fused multiply-add, u x u rounds to ~1e-16 |u|^2, not 0; a
+        # normal from that would be noise, so such faces count as zero-area.
+        scale = (ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz)
+        if cx * cx + cy * cy + cz * cz <= 1e-24 * scale:
+            cx = cy = cz = 0.0
+        nx, ny, nz = unit3(cx, cy, cz)
+        mx = normals[i0, 0] + normals[i1, 0] + normals[i2, 0]
+        my = normals[i0, 1] + normals[i1, 1] + normals[i2, 1]
+        mz = normals[i0, 2] + normals[i1, 2] + normals[i2, 2]
+        sign = -1.0 if nx * mx + ny * my + nz * mz < 0.0 else 1.0
+        out[f, 0] = sign * nx
+        out[f, 1] = sign * ny
+        out[f, 2] = sign * nz
+
+
+def _make_shade_vertices(terms):
+    # `terms` is a constant of the closure: Numba folds the unused terms out of the loop, and
+    # caches each specialisation on disk like any other kernel.
+    @njit
+    def shade(positions, normals, vertex_material, materials, lights, ambient, eye,
+              flip_normals, out):
+        s = -1.0 if flip_normals else 1.0
+        for i in range(positions.shape[0]):
+            r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],
+                                  s * normals[i, 0], s * normals[i, 1], s * normals[i, 2],
+                                  vertex_material[i], materials, lights, ambient, eye, terms)
+            out[i, 0] = r
+            out[i, 1] = g
+            out[i, 2] = b
+    return shade
+
+
+@functools.lru_cache(maxsize=None)
+def shade_vertices_kernel(terms):
+    """The vertex-lighting kernel specialised for one TERMS_* mask (built once per mask)."""
+    return _make_shade_vertices(int(terms))
+
+
 def shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
                    terms, flip_normals, out):
     """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
     int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces).
-    Compiled once per `terms` value (a literal), so unused terms cost nothing."""
-    numba.literally(terms)
-    s = -1.0 if flip_normals else 1.0
-    for i in range(positions.shape[0]):
-        r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],
-                              s * normals[i, 0], s * normals[i, 1], s * normals[i, 2],
-                              vertex_material[i], materials, lights, ambient, eye, terms)
-        out[i, 0] = r
-        out[i, 1] = g
-        out[i, 2] = b
+    terms: TERMS_* mask; each mask has its own compiled kernel, so unused terms cost nothing."""
+    shade_vertices_kernel(terms)(positions, normals, vertex_material, materials, lights, ambient,
+                                 eye, flip_normals, out)

@@ -128,6 +128,9 @@ def test_explain_prints_the_plan(tmp_path):
 def test_few_specialisations():
     from renderer import pixels, shading
     # Each compiled specialisation is one effect set; the suite's scenes need only a handful.
-    assert 1 <= len(pixels._resolve.signatures) <= 4
-    assert 1 <= len(shading.shade_vertices.signatures) <= 4
+    # One kernel per effect set, each compiled for one signature only.
+    assert 1 <= pixels.resolve_kernel.cache_info().currsize <= 4
+    assert 1 <= shading.shade_vertices_kernel.cache_info().currsize <= 4
+    for terms in (TERMS_AMBIENT_DIFFUSE, TERMS_ALL):
+        assert len(pixels.resolve_kernel(terms).signatures) <= 1
     assert TERMS_ALL == 7

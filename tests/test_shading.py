@@ -68,3 +68,20 @@ def test_no_lights_is_ambient_only():
     rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.array([1.0, 2.0, 0.5]),
                       np.array([0, 0, 5.0]), TERMS_ALL)
     assert rgb == pytest.approx((0.2, 0.2, 0.2))
+
+
+def test_oriented_face_normals_match_numpy(rng):
+    from renderer.mesh import face_normals
+    from renderer.shading import oriented_face_normals
+
+    pos = rng.normal(size=(60, 3))
+    faces = rng.integers(0, 60, size=(200, 3)).astype(np.int32)
+    faces[0] = [3, 3, 5]  # zero area
+    vn = unit(rng.normal(size=(60, 3)))
+    out = np.empty((200, 3))
+    oriented_face_normals(pos, vn, faces, out)
+    ref = face_normals(pos, faces)
+    flip = np.einsum("ij,ij->i", ref, vn[faces].sum(axis=1)) < 0
+    ref[flip] *= -1
+    np.testing.assert_allclose(out, ref, atol=1e-12)
+    assert (out[0] == 0).all()
