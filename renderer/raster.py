@@ -11,7 +11,8 @@ centres at +0.5.
 
 VisBuffer arrays, (H, W) each:
     triangle : int32, raster triangle index, -1 where nothing was drawn
-    b1, b2   : float32, perspective-correct barycentrics of corners 1 and 2 (b0 = 1 - b1 - b2)
+    b1, b2   : float32, perspective-correct barycentrics of corners 1 and 2 (b0 = 1 - b1 - b2);
+               undefined where triangle is -1
     depth    : float32, NDC z in [-1, 1]; +inf where nothing was drawn
 """
 from typing import NamedTuple
@@ -129,6 +130,11 @@ def _raster_tiles(s_fx, s_fy, s_z, s_inv_w, s_bbox, offsets, indices, tiles_x, w
         ty0 = (tile // tiles_x) * TILE
         tx1 = min(tx0 + TILE, width) - 1
         ty1 = min(ty0 + TILE, height) - 1
+        # Each tile clears its own part of the buffers (in parallel, not one serial memset).
+        for py in range(ty0, ty1 + 1):
+            for px in range(tx0, tx1 + 1):
+                tri_out[py, px] = -1
+                depth_out[py, px] = np.inf
         # A float64 depth buffer per tile: exact ordering for tests, cast once at the end.
         zbuf = np.full((TILE, TILE), np.inf)
         for k in range(offsets[tile], offsets[tile + 1]):
@@ -195,9 +201,10 @@ def rasterize(setup, width, height):
     tiles_x = (width + TILE - 1) // TILE
     tiles_y = (height + TILE - 1) // TILE
     offsets, indices = _bin(setup.bbox, tiles_x, tiles_y)
-    vis = VisBuffer(np.full((height, width), -1, np.int32), np.zeros((height, width), np.float32),
-                    np.zeros((height, width), np.float32),
-                    np.full((height, width), np.inf, np.float32))
+    # The tile kernel clears `triangle` and `depth`; b1, b2 are defined only where a triangle
+    # was drawn (triangle >= 0), and nothing reads them elsewhere.
+    vis = VisBuffer(np.empty((height, width), np.int32), np.empty((height, width), np.float32),
+                    np.empty((height, width), np.float32), np.empty((height, width), np.float32))
     _raster_tiles(setup.fx, setup.fy, setup.z, setup.inv_w, setup.bbox, offsets, indices, tiles_x,
                   width, height, *vis)
     return vis

@@ -201,8 +201,13 @@ def test_same_image_for_one_and_two_threads(rng):
         s = raster.setup_triangles(clip, 128, 96)
         results.append(raster.rasterize(s, 128, 96))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    for a, b in zip(*results):
-        np.testing.assert_array_equal(a, b)
+    a, b = results
+    np.testing.assert_array_equal(a.triangle, b.triangle)
+    np.testing.assert_array_equal(a.depth, b.depth)
+    covered = a.triangle >= 0  # barycentrics are defined only there
+    assert covered.mean() > 0.5
+    np.testing.assert_array_equal(a.b1[covered], b.b1[covered])
+    np.testing.assert_array_equal(a.b2[covered], b.b2[covered])
 
 
 def test_kernels_compile_once():
