@@ -180,10 +180,14 @@ def load_mesh(path):
         raise UserError(f"{path}: every triangle has zero area")
     # Exact duplicates (same corners, same winding) draw the same pixels twice: drop them.
     # A face repeated with the opposite winding is a two-sided "fin" and is kept.
-    canonical = _rotate_min_first(faces)
-    _, first = np.unique(canonical, axis=0, return_index=True)
-    duplicates = len(faces) - len(first)
-    faces = faces[np.sort(first)]
+    canonical = _rotate_min_first(faces).astype(np.int64)
+    order = np.lexsort((canonical[:, 2], canonical[:, 1], canonical[:, 0]))
+    ranked = canonical[order]
+    repeat = np.r_[False, (ranked[1:] == ranked[:-1]).all(axis=1)]
+    keep_dup = np.ones(len(faces), bool)
+    keep_dup[order[repeat]] = False  # a stable sort keeps the first occurrence of each face
+    duplicates = int(repeat.sum())
+    faces = faces[keep_dup]
     non_manifold, inconsistent = edge_defects(faces)
     # Unreferenced vertices carry no shading and would only inflate the counts below.
     used = np.zeros(len(positions), bool)
@@ -217,11 +221,21 @@ def edge_defects(faces):
     """(non-manifold edge count, inconsistently wound edge count) over vertex indices: an
     undirected edge used by more than two faces; a directed edge used twice (its two faces
     disagree on the winding)."""
-    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    undirected = np.sort(directed, axis=1)
-    _, counts = np.unique(undirected, axis=0, return_counts=True)
-    _, dcounts = np.unique(directed, axis=0, return_counts=True)
-    return int((counts > 2).sum()), int((dcounts > 1).sum())
+    a = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]]).astype(np.int64)
+    b = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]]).astype(np.int64)
+    n = int(max(a.max(), b.max())) + 1
+    # One int64 key per edge (n^2 < 2^63 for any mesh that fits in memory): a 1-D sort, far
+    # cheaper than np.unique over rows.
+    directed = np.sort(a * n + b)
+    undirected = np.sort(np.minimum(a, b) * n + np.maximum(a, b))
+    return _max_run_over(undirected, 2), _max_run_over(directed, 1)
+
+
+def _max_run_over(sorted_keys, limit):
+    """How many distinct keys occur more than `limit` times in a sorted array."""
+    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
+    runs = np.diff(np.r_[starts, len(sorted_keys)])
+    return int((runs > limit).sum())
 
 
 def weld(positions, normals, faces):
