@@ -70,7 +70,7 @@ def _parts(path):
         raise UserError(f"{path}: face indices out of range (file corrupt or truncated?)") from None
     except Exception as exc:  # trimesh raises many types for bad files; all are user input errors
         detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise UserError(f"{path}: cannot read mesh ({detail})") from None
+        raise UserError(f"{path}: cannot read mesh: malformed or truncated file ({detail})") from None
     if isinstance(loaded, trimesh.Scene):
         parts = []
         for node in loaded.graph.nodes_geometry:
