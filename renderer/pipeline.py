@@ -1,6 +1,7 @@
 """The render pipeline, stage by stage: load, place in the world, frame the camera, split
 (paper / adaptive), light vertices, project and clip, rasterize, shade pixels."""
 import time
+from contextlib import contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -180,43 +181,25 @@ def _light_corners(points, normals, material, materials, lights, ambient, eye, t
     return front, back
 
 
-def render(scene, world=None):
-    """RenderResult for a validated Scene. `world` may be passed in to skip loading."""
-    timings = {}
-    warnings = []
-    extras = {}
-    stats = {}
-    t_start = time.perf_counter()
-    settings = scene.render
-    shading = settings.shading
-    width, height = scene.width, scene.height
+class Lighting(NamedTuple):
+    """What the pixel stage interpolates; arrays a mode does not read are empty."""
+    face_rgb: tuple       # (front, back) (F, 3) float64: flat
+    vertex_rgb: tuple     # (front, back) (V, 3) float64: gouraud, paper, adaptive, hybrid
+    base_rgb: tuple       # (front, back) (V, 3) float64: hybrid's ambient + diffuse
+    face_normal: np.ndarray  # (F, 3) float64: flat, and per-pixel lighting's fallback
+    face_flag: np.ndarray    # (F,) bool: hybrid's highlight faces
 
-    # Load
-    t = time.perf_counter()
-    if world is None:
-        world = load_world(scene, warnings)
-    timings["load"] = (time.perf_counter() - t) * 1e3
 
-    # Prepare: camera, highlight split, vertex lighting, projection and clipping.
+@contextmanager
+def _stage(timings, name):
     t = time.perf_counter()
-    plan = plan_effects(scene)
-    camera = frame_camera(scene, world)
-    eye = np.asarray(camera.eye, np.float64)
-    materials, lights, ambient = scene_arrays(scene, plan.active_lights)
+    yield
+    timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t) * 1e3
+
+
+def _light_surface(shading, world, materials, lights, ambient, eye, plan, settings, stats):
+    """Lighting at faces (flat) or vertices (the Gouraud family), as the plan says."""
     terms = plan.terms
-    with_specular = bool(terms & TERMS_SPECULAR)
-    triangles_in = len(world.faces)
-    source_world = world
-    timings["split"] = 0.0
-    if plan.split_objects:
-        ts = time.perf_counter()
-        world, split = _split(shading, world, materials, lights, eye, settings,
-                              plan.split_objects)
-        stats.update(split.stats)
-        extras["split"] = split
-        timings["split"] = (time.perf_counter() - ts) * 1e3
-
-    two_sided = plan.two_sided
     empty = np.zeros((0, 3))
     face_rgb = vertex_rgb = base_rgb = (empty, empty)
     # Face normals: flat shading's normal, and per-pixel lighting's fallback where interpolated
@@ -227,65 +210,41 @@ def render(scene, world=None):
     if shading == "flat":
         centroids = world.positions[world.faces].mean(axis=1)
         face_rgb = _light_corners(centroids, face_normal, world.face_material, materials, lights,
-                                  ambient, eye, terms, two_sided)
-    elif shading in ("gouraud", "paper", "adaptive", "hybrid"):
+                                  ambient, eye, terms, plan.two_sided)
+    elif shading != "phong":
         vertex_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
-                                    materials, lights, ambient, eye, terms, two_sided)
+                                    materials, lights, ambient, eye, terms, plan.two_sided)
     if shading == "hybrid":
-        face_flag = (_highlight_faces(world, materials, lights, eye, settings) if with_specular
-                     else np.zeros(len(world.faces), np.bool_))
+        face_flag = (_highlight_faces(world, materials, lights, eye, settings)
+                     if terms & TERMS_SPECULAR else np.zeros(len(world.faces), np.bool_))
         if face_flag.any():
             base_rgb = _light_corners(world.positions, world.normals, world.vertex_material,
                                       materials, lights, ambient, eye,
-                                      terms & TERMS_AMBIENT_DIFFUSE, two_sided)
+                                      terms & TERMS_AMBIENT_DIFFUSE, plan.two_sided)
         stats["highlight_faces"] = int(face_flag.sum())
+    return Lighting(face_rgb, vertex_rgb, base_rgb, face_normal, face_flag)
 
-    check_fits(width, height, len(world.faces), len(world.positions), scene.source)
-    clip_from_world = (cam.clip_from_view(camera.fov_y, width / height, camera.near, camera.far)
-                       @ cam.view_from_world(camera.eye, camera.target, camera.up))
-    raster_tris = clip_triangles(to_clip(clip_from_world, world.positions), world.faces)
-    timings["prepare"] = (time.perf_counter() - t) * 1e3 - timings["split"]
-    if len(raster_tris.source_face) == 0:
-        warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
-                        "background only")
 
-    # Rasterize
-    t = time.perf_counter()
-    setup = setup_triangles(raster_tris.clip_xyzw, width, height, settings.cull_backfaces)
-    vis = rasterize(setup, width, height)
-    timings["raster"] = (time.perf_counter() - t) * 1e3
-
-    # Shade pixels
-    t = time.perf_counter()
-    image = resolve_pixels(PIXEL_MODE[shading], vis, setup, raster_tris, world.faces,
-                           world.face_material, face_rgb, vertex_rgb, base_rgb, world.positions,
-                           world.normals, face_normal, face_flag, materials, lights, ambient, eye,
-                           terms, scene.background)
-    timings["shade"] = (time.perf_counter() - t) * 1e3
-    if not np.isfinite(image).all():
-        # A guarded kernel never produces these; refuse rather than write a corrupt image.
-        raise RuntimeError("non-finite pixel values; this is a bug, please report it")
-
-    # Optional outputs, only when asked for.
-    if "debug_splits" in settings.outputs:
-        piece = piece_ids(vis, raster_tris.source_face)
+def _extra_outputs(scene, image, vis, setup, raster_tris, world, source_world, split):
+    """{kind: image array} for each output asked for besides colour; nothing else is made."""
+    outputs = scene.render.outputs
+    extras = {}
+    if "debug_splits" in outputs:
         from .debug_view import split_debug_image
 
-        split = extras.get("split")
-        if split is None:
-            face_class = np.zeros(len(world.faces), np.int8)
-            face_depth = face_class
-        else:
-            face_class, face_depth = split.face_class, split.face_depth
-        extras["debug_splits"] = split_debug_image(piece, face_class, face_depth, image,
+        unsplit = np.zeros(len(world.faces), np.int8)
+        face_class = unsplit if split is None else split.face_class
+        face_depth = unsplit if split is None else split.face_depth
+        extras["debug_splits"] = split_debug_image(piece_ids(vis, raster_tris.source_face),
+                                                   face_class, face_depth, image,
                                                    scene.background)
-    if "depth" in settings.outputs:
+    if "depth" in outputs:
         # NDC depth mapped to [0, 1] (OpenGL's window depth), 1 where nothing was drawn.
         extras["depth"] = np.where(np.isfinite(vis.depth), (vis.depth + 1.0) * 0.5,
                                    1.0).astype(np.float32)[..., None]
-    if "normals" in settings.outputs:
+    if "normals" in outputs:
         extras["normals"] = pixel_normals(vis, setup, raster_tris, world)
-    if "error" in settings.outputs:
+    if "error" in outputs:
         from .debug_view import error_map
         from .scene import with_overrides
 
@@ -293,18 +252,76 @@ def render(scene, world=None):
         reference = render(with_overrides(scene, shading="phong", outputs=("color",)),
                            world=source_world).image
         extras["error"] = error_map(image, reference)
-    extras["vis"] = vis
-    extras["raster_source_face"] = raster_tris.source_face
-    extras["world"] = world
+    return extras
 
+
+def render(scene, world=None):
+    """RenderResult for a validated Scene. `world` may be passed in to skip loading."""
+    timings = {"split": 0.0}
+    warnings = []
+    stats = {}
+    split = None
+    t_start = time.perf_counter()
+    settings = scene.render
+    shading = settings.shading
+    width, height = scene.width, scene.height
+
+    with _stage(timings, "load"):
+        if world is None:
+            world = load_world(scene, warnings)
+    source_world = world
+
+    with _stage(timings, "prepare"):
+        plan = plan_effects(scene)
+        camera = frame_camera(scene, world)
+        eye = np.asarray(camera.eye, np.float64)
+        materials, lights, ambient = scene_arrays(scene, plan.active_lights)
+
+    if plan.split_objects:
+        with _stage(timings, "split"):
+            world, split = _split(shading, world, materials, lights, eye, settings,
+                                  plan.split_objects)
+            stats.update(split.stats)
+
+    with _stage(timings, "prepare"):
+        lighting = _light_surface(shading, world, materials, lights, ambient, eye, plan,
+                                  settings, stats)
+        check_fits(width, height, len(world.faces), len(world.positions), scene.source)
+        clip_from_world = (cam.clip_from_view(camera.fov_y, width / height, camera.near,
+                                              camera.far)
+                           @ cam.view_from_world(camera.eye, camera.target, camera.up))
+        raster_tris = clip_triangles(to_clip(clip_from_world, world.positions), world.faces)
+    if len(raster_tris.source_face) == 0:
+        warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
+                        "background only")
+
+    with _stage(timings, "raster"):
+        setup = setup_triangles(raster_tris.clip_xyzw, width, height, settings.cull_backfaces)
+        vis = rasterize(setup, width, height)
+
+    with _stage(timings, "shade"):
+        image = resolve_pixels(PIXEL_MODE[shading], vis, setup, raster_tris, world.faces,
+                               world.face_material, lighting.face_rgb, lighting.vertex_rgb,
+                               lighting.base_rgb, world.positions, world.normals,
+                               lighting.face_normal, lighting.face_flag, materials, lights,
+                               ambient, eye, plan.terms, scene.background)
+    if not np.isfinite(image).all():
+        # A guarded kernel never produces these; refuse rather than write a corrupt image.
+        raise RuntimeError("non-finite pixel values; this is a bug, please report it")
+
+    extras = _extra_outputs(scene, image, vis, setup, raster_tris, world, source_world, split)
+    extras.update(vis=vis, raster_source_face=raster_tris.source_face, world=world)
+    if split is not None:
+        extras["split"] = split
     timings["total"] = (time.perf_counter() - t_start) * 1e3
     stats.update(plan.as_dict())
-    stats["lighting_terms"] = terms_name(terms)
-    stats.update(shading=shading, width=width, height=height, triangles_in=triangles_in,
+    stats.update(lighting_terms=terms_name(plan.terms), shading=shading, width=width,
+                 height=height, triangles_in=len(source_world.faces),
                  triangles_rasterized=int(len(raster_tris.source_face)),
                  pixels_covered=int((vis.triangle >= 0).sum()),
-                 camera=dict(eye=list(map(float, camera.eye)), target=list(map(float, camera.target)),
-                             fov_y=camera.fov_y, near=camera.near, far=camera.far),
+                 camera=dict(eye=list(map(float, camera.eye)),
+                             target=list(map(float, camera.target)), fov_y=camera.fov_y,
+                             near=camera.near, far=camera.far),
                  timings_ms=timings)
     return RenderResult(image, stats, warnings, extras)
 
