@@ -275,3 +275,26 @@ def test_fuzz_mesh_loading(tmp_path, seed, ext, random_bytes):
     if r.exit_code == 0:
         from renderer.image_io import read_image
         assert np.isfinite(read_image(str(out))).all()
+
+
+def test_a_mesh_with_millions_of_triangles_renders(tmp_path):
+    # 2 x 710^2 = 1,008,200 triangles, built in memory (writing and parsing an OBJ of that size
+    # would only test trimesh).
+    from renderer.pipeline import WorldMesh, render
+    from renderer.scene import Camera, Light, Scene, SceneObject
+
+    n = 710
+    ys, xs = np.mgrid[0:n + 1, 0:n + 1]
+    pos = np.stack([xs.ravel() / n * 2 - 1, ys.ravel() / n * 2 - 1,
+                    0.1 * np.sin(xs.ravel() * 0.05)], axis=1)
+    nrm = np.tile([0.0, 0.0, 1.0], (len(pos), 1))
+    a = (ys[:-1, :-1] * (n + 1) + xs[:-1, :-1]).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + n + 1], 1)])
+    world = WorldMesh(pos, nrm, faces.astype(np.int32), np.zeros(len(pos), np.int32),
+                      np.zeros(len(faces), np.int32))
+    scene = Scene(source="<grid>", width=96, height=96,
+                  camera=Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 45.0, 0.5, 10.0),
+                  lights=(Light("directional", (0.0, 0.0, -1.0)),), objects=(SceneObject("<grid>"),))
+    r = render(scene, world=world)
+    assert r.stats["triangles_in"] > 1_000_000
+    assert np.isfinite(r.image).all() and (r.extras["vis"].triangle >= 0).mean() > 0.5
