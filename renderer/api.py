@@ -9,7 +9,7 @@ import numpy as np
 
 from . import __version__
 from .errors import UserError
-from .image_io import check_writable, write_image
+from .image_io import check_writable, publish, write_image
 from .mesh import mesh_extensions
 from .pipeline import render, warm_up  # noqa: F401  (re-exported for the CLI)
 from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
@@ -122,7 +122,7 @@ def write_json(path, data):
         with os.fdopen(fd, "w") as fh:
             json.dump(data, fh, indent=2)
             fh.write("\n")
-        os.replace(tmp, path)
+        publish(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)

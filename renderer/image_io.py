@@ -78,10 +78,19 @@ def write_image(path, rgb, data=False):
             spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
         if not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
             raise UserError(f"{path}: cannot write image ({out.geterror() or oiio.geterror()})")
-        os.replace(tmp, path)
+        publish(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def publish(tmp, path):
+    """Rename a finished temporary file into place, with the permissions a plain open() would
+    have given it (mkstemp makes files private to the user)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
 
 
 def _create_output(path):

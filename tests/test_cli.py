@@ -107,3 +107,13 @@ def test_compare_unknown_method(tmp_path):
     r = run("compare", os.path.join(SCENES, "lowpoly_sphere.toml"), "--out-dir", str(tmp_path),
             "--methods", "gouraud,nope")
     assert r.exit_code == 1 and "nope" in r.output and "Traceback" not in r.output
+
+
+def test_outputs_get_normal_permissions(tmp_path):
+    path = quad_scene(str(tmp_path))
+    out, stats = tmp_path / "p.png", tmp_path / "p.json"
+    assert run("render", path, "-o", str(out), "--stats-json", str(stats)).exit_code == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    for f in (out, stats):
+        assert (f.stat().st_mode & 0o777) == (0o666 & ~umask)
