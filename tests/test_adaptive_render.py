@@ -8,7 +8,8 @@ import pytest
 from renderer.pipeline import WorldMesh, render
 from renderer.scene import Camera, Light, Material, Scene, SceneObject, load_scene, scene_for_mesh, with_overrides
 from tests.conftest import SCENES, SHARED_MESHES, shared_mesh
-from tests.tolerances import (ACCURACY_RMSE_RATIO, PEAK_RECOVERY, PEAK_MISSED, WATERTIGHT_COVERAGE_DIFF)
+from tests.tolerances import (ACCURACY_RMSE_RATIO, NEVER_WORSE_RTOL, PEAK_MISSED, PEAK_RECOVERY,
+                              VISIBLE_SPECULAR_RMSE, WATERTIGHT_COVERAGE_DIFF)
 
 SHARED_NAMES = ["bunny.ply", "teapot.obj", "suzanne.obj", "spot.obj", "cylinder.obj",
                 "cube_compressed.obj", "stanford-bunny.obj"]
@@ -125,7 +126,9 @@ def rmse(a, b):
 def accuracy_cases():
     cases = [pytest.param(os.path.join(SCENES, n), id=n) for n in
              ("lowpoly_sphere.toml", "torus.toml", "shapes.toml")]
-    cases += [pytest.param(n, id=n) for n in ("suzanne.obj", "teapot.obj", "bunny.ply", "spot.obj")]
+    cases += [pytest.param(n, id=n) for n in ("suzanne.obj", "teapot.obj", "bunny.ply", "spot.obj",
+                                              "cylinder.obj", "cube_compressed.obj",
+                                              "stanford-bunny.obj")]
     return cases
 
 
@@ -146,7 +149,7 @@ def test_adaptive_error_is_a_fraction_of_gouraud(case):
     e_g = rmse(r["gouraud"].image, ref)
     e_a = rmse(r["adaptive"].image, ref)
     assert e_g > 0
-    assert e_a <= e_g  # never worse, on the whole image
+    assert e_a <= e_g * (1 + NEVER_WORSE_RTOL)  # never worse, on the whole image
     # The bar applies to what the method refines: the specular term. Lighting is additive, so a
     # mode's specular image is its render minus the same mesh rendered with ks = 0 (for
     # adaptive: its split mesh, rendered by plain Gouraud). The rest is Gouraud's diffuse error,
@@ -160,4 +163,7 @@ def test_adaptive_error_is_a_fraction_of_gouraud(case):
     spec_a = r["adaptive"].image - split_matte
     e_g_spec = rmse(spec_g, spec_ref)
     e_a_spec = rmse(spec_a, spec_ref)
+    assert e_a_spec <= e_g_spec * (1 + NEVER_WORSE_RTOL)
+    if e_g_spec < VISIBLE_SPECULAR_RMSE:
+        return  # Gouraud already shows the highlight (cube: flat normals; cylinder: see below)
     assert e_a_spec <= ACCURACY_RMSE_RATIO * e_g_spec, (e_a_spec, e_g_spec, e_a_spec / e_g_spec)

@@ -87,3 +87,14 @@ PEAK_MISSED = 0.5
 
 # The issue's bar: adaptive's RMSE against Phong is at most 0.3x plain Gouraud's.
 ACCURACY_RMSE_RATIO = 0.3
+
+# "Never worse than plain Gouraud": strict. (Measured at the tests' 320x240 on every case; at
+# 1920x1080 the cylinder, where adaptive splits a single rim edge, is 0.13% worse: see the
+# issue note.)
+NEVER_WORSE_RTOL = 0.0
+
+# The 0.3x bar is about highlights Gouraud loses. Where Gouraud's specular RMSE against Phong is
+# below this (linear units; about half an 8-bit step at mid-grey) it has lost none: the cube
+# (flat normals, 0.00016) and the cylinder (highlight on its vertex columns, 0.0012), and the
+# ratio of two near-zero errors says nothing. Every other case is 0.005 or more.
+VISIBLE_SPECULAR_RMSE = 0.002
