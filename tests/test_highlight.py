@@ -8,6 +8,7 @@ from hypothesis import assume, given, settings, strategies as st
 from renderer import highlight as hl
 from renderer.shading import make_lights, make_materials
 from tests import naive_highlight as naive
+from tests.conftest import shared_mesh
 from tests.tolerances import (HL_ADAPTIVE_MAX_ERROR, HL_AREA_RTOL, HL_BARYCENTRIC_ATOL,
                               HL_DECISION_BAND, HL_EDGE_SAMPLES, HL_EDGE_SEARCH_RATIO,
                               HL_ERROR_AT_T_ATOL, HL_INTERIOR_GRID, HL_PEAK_CLOSED_FORM_ATOL,
@@ -653,9 +654,17 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
         assert a.stats["triangles_out"] > len(faces)
         for name in ("positions", "normals", "faces", "face_parent", "face_class", "face_depth"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    edges16 = tuple(x.astype(np.int16) for x in hl.mesh_edges(faces, len(p32)))
+    c = hl.split_adaptive(*m32, material(300.0), lights32, FAR_EYE.astype(np.float32), 0.01,
+                          edges=edges16)
+    assert np.array_equal(c.faces, b.faces)
+    # At most one signature each (a kernel only some inputs reach may not have run at all).
     for kernel in (hl._paper_classify, hl._paper_vertices, hl._fill_pieces, hl._decide_edges,
-                   hl._edge_points, hl._decide_interior, hl._interior_points, hl._unit_rows):
-        assert len(kernel.signatures) == 1, kernel
+                   hl._edge_points, hl._decide_interior, hl._interior_points, hl._unit_rows,
+                   hl._edge_candidates, hl._classify_faces, hl._vertex_halfways,
+                   hl._split_thresholds, hl._unique_edges, hl._edge_table, hl._edges_mismatch,
+                   hl._piece_offsets, hl._merge_pieces):
+        assert len(kernel.signatures) <= 1, kernel
 
 
 def test_bad_inputs_raise_clear_errors():
@@ -680,3 +689,306 @@ def test_no_specular_never_splits():
                          (material(1000.0), make_lights([]))):
         for mode in ("paper", "adaptive"):
             assert run(mode, m, mats, lights, FAR_EYE, 0.0).stats["triangles_out"] == 1
+
+
+# ---------------------------------------------------------------------------------------------
+# The fast path (filters, first-pass compaction, edge table) against whole-mesh passes
+# ---------------------------------------------------------------------------------------------
+
+
+def numpy_edges(faces, n_vertices):
+    """Twin of mesh_edges: np.unique over the canonical edge keys."""
+    a = faces.astype(np.int64)
+    b = np.roll(a, -1, axis=1)
+    key = np.minimum(a, b) * n_vertices + np.maximum(a, b)
+    unique, inverse = np.unique(key.ravel(), return_inverse=True)
+    return ((unique // n_vertices).astype(np.int32), (unique % n_vertices).astype(np.int32),
+            inverse.reshape(-1, 3).astype(np.int32))
+
+
+def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_material, materials,
+                        lights, eye, q, max_depth=hl.DEFAULT_MAX_DEPTH):
+    """Twin of split_adaptive: every pass decides every edge and face of the pieces it looks at
+    with _decide_edges / _decide_interior and rebuilds the whole face list (the implementation
+    before the filters and the first-pass compaction). Same kernels, so the same bits."""
+    (positions, normals, vertex_material, faces, face_material, materials, lights, eye,
+     q) = hl._coerce(positions, normals, vertex_material, faces, face_material, materials,
+                     lights, eye, q)
+    n_v0, n_f0 = positions.shape[0], faces.shape[0]
+    cur_positions, cur_unit_normals = positions, hl._unit_copy(normals)
+    new_normal_blocks, cur_material, cur_faces = [], vertex_material, faces
+    cur_parent = np.arange(n_f0, dtype=np.int32)
+    cur_class, cur_depth = np.zeros(n_f0, np.int8), np.zeros(n_f0, np.int8)
+    active = np.arange(n_f0)
+    stats = hl._first_level_stats(np.ones(n_f0, np.int64), np.zeros(n_f0, np.bool_))
+    depth_reached = 0
+    for level in range(1, max_depth + 1):
+        if active.size == 0:
+            break
+        n_v, n_f = cur_positions.shape[0], cur_faces.shape[0]
+        act_faces = np.ascontiguousarray(cur_faces[active])
+        act_material = np.ascontiguousarray(face_material[cur_parent[active]])
+        edge_lo, edge_hi, face_edge = numpy_edges(act_faces, n_v)
+        split_t = np.empty(edge_lo.shape[0])
+        hl._decide_edges(edge_lo, edge_hi, cur_positions, cur_unit_normals, cur_material,
+                         materials, lights, eye, q, split_t, np.empty(edge_lo.shape[0]))
+        split_count = np.count_nonzero((split_t > 0.0)[face_edge], axis=1)
+        weights = np.empty((act_faces.shape[0], 3))
+        hl._decide_interior(act_faces, split_count > 0, cur_positions, cur_unit_normals,
+                            act_material, materials, lights, eye, q, weights)
+        has_centre = weights[:, 0] >= 0.0
+        split_edges = np.flatnonzero(split_t > 0.0).astype(np.int32)
+        interior_faces = np.flatnonzero(has_centre).astype(np.int32)
+        if split_edges.size == 0 and interior_faces.size == 0:
+            break
+        depth_reached = level
+        n_e, n_c = split_edges.size, interior_faces.size
+        new_p, new_n = np.empty((n_e + n_c, 3)), np.empty((n_e + n_c, 3))
+        new_m = np.empty(n_e + n_c, np.int32)
+        hl._edge_points(edge_lo, edge_hi, split_t, split_edges, cur_positions, cur_unit_normals,
+                        cur_material, new_p[:n_e], new_n[:n_e], new_m[:n_e])
+        hl._interior_points(act_faces, weights, interior_faces, cur_positions, cur_unit_normals,
+                            act_material, new_p[n_e:], new_n[n_e:], new_m[n_e:])
+        edge_vertex = np.full(edge_lo.shape[0], -1, np.int32)
+        edge_vertex[split_edges] = n_v + np.arange(n_e, dtype=np.int32)
+        centre_act = np.full(act_faces.shape[0], -1, np.int32)
+        centre_act[interior_faces] = n_v + n_e + np.arange(n_c, dtype=np.int32)
+        cur_positions = np.concatenate([cur_positions, new_p])
+        cur_unit_normals = np.concatenate([cur_unit_normals, new_n])
+        cur_material = np.concatenate([cur_material, new_m])
+        new_normal_blocks.append(new_n)
+        pieces = np.ones(n_f, np.int64)
+        pieces[active] = np.where(has_centre, 3, split_count + 1)
+        edge_point = np.full((n_f, 3), -1, np.int32)
+        edge_point[active] = edge_vertex[face_edge]
+        centre_point = np.full(n_f, -1, np.int32)
+        centre_point[active] = centre_act
+        offsets = (np.cumsum(pieces) - pieces).astype(np.int64)
+        n_out = int(pieces.sum())
+        out = (np.empty((n_out, 3), np.int32), np.empty(n_out, np.int32),
+               np.empty(n_out, np.int8), np.empty(n_out, np.int8))
+        hl._fill_pieces(cur_faces, edge_point, centre_point, offsets, cur_positions, cur_parent,
+                        cur_class, cur_depth, level, level == 1, *out)
+        if level == 1:
+            stats = hl._first_level_stats(pieces, centre_point >= 0)
+        cur_faces, cur_parent, cur_class, cur_depth = out
+        active = np.flatnonzero(cur_depth == level)
+    stats.update(depth_reached=depth_reached, vertices_added=cur_positions.shape[0] - n_v0,
+                 triangles_out=cur_faces.shape[0])
+    return hl.SplitResult(cur_positions, np.concatenate([normals] + new_normal_blocks),
+                          cur_material, cur_faces, cur_parent, cur_class, cur_depth, stats)
+
+
+RESULT_ARRAYS = ("positions", "normals", "vertex_material", "faces", "face_parent", "face_class",
+                 "face_depth")
+
+
+def assert_identical(got, want):
+    for name in RESULT_ARRAYS:
+        a, b = getattr(got, name), getattr(want, name)
+        assert a.dtype == b.dtype and a.shape == b.shape, name
+        assert np.array_equal(a, b), name
+    assert got.stats == want.stats
+
+
+def highlight_scene(rng, n_materials=2):
+    """Materials and lights that exercise every branch the filters bound: two-sided or not,
+    shininess from below 1 (no error bound) through [1, 2) (curvature bound) to 1e4, point and
+    directional lights, one material with no specular at all."""
+    rows = [dict(albedo=(1, 1, 1), ka=0.1, kd=0.5, ks=float(rng.uniform(0.2, 1.0)),
+                 shininess=float(rng.choice([0.5, 1.0, 1.5, 8.0, 64.0, 300.0, 1e4])),
+                 specular_color=tuple(rng.uniform(0.3, 1.0, 3)),
+                 two_sided=bool(rng.uniform() < 0.4)) for _ in range(n_materials - 1)]
+    rows.append(dict(albedo=(1, 1, 1), ka=0.1, kd=0.5, ks=0.0, shininess=50.0,
+                     specular_color=(1, 1, 1), two_sided=False))
+    lights = []
+    for _ in range(int(rng.integers(1, 3))):
+        if rng.uniform() < 0.5:
+            lights.append(dict(kind="directional", vector=random_unit(rng),
+                               radiance=rng.uniform(0.3, 1.5, 3)))
+        else:
+            lights.append(dict(kind="point", vector=rng.normal(size=3) * 3,
+                               radiance=rng.uniform(0.3, 1.5, 3)))
+    return make_materials(rows), make_lights(lights)
+
+
+def smooth_patch(rng, n_side, spread, towards, size=1.0):
+    """A grid of 2 (n_side - 1)^2 triangles with normals within ~spread radians of `towards`:
+    a smooth surface near a highlight, where the bounds are tightest."""
+    u, v = np.meshgrid(np.linspace(0, size, n_side), np.linspace(0, size, n_side))
+    positions = np.stack([u.ravel(), v.ravel(), 0.05 * size * rng.normal(size=u.size)], axis=1)
+    normals = naive.unit(towards + spread * rng.normal(size=(u.size, 3)))
+    i = np.arange(n_side * n_side).reshape(n_side, n_side)
+    a, b, c, d = i[:-1, :-1].ravel(), i[:-1, 1:].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)]).astype(np.int32)
+    return positions, normals, faces
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds, st.integers(1, 200), st.sampled_from([3, 50, 10_000]))
+def test_mesh_edges_matches_numpy_unique(seed, n_faces, spread):
+    """Dense and sparse (renumbered) index ranges, repeated vertices within a face."""
+    rng = np.random.default_rng(seed)
+    n_v = int(rng.integers(1, spread + 2))
+    faces = rng.integers(0, n_v, size=(n_faces, 3)).astype(np.int32)
+    got = hl.mesh_edges(faces, n_v)
+    for g, w in zip(got, numpy_edges(faces, n_v)):
+        assert g.dtype == np.int32 and np.array_equal(g, w)
+
+
+def test_mesh_edges_of_no_faces_and_bad_indices():
+    lo, hi, fe = hl.mesh_edges(np.zeros((0, 3), np.int32), 0)
+    assert lo.shape == hi.shape == (0,) and fe.shape == (0, 3)
+    with pytest.raises(ValueError, match="out of range"):
+        hl.mesh_edges(np.array([[0, 1, 3]]), 3)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seeds, st.integers(1, 40), st.sampled_from([0.0, 0.003, 0.03]), st.integers(1, 5),
+       st.sampled_from([0.02, 0.3, 1.5]))
+def test_split_matches_whole_mesh_passes(seed, n_faces, q, max_depth, spread):
+    """Bit for bit, with and without edges=: the filters only skip what the decision kernels
+    would decide whole, and the bookkeeping keeps every order."""
+    rng = np.random.default_rng(seed)
+    materials, lights = highlight_scene(rng)
+    eye = rng.normal(size=3) * 4
+    if n_faces % 2:
+        positions, normals, vm, faces, fm = random_mesh(rng, n_faces)
+        normals = naive.unit(normals + spread * rng.normal(size=normals.shape))
+    else:
+        positions, normals, faces = smooth_patch(rng, 2 + n_faces // 8, spread / 10,
+                                                 random_unit(rng))
+        vm = np.zeros(len(positions), np.int32)
+        fm = np.zeros(len(faces), np.int32)
+    vm = rng.integers(0, 2, len(positions)).astype(np.int32)
+    fm = rng.integers(0, 2, len(faces)).astype(np.int32)
+    m = (positions, normals, vm, faces, fm)
+    want = whole_mesh_adaptive(*m, materials, lights, eye, q, max_depth)
+    assert_identical(hl.split_adaptive(*m, materials, lights, eye, q, max_depth), want)
+    edges = hl.mesh_edges(faces, len(positions))
+    assert_identical(hl.split_adaptive(*m, materials, lights, eye, q, max_depth, edges=edges),
+                     want)
+
+
+@pytest.mark.parametrize("name", ["suzanne.obj", "teapot.obj", "bunny.ply"])
+@pytest.mark.parametrize("variant", ["default", "two_lights_two_sided"])
+def test_split_matches_whole_mesh_passes_on_shared_meshes(name, variant):
+    from renderer.pipeline import frame_camera, load_world, scene_arrays
+    from renderer.scene import scene_for_mesh
+
+    scene = scene_for_mesh(shared_mesh(name))
+    world = load_world(scene, [])
+    materials, lights, _ = scene_arrays(scene)
+    eye = np.asarray(frame_camera(scene, world).eye, np.float64)
+    q = scene.render.q
+    if variant == "two_lights_two_sided":
+        lights = make_lights([dict(kind="directional", vector=(1.0, -1.0, -1.0), radiance=(1, 1, 1)),
+                              dict(kind="point", vector=tuple(eye * 1.2 + [0.3, 0.5, 0.0]),
+                                   radiance=(0.7, 0.6, 0.5))])
+        materials = materials._replace(shininess=materials.shininess * 0 + 400.0,
+                                       two_sided=np.ones_like(materials.two_sided))
+        q = 0.01
+    m = (world.positions, world.normals, world.vertex_material, world.faces,
+         world.face_material)
+    want = whole_mesh_adaptive(*m, materials, lights, eye, q)
+    assert want.stats["depth_reached"] >= 2
+    edges = hl.mesh_edges(world.faces, len(world.positions))
+    assert_identical(hl.split_adaptive(*m, materials, lights, eye, q, edges=edges), want)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seeds, st.sampled_from([1e-3, 0.02, 0.2, 1.0]), st.sampled_from([0.0, 1e-4, 0.003, 0.03]),
+       st.sampled_from([0.05, 1.0, 20.0]), st.booleans())
+def test_filters_never_drop_a_decision(seed, spread, q, distance, coarse):
+    """Adversarial for the bounds: normals bunched around H (bright, nearly flat S along an
+    edge), the viewer and point lights near or far; wherever a filter says no, the decision
+    kernel says no."""
+    rng = np.random.default_rng(seed)
+    materials, lights = highlight_scene(rng, 3)
+    positions, normals, faces = smooth_patch(rng, 9, spread, random_unit(rng), size=0.3)
+    eye = positions.mean(axis=0) + distance * random_unit(rng)
+    lights = lights._replace(vector=np.where(lights.kind[:, None] == 1,
+                                             eye + distance * rng.normal(size=(len(lights.kind), 3)),
+                                             lights.vector))
+    # Aim the first light so that H is roughly the patch's normal direction.
+    n = len(positions)
+    vm = rng.integers(0, 3, n).astype(np.int32)
+    fm = rng.integers(0, 3, len(faces)).astype(np.int32)
+    (positions, normals, vm, faces, fm, materials, lights, eye,
+     q) = hl._coerce(positions, normals, vm, faces, fm, materials, lights, eye, q)
+    unit_normals = hl._unit_copy(normals)
+    lo, hi, fe = hl.mesh_edges(faces, n)
+    thresholds = np.empty((len(materials.ks), len(lights.kind)))
+    hl._split_thresholds(materials, lights, q, thresholds)
+    vertex_h = np.empty((n, len(lights.kind), 5))
+    hl._vertex_halfways(positions, lights, eye, vertex_h)
+    if not coarse:
+        vertex_h = vertex_h[:0]
+    candidate = np.empty(len(lo), np.bool_)
+    hl._edge_candidates(lo, hi, 0, positions, unit_normals, vm, materials, lights, eye, q,
+                        thresholds, vertex_h, candidate)
+    split_t = np.empty(len(lo))
+    hl._decide_edges(lo, hi, positions, unit_normals, vm, materials, lights, eye, q, split_t,
+                     np.empty(len(lo)))
+    assert not (split_t > 0)[~candidate].any(), "the edge filter dropped a split edge"
+    unsplit = np.full(len(lo), -1.0)  # no edge split: every face is asked about its interior
+    face_split = np.empty(len(faces), np.int8)
+    hl._classify_faces(faces, fe, unsplit, positions, unit_normals, fm, materials, lights, eye,
+                       vertex_h, face_split)
+    weights = np.empty((len(faces), 3))
+    hl._decide_interior(faces, np.zeros(len(faces), np.bool_), positions, unit_normals, fm,
+                        materials, lights, eye, q, weights)
+    assert not (weights[:, 0] >= 0)[face_split == 0].any(), "the face filter dropped a peak"
+
+
+def test_edges_given_or_not_give_identical_results():
+    positions, faces = naive.icosphere(3)
+    m = mesh(positions, positions, faces)
+    lights = make_lights([dict(kind="directional", vector=(-0.3, -0.5, -1.0), radiance=(1, 1, 1)),
+                          dict(kind="point", vector=(3.0, -2.0, 2.5), radiance=(0.7, 0.7, 0.7))])
+    eye = np.array([0.2, 0.1, 4.0])
+    edges = hl.mesh_edges(faces, len(positions))
+    for depth in (0, 1, hl.DEFAULT_MAX_DEPTH, 7):
+        plain = hl.split_adaptive(*m, material(300.0), lights, eye, 0.01, depth)
+        given_edges = hl.split_adaptive(*m, material(300.0), lights, eye, 0.01, depth,
+                                        edges=edges)
+        assert_identical(given_edges, plain)
+        assert plain.stats["depth_reached"] == min(depth, plain.stats["depth_reached"])
+    assert plain.stats["depth_reached"] >= 3
+    # Any integer dtype and layout is taken; the table is reusable across views.
+    wide = tuple(np.asfortranarray(x.astype(np.int64)) for x in edges)
+    other = hl.split_adaptive(*m, material(300.0), lights, -eye, 0.01, edges=wide)
+    assert_identical(other, hl.split_adaptive(*m, material(300.0), lights, -eye, 0.01))
+
+
+def test_bad_edges_raise_value_error():
+    positions, faces = naive.icosphere(1)
+    m = mesh(positions, positions, faces)
+    lo, hi, fe = hl.mesh_edges(faces, len(positions))
+    args = (*m, material(300.0), sun(), FAR_EYE, 0.01)
+    bad = {
+        "not a triple": (lo, hi),
+        "not arrays": 3,
+        "edge_lo 2-D": (lo[:, None], hi, fe),
+        "edge_hi length": (lo, hi[:-1], fe),
+        "face_edge rows": (lo, hi, fe[:-1]),
+        "face_edge columns": (lo, hi, fe[:, :2]),
+        "float indices": (lo.astype(float), hi, fe),
+        "index out of range": (lo, hi, np.where(fe == 0, len(lo), fe)),
+        "vertex out of range": (lo, np.where(hi == hi.max(), len(positions), hi), fe),
+        "negative index": (lo, hi, np.where(fe == 0, -1, fe)),
+        "another mesh's table": hl.mesh_edges(faces[::-1], len(positions)),
+    }
+    for name, edges in bad.items():
+        with pytest.raises(ValueError, match="edges"):
+            hl.split_adaptive(*args, edges=edges)
+    hl.split_adaptive(*args, edges=(lo, hi, fe))  # the real one is fine
+
+
+def test_small_passes_leave_the_thread_count_alone():
+    positions, faces = naive.icosphere(2)
+    m = mesh(positions, positions, faces)
+    before = numba.get_num_threads()
+    result = run("adaptive", m, material(200.0), sun(np.array([0.2, 0.3, 1.0])), FAR_EYE, 0.01)
+    assert result.stats["depth_reached"] >= 2
+    assert numba.get_num_threads() == before
