@@ -21,7 +21,7 @@ PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, PROJECT)
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from renderer.pipeline import load_world, render, warm_up  # noqa: E402
+from renderer.pipeline import load_world, render, warm_up, with_edge_table  # noqa: E402
 from renderer.scene import (Camera, Light, Material, Scene, SceneObject,  # noqa: E402
                             load_scene, scene_for_mesh, with_overrides)
 
@@ -77,7 +77,7 @@ def main(repeats, width, height, out_path):
     for _, _, scene in configs:
         key = scene.source
         if key not in worlds:
-            worlds[key] = load_world(scene, [])
+            worlds[key] = with_edge_table(load_world(scene, []))
         warm_up(scene)
         render(scene, world=worlds[key])  # untimed: first touch of buffers
     samples = [[] for _ in configs]

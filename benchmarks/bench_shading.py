@@ -53,7 +53,7 @@ if PROJECT not in sys.path:
 
 from renderer import metrics  # noqa: E402
 from renderer.compare import without_specular  # noqa: E402
-from renderer.pipeline import load_world, render, warm_up  # noqa: E402
+from renderer.pipeline import load_world, render, warm_up, with_edge_table  # noqa: E402
 from renderer.scene import SHADING_MODES, load_scene, scene_for_mesh, with_overrides  # noqa: E402
 from renderer.subdivide import uniform_subdivide  # noqa: E402
 
@@ -245,7 +245,8 @@ class Worlds:
             world = load_world(scene, warnings)
             if case.sphere_levels is not None:
                 world = _sphere_world(world, case.sphere_levels)
-            self._cache[key] = world
+            # Edge table: view-independent preprocessing, built at load like the mesh.
+            self._cache[key] = with_edge_table(world)
         return self._cache[key]
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from . import metrics
 from .errors import UserError
 from .image_io import draw_labels, srgb_decode, write_image
-from .pipeline import load_world, render, warm_up
+from .pipeline import load_world, render, warm_up, with_edge_table
 from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
 from .scene import SHADING_MODES, with_overrides
 
@@ -113,7 +113,9 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
 
     say("loading mesh")
     warnings = []
-    world = load_world(scene, warnings)
+    # The edge table is view-independent preprocessing, made once (as load_world does for
+    # adaptive scenes), so every method is timed on the same footing.
+    world = with_edge_table(load_world(scene, warnings))
     say("compiling or loading kernels")
     for m in dict.fromkeys(methods + ("phong",)):
         warm_up(with_overrides(scene, shading=m))

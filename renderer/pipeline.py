@@ -29,6 +29,9 @@ class WorldMesh(NamedTuple):
     faces: np.ndarray            # (F, 3) int32
     vertex_material: np.ndarray  # (V,) int32
     face_material: np.ndarray    # (F,) int32
+    # highlight.mesh_edges(faces, V): the edge table the adaptive split starts from. It depends
+    # only on the mesh, not the view, so load_world builds it once for the modes that use it.
+    edges: tuple | None = None
 
 
 class RenderResult(NamedTuple):
@@ -61,12 +64,26 @@ def load_world(scene, warnings):
         faces = mesh.faces if np.linalg.det(world[:3, :3]) > 0 else mesh.faces[:, ::-1]
         parts.append((positions, normals, faces, index))
     offsets = np.cumsum([0] + [len(p[0]) for p in parts])
-    return WorldMesh(
+    world = WorldMesh(
         np.concatenate([p[0] for p in parts]),
         np.concatenate([p[1] for p in parts]),
         np.concatenate([p[2] + o for p, o in zip(parts, offsets)]).astype(np.int32),
         np.concatenate([np.full(len(p[0]), p[3], np.int32) for p in parts]),
         np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]))
+    if scene.render.shading in EDGE_TABLE_MODES:
+        world = with_edge_table(world)
+    return world
+
+
+# Modes whose split starts from the mesh's edge table.
+EDGE_TABLE_MODES = ("adaptive", "hybrid")
+
+
+def with_edge_table(world):
+    """The world with its edge table (view-independent preprocessing, done at load)."""
+    from .highlight import mesh_edges
+
+    return world._replace(edges=mesh_edges(world.faces, len(world.positions)))
 
 
 def scene_arrays(scene, active_lights=None):
@@ -141,7 +158,8 @@ def _split(shading, world, materials, lights, eye, settings, split_objects):
         result = highlight.split_paper(*args, settings.q)
     else:
         depth = highlight.DEFAULT_MAX_DEPTH if settings.max_depth is None else settings.max_depth
-        result = highlight.split_adaptive(*args, settings.q, depth)
+        result = highlight.split_adaptive(*args, settings.q, depth,
+                                          edges=world.edges if every else None)
     if not every:
         # Reattach the faces that were not classified, as unsplit pieces of themselves.
         chosen_index = np.flatnonzero(chosen).astype(np.int32)
@@ -163,7 +181,7 @@ def _highlight_faces(world, materials, lights, eye, settings):
 
     result = highlight.split_adaptive(world.positions, world.normals, world.vertex_material,
                                       world.faces, world.face_material, materials, lights, eye,
-                                      settings.q, 1)
+                                      settings.q, 1, edges=world.edges)
     flags = np.zeros(len(world.faces), np.bool_)
     flags[result.face_parent[result.face_class > 0]] = True
     return flags
@@ -335,6 +353,8 @@ def warm_up(scene):
     world = WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
                       np.array([[0.0, 0.0, 1.0]] * 3), np.array([[0, 1, 2]], np.int32),
                       np.zeros(3, np.int32), np.zeros(1, np.int32))
+    if scene.render.shading in EDGE_TABLE_MODES:
+        world = with_edge_table(world)
     tiny = replace(scene, width=8, height=8, camera=cam_default_for_warmup())
     render(tiny, world=world)
     return (time.perf_counter() - t) * 1e3
