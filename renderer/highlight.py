@@ -33,7 +33,7 @@ import numpy as np
 from numba import prange
 
 from .jit import njit, njit_parallel
-from .shading import (LIGHT_DIRECTIONAL, Lights, Materials, light_direction,
+from .shading import (LIGHT_DIRECTIONAL, Lights, Materials, face_unit_normal, light_direction,
                       specular_power, unit3)
 
 # Chosen by measurement: icospheres of 320 and 1280 faces, a directional and a point light,
@@ -304,17 +304,6 @@ def _paper_classify(faces, positions, normals, face_material, materials, lights,
                         split_t[f, k] = t
 
 
-@njit
-def _face_unit_normal(positions, i0, i1, i2):
-    ux = positions[i1, 0] - positions[i0, 0]
-    uy = positions[i1, 1] - positions[i0, 1]
-    uz = positions[i1, 2] - positions[i0, 2]
-    vx = positions[i2, 0] - positions[i0, 0]
-    vy = positions[i2, 1] - positions[i0, 1]
-    vz = positions[i2, 2] - positions[i0, 2]
-    return unit3(uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
-
-
 @njit_parallel
 def _paper_vertices(faces, split_t, vertex_offsets, n_vertices, positions, normals,
                     face_material, out_positions, out_normals, out_material, edge_point):
@@ -336,7 +325,7 @@ def _paper_vertices(faces, split_t, vertex_offsets, n_vertices, positions, norma
                                normals[a, 1] + t * (normals[b, 1] - normals[a, 1]),
                                normals[a, 2] + t * (normals[b, 2] - normals[a, 2]))
             if nx == 0.0 and ny == 0.0 and nz == 0.0:
-                nx, ny, nz = _face_unit_normal(positions, faces[f, 0], faces[f, 1], faces[f, 2])
+                nx, ny, nz = face_unit_normal(positions, faces[f, 0], faces[f, 1], faces[f, 2])
             if nx == 0.0 and ny == 0.0 and nz == 0.0:
                 nx, ny, nz = normals[a, 0], normals[a, 1], normals[a, 2]
             out_normals[o, 0] = nx
@@ -1040,7 +1029,9 @@ def _unique_edges(faces, n_vertices):
         for f in range(n_f):
             for k in range(3):
                 renamed[f, k] = local[faces[f, k]]
-        edge_lo, edge_hi, face_edge = _edge_table(renamed, n_u)
+        # np.int64(): a plain int variable may be typed as a literal here, compiling a second
+        # signature of _edge_table next to the one Python calls.
+        edge_lo, edge_hi, face_edge = _edge_table(renamed, np.int64(n_u))
         for e in range(edge_lo.shape[0]):
             edge_lo[e] = ids[edge_lo[e]]
             edge_hi[e] = ids[edge_hi[e]]

@@ -155,27 +155,34 @@ def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, term
     return r, g, b
 
 
+@njit
+def face_unit_normal(positions, i0, i1, i2):
+    """Unit geometric normal of triangle (i0, i1, i2), counter-clockwise front; (0, 0, 0) for a
+    zero-area one."""
+    ux = positions[i1, 0] - positions[i0, 0]
+    uy = positions[i1, 1] - positions[i0, 1]
+    uz = positions[i1, 2] - positions[i0, 2]
+    vx = positions[i2, 0] - positions[i0, 0]
+    vy = positions[i2, 1] - positions[i0, 1]
+    vz = positions[i2, 2] - positions[i0, 2]
+    cx = uy * vz - uz * vy
+    cy = uz * vx - ux * vz
+    cz = ux * vy - uy * vx
+    # Relative guard: with fused multiply-add, u x u rounds to ~1e-16 |u|^2, not 0; a normal
+    # from that would be noise, so such faces count as zero-area.
+    scale = (ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz)
+    if cx * cx + cy * cy + cz * cz <= 1e-24 * scale:
+        return 0.0, 0.0, 0.0
+    return unit3(cx, cy, cz)
+
+
 @njit_parallel
 def oriented_face_normals(positions, normals, faces, out):
     """out (F, 3) float64: unit geometric face normals, turned to agree with the face's vertex
     normals (so flat shading of inconsistently wound faces is not dark); zero for zero area."""
     for f in prange(faces.shape[0]):
         i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        ux = positions[i1, 0] - positions[i0, 0]
-        uy = positions[i1, 1] - positions[i0, 1]
-        uz = positions[i1, 2] - positions[i0, 2]
-        vx = positions[i2, 0] - positions[i0, 0]
-        vy = positions[i2, 1] - positions[i0, 1]
-        vz = positions[i2, 2] - positions[i0, 2]
-        cx = uy * vz - uz * vy
-        cy = uz * vx - ux * vz
-        cz = ux * vy - uy * vx
-        # Relative guard: with fused multiply-add, u x u rounds to ~1e-16 |u|^2, not 0; a
-        # normal from that would be noise, so such faces count as zero-area.
-        scale = (ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz)
-        if cx * cx + cy * cy + cz * cz <= 1e-24 * scale:
-            cx = cy = cz = 0.0
-        nx, ny, nz = unit3(cx, cy, cz)
+        nx, ny, nz = face_unit_normal(positions, i0, i1, i2)
         mx = normals[i0, 0] + normals[i1, 0] + normals[i2, 0]
         my = normals[i0, 1] + normals[i1, 1] + normals[i2, 1]
         mz = normals[i0, 2] + normals[i1, 2] + normals[i2, 2]
