@@ -14,6 +14,9 @@ from .mesh import mesh_extensions
 from .pipeline import render, warm_up  # noqa: F401  (re-exported for the CLI)
 from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
 
+# The mesh formats an unknown-extension error names first (trimesh reads more).
+COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}
+
 
 def load_input(path):
     """Scene for a scene file (.toml) or a bare mesh file."""
@@ -30,9 +33,6 @@ def load_input(path):
         raise UserError(f"{path}: unknown file type '.{ext}'; give a scene (.toml) or a mesh "
                         f"({', '.join('.' + e for e in sorted(known) if e in COMMON_MESH)}, ...)")
     return scene_for_mesh(path)
-
-
-COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}
 
 
 def check_outputs(image_path, stats_path=None, *extra_images):

@@ -349,17 +349,14 @@ def warm_up(scene):
     one-triangle scene with the same dtypes. Returns the time it took in ms."""
     from dataclasses import replace
 
+    from .scene import Camera
+
     t = time.perf_counter()
     world = WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
                       np.array([[0.0, 0.0, 1.0]] * 3), np.array([[0, 1, 2]], np.int32),
                       np.zeros(3, np.int32), np.zeros(1, np.int32))
     if scene.render.shading in EDGE_TABLE_MODES:
         world = with_edge_table(world)
-    tiny = replace(scene, width=8, height=8, camera=cam_default_for_warmup())
-    render(tiny, world=world)
+    facing = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
+    render(replace(scene, width=8, height=8, camera=facing), world=world)
     return (time.perf_counter() - t) * 1e3
-
-
-def cam_default_for_warmup():
-    from .scene import Camera
-    return Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
