@@ -12,6 +12,16 @@ import numpy as np
 
 from .errors import UserError
 
+# Upper bound of every colour component, intensity and ka/kd/ks. Images are float32 (max
+# 3.4e38): a product of a few such factors must stay far inside it, and no real scene needs a
+# light or a reflectance a million times display white (found by the scene fuzzer: an ambient
+# intensity of 4e38 overflowed the image to inf).
+MAX_FACTOR = 1e6
+# Bound of every coordinate (positions, directions, transforms): far beyond any scene scale the
+# renderer is tested at (1e6), far inside float64, so products in the view and projection
+# matrices cannot overflow.
+MAX_COORD = 1e12
+
 SHADING_MODES = ("flat", "gouraud", "paper", "adaptive", "phong", "hybrid")
 OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits", "error")
 
@@ -120,13 +130,17 @@ class _Checker:
             self.fail(key, f"{value} is out of range [{lo}, {hi}]")
         return value
 
-    def vec3(self, value, key, lo=-math.inf):
+    def vec3(self, value, key, lo=-MAX_COORD, hi=MAX_COORD):
         if not isinstance(value, list) or len(value) != 3:
             self.fail(key, f"expected a list of 3 numbers, got {_kind(value)}")
-        return tuple(self.number(x, f"{key}[{i}]", lo=lo) for i, x in enumerate(value))
+        return tuple(self.number(x, f"{key}[{i}]", lo=lo, hi=hi) for i, x in enumerate(value))
 
     def color(self, value, key):
-        return self.vec3(value, key, lo=0.0)
+        return self.vec3(value, key, lo=0.0, hi=MAX_FACTOR)
+
+    def factor(self, value, key):
+        """A non-negative multiplier: intensity, ka, kd, ks."""
+        return self.number(value, key, 0.0, MAX_FACTOR)
 
     def boolean(self, value, key):
         if not isinstance(value, bool):
@@ -193,7 +207,7 @@ def parse_scene_text(text, path):
 
     a = check.table(doc.get("ambient", {}), "ambient", ["color", "intensity"])
     ambient_color = check.color(a.get("color", [1.0, 1.0, 1.0]), "ambient.color")
-    ambient_intensity = check.number(a.get("intensity", 0.05), "ambient.intensity", 0.0)
+    ambient_intensity = check.factor(a.get("intensity", 0.05), "ambient.intensity")
     ambient = tuple(x * ambient_intensity for x in ambient_color)
 
     lights = []
@@ -214,7 +228,7 @@ def parse_scene_text(text, path):
         if kind == "directional":
             _nonzero(check, vec, f"{key}.direction")
         lights.append(Light(kind, vec, check.color(lt.get("color", [1.0, 1.0, 1.0]), f"{key}.color"),
-                            check.number(lt.get("intensity", 1.0), f"{key}.intensity", 0.0)))
+                            check.factor(lt.get("intensity", 1.0), f"{key}.intensity")))
 
     objects = []
     raw_objects = doc.get("objects", [])
@@ -238,7 +252,7 @@ def parse_scene_text(text, path):
         if isinstance(raw_scale, list):
             scale = check.vec3(raw_scale, f"{key}.transform.scale")
         else:
-            s = check.number(raw_scale, f"{key}.transform.scale")
+            s = check.number(raw_scale, f"{key}.transform.scale", -MAX_COORD, MAX_COORD)
             scale = (s, s, s)
         if any(s == 0.0 for s in scale):
             check.fail(f"{key}.transform.scale", "must not be zero (the mesh would be flat)")
@@ -256,9 +270,9 @@ def _material(check, raw, key):
     d = Material()
     return Material(
         color=check.color(m.get("color", list(d.color)), f"{key}.color"),
-        ka=check.number(m.get("ka", d.ka), f"{key}.ka", 0.0),
-        kd=check.number(m.get("kd", d.kd), f"{key}.kd", 0.0),
-        ks=check.number(m.get("ks", d.ks), f"{key}.ks", 0.0),
+        ka=check.factor(m.get("ka", d.ka), f"{key}.ka"),
+        kd=check.factor(m.get("kd", d.kd), f"{key}.kd"),
+        ks=check.factor(m.get("ks", d.ks), f"{key}.ks"),
         shininess=check.number(m.get("shininess", d.shininess), f"{key}.shininess", 0.0),
         specular_color=check.color(m.get("specular_color", list(d.specular_color)),
                                    f"{key}.specular_color"),

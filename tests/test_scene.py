@@ -35,6 +35,10 @@ BAD = [
     ("[[lights]]\ndirection = [0, 0, -1]\nintensity = -1\n", "lights[0].intensity"),
     ("[render]\nshading = 'gourad'\n", "(did you mean 'gouraud'?)"),
     ("[image\n", "TOML syntax error"),
+    # Found by the fuzzer: a finite but huge intensity overflowed the float32 image.
+    ("[ambient]\nintensity = 4.253529459746671e+38\n", "ambient.intensity: 4.253529459746671e+38 is out of range [0, 1e+06]"),
+    ("[[lights]]\ndirection = [0, 0, -1]\ncolor = [1e9, 1, 1]\n", "lights[0].color[0]"),
+    ("[camera]\neye = [1e300, 0, 1]\ntarget = [0, 0, 0]\n", "camera.eye[0]: 1e+300 is out of range"),
 ]
 
 
