@@ -56,29 +56,30 @@ def _viewport_outside(x, y, w, plane):
 
 
 @njit
-def _classify(c):
-    """0: culled (wholly outside one plane), 1: wholly inside, 2: needs clipping.
-    c: (3, 4) clip coordinates of the corners."""
+def _classify(clip_pos, i0, i1, i2):
+    """0: culled (wholly outside one plane), 1: wholly inside, 2: needs clipping; for the
+    triangle with corners clip_pos[i0], clip_pos[i1], clip_pos[i2] (read in place: no copy,
+    as this runs for every face)."""
+    inside_all = True
     for plane in range(6):
         outside = 0
-        for i in range(3):
-            d = _plane_distance(c[i, 0], c[i, 1], c[i, 2], c[i, 3], plane)
+        for i in (i0, i1, i2):
+            d = _plane_distance(clip_pos[i, 0], clip_pos[i, 1], clip_pos[i, 2], clip_pos[i, 3],
+                                plane)
             if not (d >= 0.0):  # NaN counts as outside
                 outside += 1
         if outside == 3:
             return 0
+        if outside > 0:
+            inside_all = False
     for plane in range(2, 6):
         n = 0
-        for i in range(3):
-            if _viewport_outside(c[i, 0], c[i, 1], c[i, 3], plane):
+        for i in (i0, i1, i2):
+            if _viewport_outside(clip_pos[i, 0], clip_pos[i, 1], clip_pos[i, 3], plane):
                 n += 1
         if n == 3:
             return 0  # inside the guard band but wholly off-screen
-    for plane in range(6):
-        for i in range(3):
-            if _plane_distance(c[i, 0], c[i, 1], c[i, 2], c[i, 3], plane) < 0.0:
-                return 2
-    return 1
+    return 1 if inside_all else 2
 
 
 @njit
@@ -118,16 +119,16 @@ def _clip_polygon(c, poly, bary, scratch_p, scratch_b):
 @njit_parallel
 def _count(clip_pos, faces, counts, kinds):
     for f in prange(faces.shape[0]):
-        c = np.empty((3, 4))
-        for i in range(3):
-            c[i, :] = clip_pos[faces[f, i], :]
-        kind = _classify(c)
+        kind = _classify(clip_pos, faces[f, 0], faces[f, 1], faces[f, 2])
         kinds[f] = kind
         if kind == 0:
             counts[f] = 0
         elif kind == 1:
             counts[f] = 1
         else:
+            c = np.empty((3, 4))
+            for i in range(3):
+                c[i, :] = clip_pos[faces[f, i], :]
             poly = np.empty((MAX_POLY, 4))
             bary = np.empty((MAX_POLY, 3))
             n = _clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
@@ -141,16 +142,18 @@ def _fill(clip_pos, faces, kinds, offsets, out_clip, out_face, out_bary):
         if kind == 0:
             continue
         o = offsets[f]
+        if kind == 1:
+            for i in range(3):
+                v = faces[f, i]
+                for k in range(4):
+                    out_clip[o, i, k] = clip_pos[v, k]
+                for k in range(3):
+                    out_bary[o, i, k] = 1.0 if k == i else 0.0
+            out_face[o] = f
+            continue
         c = np.empty((3, 4))
         for i in range(3):
             c[i, :] = clip_pos[faces[f, i], :]
-        if kind == 1:
-            out_clip[o, :, :] = c
-            out_face[o] = f
-            for i in range(3):
-                out_bary[o, i, :] = 0.0
-                out_bary[o, i, i] = 1.0
-            continue
         poly = np.empty((MAX_POLY, 4))
         bary = np.empty((MAX_POLY, 3))
         n = _clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
