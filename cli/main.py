@@ -1,5 +1,4 @@
 """`gouraud`: render meshes and scenes from the command line. Parses, calls the library, reports."""
-import json
 import os
 import sys
 import threading

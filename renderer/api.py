@@ -1,15 +1,14 @@
 """What the command line calls: one function per step of `gouraud render`."""
-import json
 import os
 import platform
-import tempfile
 import time
 
 import numpy as np
 
 from . import __version__
 from .errors import UserError
-from .image_io import check_writable, publish, write_image
+from .atomic_write import write_json  # noqa: F401  (re-exported for the CLI)
+from .image_io import check_writable, write_image
 from .mesh import mesh_extensions
 from .pipeline import render, warm_up  # noqa: F401  (re-exported for the CLI)
 from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
@@ -113,19 +112,6 @@ def finish_stats(result, scene, compile_ms, write_ms, image_path):
                             platform=platform.platform())
     stats["warnings"] = list(result.warnings)
     return stats
-
-
-def write_json(path, data):
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-        publish(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def summary(stats, image_path):

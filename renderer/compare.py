@@ -16,7 +16,6 @@ Errors are renderer.metrics.image_errors against a Phong render of the same scen
 mask from Phong minus Phong with ks = 0).
 """
 import dataclasses
-import json
 import math
 import os
 import statistics
@@ -24,8 +23,9 @@ import statistics
 import numpy as np
 
 from . import metrics
+from .atomic_write import write_json
 from .errors import UserError
-from .image_io import draw_labels, srgb_decode, write_image
+from .image_io import draw_labels, write_image
 from .pipeline import load_world, render, warm_up, with_edge_table
 from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
 from .scene import SHADING_MODES, with_overrides
@@ -154,7 +154,5 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
                    threads=numba.get_num_threads(), highlight_level=metrics.HIGHLIGHT_LEVEL,
                    error_map_scale=ERROR_MAP_SCALE, labels=labeller, warnings=warnings,
                    rows=[{k: metrics.json_number(v) for k, v in row.items()} for row in rows])
-    with open(os.path.join(out_dir, f"{stem}_compare.json"), "w") as fh:
-        json.dump(summary, fh, indent=2, allow_nan=False)
-        fh.write("\n")
+    write_json(os.path.join(out_dir, f"{stem}_compare.json"), summary, allow_nan=False)
     return rows

@@ -10,6 +10,7 @@ import tempfile
 
 import numpy as np
 
+from .atomic_write import publish
 from .errors import UserError
 
 LINEAR_HALF = {".exr"}
@@ -82,15 +83,6 @@ def write_image(path, rgb, data=False):
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
-
-
-def publish(tmp, path):
-    """Rename a finished temporary file into place, with the permissions a plain open() would
-    have given it (mkstemp makes files private to the user)."""
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, path)
 
 
 def _create_output(path):

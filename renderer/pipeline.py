@@ -8,7 +8,6 @@ import numpy as np
 
 from . import camera as cam
 from .clip import clip_triangles, to_clip
-from .errors import UserError
 from .memory import check_fits
 from .mesh import load_mesh
 from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, resolve_pixels
