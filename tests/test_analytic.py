@@ -33,9 +33,9 @@ def test_quad_with_no_lights_is_ambient_only(tmp_path):
 
 
 def test_flat_normals_gouraud_equals_phong(tmp_path):
-    # The cube's file normals are flat: with no specular (whose H varies across a face under a
-    # local viewer), the lighting is affine in position... and Gouraud == Phong exactly up to
-    # interpolation rounding. Uses a point light so N.L varies across faces.
+    # The cube's file normals are flat: with a directional light and no specular (whose H varies
+    # across a face under a local viewer), the lighting is constant over each face, so Gouraud,
+    # Phong and flat agree up to interpolation rounding.
     mesh = shared_mesh("cube_compressed.obj")
     path = tmp_path / "cube.toml"
     path.write_text(f"""

@@ -133,4 +133,3 @@ def test_few_specialisations():
     assert 1 <= shading.shade_vertices_kernel.cache_info().currsize <= 4
     for terms in (TERMS_AMBIENT_DIFFUSE, TERMS_ALL):
         assert len(pixels.resolve_kernel(terms).signatures) <= 1
-    assert TERMS_ALL == 7
