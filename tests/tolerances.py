@@ -98,3 +98,22 @@ NEVER_WORSE_RTOL = 0.0
 # (flat normals, 0.00016) and the cylinder (highlight on its vertex columns, 0.0012), and the
 # ratio of two near-zero errors says nothing. Every other case is 0.005 or more.
 VISIBLE_SPECULAR_RMSE = 0.002
+
+# ---- OpenGL peer (benchmarks/peer_gl.py, tests/test_peer_gl.py) -----------------------------
+
+# Ours (float64 lighting, float32 image) vs GLSL on llvmpipe (float32 throughout), same scene,
+# over pixels covered in both and on no silhouette. Measured (Mesa 22.3.6 llvmpipe): 105.8-106.5
+# dB on the test's sphere and two-sided point-lit bowl, Phong and Gouraud alike (RMSE ~5e-6,
+# max abs 8.5e-5), 101-112 dB on the benchmark's torus and 1.3M-triangle sphere. 80 dB is an
+# RMSE of 1e-4, 1/40 of an 8-bit step: it passes any difference an 8-bit image could show and
+# leaves room for a rewrite that interpolates in float32, while a shininess of 60 for 64 (the
+# smallest wrong scene the test tries) measures 54 dB, 48 for 64 measures 40 dB and a one-sided
+# back 9 dB.
+PEER_GL_PSNR_DB = 80.0
+
+# Pixels whose coverage differs between ours and GL, as a fraction of our covered pixels. Both
+# snap vertices to 1/256 pixel and use a top-left-style fill rule; GL's is defined in its
+# bottom-up window, so a pixel centre exactly on a silhouette edge may go either way. Measured
+# 0 on every test and benchmark scene; 0.2% (as WATERTIGHT_COVERAGE_DIFF) bounds the silhouette
+# effect. Off silhouettes no pixel may differ at all.
+PEER_GL_COVERAGE_DIFF = 0.002

@@ -1,0 +1,140 @@
+"""The OpenGL peer (benchmarks/peer_gl.py) draws what we draw: our Phong and Gouraud images
+against GLSL on llvmpipe, same scene; skipped where moderngl or a headless EGL context is
+missing."""
+import dataclasses
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests import tolerances as tol
+from tests.conftest import PROJECT
+
+BENCHMARKS = os.path.join(PROJECT, "benchmarks")
+if BENCHMARKS not in sys.path:
+    sys.path.insert(0, BENCHMARKS)
+
+import peer_gl  # noqa: E402  (imports no GL module: that happens in create_context)
+
+
+def test_peer_module_needs_no_moderngl():
+    # Everything else must work without the peer: importing it pulls in no GL module, and
+    # asking for a context without moderngl is a one-line PeerUnavailable, not a traceback.
+    code = ("import sys; sys.modules['moderngl'] = None; import peer_gl\n"
+            "try:\n    peer_gl.create_context()\nexcept peer_gl.PeerUnavailable as e:\n"
+            "    print('unavailable:', e)\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=BENCHMARKS, capture_output=True,
+                         text=True, check=True).stdout
+    assert out.startswith("unavailable: moderngl is not installed")
+
+
+@pytest.fixture(scope="module")
+def peer():
+    pytest.importorskip("moderngl")
+    try:
+        gl = peer_gl.GLPeer()
+    except peer_gl.PeerUnavailable as e:
+        pytest.skip(str(e))
+    yield gl
+    gl.release()
+
+
+@pytest.fixture(scope="module")
+def bench_peer():
+    import bench_peer
+
+    return bench_peer
+
+
+def _bowl(bench_peer):
+    """An open bowl: the icosphere (1,280 faces) below y = 0.3, so its inside (back faces) shows."""
+    sphere = bench_peer.icosphere(3)
+    keep = sphere.positions[sphere.faces].mean(axis=1)[:, 1] < 0.3
+    return sphere._replace(faces=sphere.faces[keep], face_material=sphere.face_material[keep])
+
+
+def _scenes(bench_peer):
+    from renderer.scene import Light, Material
+
+    sphere = (bench_peer.icosphere(4),
+              bench_peer.make_scene("sphere", 320, 240,
+                                    bench_peer.sphere_distance(0.4, 320, 240)))
+    # Point light, two-sided material, a coloured albedo, self-occlusion (the near rim).
+    bowl = (_bowl(bench_peer),
+            bench_peer.make_scene("bowl", 320, 240, 3.2,
+                                  material=Material(color=(0.9, 0.6, 0.3), ks=0.5,
+                                                    shininess=32.0, two_sided=True),
+                                  lights=(Light("point", (1.5, 2.5, 1.0), (1.0, 0.95, 0.9),
+                                                1.0),),
+                                  eye_dir=(0.0, 1.2, 1.0)))
+    return dict(sphere=sphere, bowl=bowl)
+
+
+@pytest.fixture(scope="module")
+def scenes(bench_peer):
+    return _scenes(bench_peer)
+
+
+def _with_material(scene, **changes):
+    obj = scene.objects[0]
+    return dataclasses.replace(scene, objects=(
+        dataclasses.replace(obj, material=dataclasses.replace(obj.material, **changes)),))
+
+
+def _ours_and_gl(peer, world, scene, shading, gl_scene=None):
+    """(our image, our coverage, GLFrame); the GL side may draw a different scene."""
+    from renderer.pipeline import render
+    from renderer.scene import with_overrides
+
+    result = render(with_overrides(scene, shading=shading), world=world)
+    peer.upload_world(world)
+    frame = peer.render_inputs(shading, peer_gl.peer_inputs(gl_scene or scene, world), read=True)
+    return result.image, result.extras["vis"].triangle >= 0, frame
+
+
+@pytest.mark.parametrize("shading", ["phong", "gouraud"])
+@pytest.mark.parametrize("name", ["sphere", "bowl"])
+def test_gl_peer_matches_ours(peer, scenes, name, shading):
+    world, scene = scenes[name]
+    image, covered, frame = _ours_and_gl(peer, world, scene, shading)
+    assert frame.image.shape == image.shape and frame.image.dtype == np.float32
+    # Coverage: the same pixels, up to silhouette pixel centres; none off the silhouettes.
+    assert covered.sum() > 0.3 * covered.size
+    assert (covered != frame.covered).sum() <= tol.PEER_GL_COVERAGE_DIFF * covered.sum()
+    assert peer_gl.coverage_mismatch_off_silhouette(covered, frame.covered) == 0
+    # Shading: the covered interior agrees to float32 precision (row order included: the
+    # highlight is off-centre, a flipped image would fail).
+    interior = peer_gl.interior_mask(covered, frame.covered)
+    assert interior.sum() > 0.8 * covered.sum()
+    assert peer_gl.masked_psnr(image, frame.image, interior) >= tol.PEER_GL_PSNR_DB
+    # Background where nothing was drawn.
+    assert np.all(frame.image[~frame.covered] == 0.0)
+
+
+@pytest.mark.parametrize("shading", ["phong", "gouraud"])
+def test_gl_peer_comparison_can_fail(peer, scenes, shading):
+    # A slightly wrong shininess (60 for 64) on the GL side must fall below the bar, and so
+    # must ignoring the bowl's two-sided material (its inside lit with N instead of -N).
+    world, scene = scenes["sphere"]
+    image, covered, frame = _ours_and_gl(peer, world, scene, shading,
+                                         gl_scene=_with_material(scene, shininess=60.0))
+    assert (peer_gl.masked_psnr(image, frame.image, peer_gl.interior_mask(covered, frame.covered))
+            < tol.PEER_GL_PSNR_DB)
+    world, scene = scenes["bowl"]
+    image, covered, frame = _ours_and_gl(peer, world, scene, shading,
+                                         gl_scene=_with_material(scene, two_sided=False))
+    assert (peer_gl.masked_psnr(image, frame.image, peer_gl.interior_mask(covered, frame.covered))
+            < tol.PEER_GL_PSNR_DB)
+
+
+def test_silhouette_masks():
+    covered = np.zeros((6, 7), bool)
+    covered[1:5, 2:6] = True
+    sil = peer_gl.silhouette_mask(covered)
+    assert sil[1:5, 2:6].sum() == 16 - 4   # the 2x2 core alone has a wholly covered 3x3
+    assert not sil[0, 0] and sil[0, 1] and not sil[5, 0]
+    shifted = np.roll(covered, 1, axis=1)
+    assert peer_gl.coverage_mismatch_off_silhouette(covered, shifted) == 0
+    assert peer_gl.coverage_mismatch_off_silhouette(covered, np.zeros_like(covered)) > 0
