@@ -1,0 +1,512 @@
+#!/usr/bin/env python
+"""Our renderer against OpenGL on Mesa's llvmpipe (benchmarks/peer_gl.py), same scenes, same run.
+
+    python benchmarks/bench_peer.py --quick     # one sphere, 2 resolutions, 1 and 2 threads (<1 min)
+    python benchmarks/bench_peer.py             # the issue's scenes + a sphere sweep at 1920x1080
+    python benchmarks/bench_peer.py --full      # more repeats, the sweep at both resolutions
+
+Needs the peer: `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri`, `pip install -e
+".[peers]"`; without it the script says so in one line and exits with status 1.
+
+Method of measurement
+---------------------
+- One worker process per thread count T: llvmpipe reads LP_NUM_THREADS when its screen is
+  created, so each worker gets LP_NUM_THREADS=T in its environment before its GL context
+  exists, and calls numba.set_num_threads(T) (renderer.api.set_threads) for ours. llvmpipe's T
+  threads rasterize and shade fragments; its vertex processing and binning run on the calling
+  thread. The workers run one after the other, never at the same time.
+- In a worker: kernels compiled first (pipeline.warm_up per shading, timed apart), meshes
+  generated in memory and uploaded to GL once per mesh, then per case (scene, resolution) the
+  four configurations ours-gouraud, GL-gouraud, ours-phong, GL-phong each render once untimed
+  (warm; these renders give the correctness images), then `repeats` rounds interleaved
+  A B C D A B C D ..., with the garbage collector off.
+- Ours: `renderer.pipeline.render(scene, world=preloaded_world)`; the time is the renderer's
+  own stats["timings_ms"]["total"] - ["load"] (perf_counter inside render; load is ~0 with a
+  preloaded world). Wall time around render() is recorded too (ours_wall_ms).
+- llvmpipe: clear + draw + ctx.finish() (perf_counter), RGBA32F colour + depth24 (see
+  peer_gl.py for why), uniforms set before the clock starts, no read-back in the timing (the
+  read-back of one warm frame is reported apart as gl_read_ms).
+- Reported: median and IQR (q1-q3) of the repeats; ratio = llvmpipe median / ours median
+  (target >= 2: ours at least twice as fast); ours per covered pixel and per input triangle
+  (ns, total time divided by each); ours 2-thread vs 1-thread speed-up on 3840x2160 phong
+  (target >= 1.8; medians from the two workers, so from one run but two processes).
+- Correctness: PSNR (peak 1, linear) of ours vs GL, phong vs phong and gouraud vs gouraud, over
+  pixels covered in both and on no silhouette (3x3 neighbourhood coverage mixed in either image:
+  peer_gl.interior_mask); `mismatch` counts pixels whose coverage differs off silhouettes.
+
+Outputs in --out (default benchmarks/results/): peer.jsonl (a header record, then one record
+per case, shading and thread count; ours_stage_ms holds the median of each of our stages over
+the timed repeats, gl_read_ms one read-back) and peer.md (what is printed).
+"""
+import argparse
+import dataclasses
+import datetime
+import gc
+import json
+import math
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PROJECT = os.path.dirname(HERE)
+for _path in (PROJECT, HERE, os.path.join(PROJECT, "scenes")):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
+
+import peer_gl  # noqa: E402
+from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
+from generate_meshes import torus  # noqa: E402
+from renderer import camera as cam  # noqa: E402
+from renderer.pipeline import WorldMesh, render, warm_up  # noqa: E402
+from renderer.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
+                            SceneObject)
+
+DEFAULT_OUT = os.path.join(HERE, "results")
+SHADINGS = ("gouraud", "phong")
+TARGET_RATIO = 2.0          # llvmpipe ms / ours ms
+TARGET_THREAD_SPEEDUP = 1.8  # ours, 1 thread / 2 threads, 3840x2160 phong
+FOV_Y = 40.0
+SHININESS = 64.0
+# Torus framing: R = 1, r = 0.4, tilted 60 degrees about X towards the camera; at this camera
+# distance it covers ~27% of a 16:9 frame (measured: the table reports the coverage it got).
+TORUS_TILT_DEG = 60.0
+TORUS_DISTANCE = 4.42
+
+
+# ---- Meshes and scenes ----------------------------------------------------------------------
+
+def icosahedron():
+    """WorldMesh of the unit icosahedron (20 faces, counter-clockwise seen from outside)."""
+    t = (1.0 + math.sqrt(5.0)) / 2.0
+    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
+                  (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)],
+                 np.float64)
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9),
+                  (5, 11, 4), (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2),
+                  (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10),
+                  (8, 6, 7), (9, 8, 1)], np.int32)
+    return WorldMesh(v, v.copy(), f, np.zeros(len(v), np.int32), np.zeros(len(f), np.int32))
+
+
+def icosphere(levels):
+    """Unit icosphere with 20 * 4^levels faces and radial (exact) normals."""
+    base = icosahedron()
+    return base if levels == 0 else _sphere_world(base, levels)
+
+
+def torus_world(segments=128, sides=64, major=1.0, minor=0.4, tilt_deg=TORUS_TILT_DEG):
+    """Parametric torus (2 * segments * sides faces, analytic normals), tilted about X."""
+    p, n, f = torus(major, minor, segments, sides)
+    rot = cam.world_from_object(rotate_deg=(tilt_deg, 0.0, 0.0))[:3, :3]
+    return WorldMesh(p @ rot.T, n @ rot.T, f.astype(np.int32), np.zeros(len(p), np.int32),
+                     np.zeros(len(f), np.int32))
+
+
+def sphere_distance(coverage, width, height, fov_y=FOV_Y):
+    """Camera distance at which a centred unit sphere covers `coverage` of the frame: its
+    silhouette is a disc of NDC-y radius tan(asin(1/d)) / tan(fov/2), area pi r^2 H / (4 W)."""
+    r_ndc = math.sqrt(4.0 * coverage * width / (math.pi * height))
+    return math.sqrt(1.0 + (1.0 / (r_ndc * math.tan(math.radians(fov_y) / 2.0))) ** 2)
+
+
+def make_scene(name, width, height, distance, shading="phong", material=None, lights=None,
+               eye_dir=(0.0, 0.0, 1.0), ambient=(0.05, 0.05, 0.05)):
+    """A Scene for a generated world mesh (one object, material 0): the camera at `distance`
+    along eye_dir looking at the origin; by default one directional key light and the default
+    material with shininess 64, no back-face culling."""
+    eye = tuple(distance * np.asarray(eye_dir, np.float64) / np.linalg.norm(eye_dir))
+    return Scene(source=f"<generated {name}>", width=width, height=height,
+                 background=(0.0, 0.0, 0.0),
+                 camera=Camera(eye, (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), FOV_Y,
+                               max(0.05, distance - 2.0), distance + 2.0),
+                 ambient=ambient, lights=tuple(lights or (KEY_LIGHT,)),
+                 objects=(SceneObject(mesh=f"<generated {name}>",
+                                      material=material or Material(shininess=SHININESS)),),
+                 render=RenderSettings(shading=shading, cull_backfaces=False))
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    group: str        # "scenes" or "sweep"
+    mesh: str         # "sphere" (with levels) or "torus"
+    levels: int       # icosphere subdivision levels (sphere only)
+    width: int
+    height: int
+    threads: int
+    coverage: float = 0.4   # target fraction of the frame (sphere framing)
+
+    @property
+    def name(self):
+        return "torus_16384" if self.mesh == "torus" else f"sphere_{20 * 4 ** self.levels}"
+
+
+def _scenes(resolutions, threads, names=("sphere_5120", "sphere_81920", "torus_16384")):
+    levels = {"sphere_5120": 4, "sphere_81920": 6}
+    out = []
+    for t in threads:
+        for w, h in resolutions:
+            for n in names:
+                mesh = "torus" if n.startswith("torus") else "sphere"
+                out.append(Case("scenes", mesh, levels.get(n, 0), w, h, t))
+    return out
+
+
+def config_quick(threads):
+    return dict(name="quick", repeats=3,
+                cases=_scenes(((1920, 1080), (3840, 2160)), threads, names=("sphere_5120",)))
+
+
+def config_default(threads, sweep_resolutions=((1920, 1080),), repeats=7, name="default"):
+    cases = _scenes(((1920, 1080), (3840, 2160)), threads)
+    cases += [Case("scenes", "sphere", 8, 512, 512, t) for t in threads]
+    seen = {(c.name, c.width, c.height, c.threads) for c in cases}
+    for t in threads:
+        for w, h in sweep_resolutions:
+            for k in range(3, 9):   # 1,280 .. 1,310,720 triangles
+                c = Case("sweep", "sphere", k, w, h, t)
+                if (c.name, w, h, t) not in seen:
+                    cases.append(c)
+    return dict(name=name, repeats=repeats, cases=cases)
+
+
+def config_full(threads):
+    return config_default(threads, ((1920, 1080), (3840, 2160)), repeats=11, name="full")
+
+
+CONFIGS = dict(quick=config_quick, default=config_default, full=config_full)
+
+
+def case_world(case):
+    return icosphere(case.levels) if case.mesh == "sphere" else torus_world()
+
+
+def case_scene(case, shading):
+    if case.mesh == "torus":
+        distance = TORUS_DISTANCE
+    else:
+        distance = sphere_distance(case.coverage, case.width, case.height)
+    return make_scene(case.name, case.width, case.height, distance, shading)
+
+
+# ---- Measuring (one worker process per thread count) ----------------------------------------
+
+def compare_images(ours, ours_covered, gl):
+    """{psnr, interior_pixels, mismatch} of our image against a GLFrame read back."""
+    interior = peer_gl.interior_mask(ours_covered, gl.covered)
+    return dict(psnr=peer_gl.masked_psnr(ours, gl.image, interior),
+                interior_pixels=int(interior.sum()),
+                mismatch=peer_gl.coverage_mismatch_off_silhouette(ours_covered, gl.covered))
+
+
+def run_case(case, repeats, peer, world, color_format):
+    """Records (one per shading) for one case: both renderers' times, interleaved."""
+    configs = []
+    for shading in SHADINGS:
+        scene = case_scene(case, shading)
+        configs.append(dict(shading=shading, scene=scene,
+                            inputs=peer_gl.peer_inputs(scene, world), ours=[], wall=[], gl=[],
+                        stages=[]))
+    # Warm: one untimed render each; these give the correctness images.
+    for c in configs:
+        result = render(c["scene"], world=world)
+        frame = peer.render_inputs(c["shading"], c["inputs"], read=True,
+                                   color_format=color_format)
+        covered = result.extras["vis"].triangle >= 0
+        c["stats"] = result.stats
+        c["check"] = compare_images(result.image, covered, frame)
+        c["gl_read_ms"] = frame.read_ms
+        c["gl_pixels_covered"] = int(frame.covered.sum())
+        del result, frame
+    gc.collect()
+    gc.disable()
+    try:
+        for _ in range(repeats):
+            for c in configs:
+                t = time.perf_counter()
+                result = render(c["scene"], world=world)
+                c["wall"].append((time.perf_counter() - t) * 1e3)
+                timings = result.stats["timings_ms"]
+                c["ours"].append(timings["total"] - timings["load"])
+                c["stages"].append(timings)
+                del result
+                c["gl"].append(peer.render_inputs(c["shading"], c["inputs"],
+                                                  color_format=color_format).ms)
+    finally:
+        gc.enable()
+    records = []
+    for c in configs:
+        ours, gl = _spread(c["ours"]), _spread(c["gl"])
+        s = c["stats"]
+        pixels = s["pixels_covered"]
+        records.append(dict(
+            record="run", group=case.group, scene=case.name, width=case.width,
+            height=case.height, threads=case.threads, shading=c["shading"], repeats=repeats,
+            triangles=s["triangles_in"], triangles_rasterized=s["triangles_rasterized"],
+            pixels_covered=pixels, coverage=pixels / (case.width * case.height),
+            gl_pixels_covered=c["gl_pixels_covered"],
+            ours_ms=ours, ours_wall_ms=_spread(c["wall"]), gl_ms=gl,
+            ours_stage_ms={k: round(float(np.median([t.get(k, 0.0) for t in c["stages"]])), 3)
+                           for k in c["stages"][0]},
+            gl_read_ms=c["gl_read_ms"], color_format=color_format,
+            ratio=gl["median"] / ours["median"],
+            ours_ns_per_pixel=ours["median"] * 1e6 / pixels if pixels else None,
+            ours_ns_per_triangle=ours["median"] * 1e6 / s["triangles_in"],
+            **c["check"]))
+    return records
+
+
+def worker(config_name, threads, out_path, color_format):
+    """Run every case of the config for one thread count; write JSONL records to out_path."""
+    from renderer.api import set_threads
+
+    if os.environ.get("LP_NUM_THREADS") != str(threads):
+        raise SystemExit("worker: LP_NUM_THREADS must be set before the GL context is created")
+    used = set_threads(threads)
+    peer = peer_gl.GLPeer()
+    config = CONFIGS[config_name]([threads])
+    t = time.perf_counter()
+    compile_ms = {s: round(warm_up(case_scene(config["cases"][0], s)), 1) for s in SHADINGS}
+    info = dict(record="worker", threads=threads, numba_threads=used,
+                lp_num_threads=peer.lp_num_threads, gl_renderer=peer.renderer,
+                gl_version=peer.info.get("GL_VERSION"), compile_ms=compile_ms,
+                threading_layer=_threading_layer())
+    records = [info]
+    # Cases grouped by mesh so each mesh is generated and uploaded once.
+    cases = sorted(config["cases"], key=lambda c: (c.mesh, c.levels))
+    world_key = world = None
+    for i, case in enumerate(cases):
+        key = (case.mesh, case.levels)
+        if key != world_key:
+            world = world_key = None
+            gc.collect()
+            world = case_world(case)
+            peer.upload_world(world)
+            world_key = key
+        print(f"  [T={threads}] {i + 1}/{len(cases)} {case.name} {case.width}x{case.height}",
+              file=sys.stderr, flush=True)
+        records += run_case(case, config["repeats"], peer, world, color_format)
+    info["worker_s"] = round(time.perf_counter() - t, 1)
+    peer.release()
+    with open(out_path, "w") as fh:
+        for r in records:
+            fh.write(json.dumps(_jsonable(r)) + "\n")
+
+
+def _threading_layer():
+    import numba
+
+    try:
+        return numba.threading_layer()
+    except ValueError:
+        return None
+
+
+def _jsonable(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None   # inf PSNR (identical pixels) and nan (nothing to compare) are not JSON
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    return value
+
+
+# ---- The run and its report -----------------------------------------------------------------
+
+def cpu_model():
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
+def header(config, argv, load_before, gl_info, color_format):
+    import moderngl
+    import numba
+
+    return dict(record="header", date=datetime.datetime.now(datetime.timezone.utc).isoformat(),
+                command=shlex.join(argv), config=config["name"], repeats=config["repeats"],
+                color_format=color_format, omp_wait_policy=os.environ.get("OMP_WAIT_POLICY"),
+                load_average_before=load_before,
+                machine=dict(cpu=cpu_model(), cpu_count=os.cpu_count(),
+                             platform=platform.platform(), python=platform.python_version(),
+                             numba=numba.__version__, numpy=np.__version__,
+                             moderngl=moderngl.__version__, gl_renderer=gl_info.get("GL_RENDERER"),
+                             gl_version=gl_info.get("GL_VERSION"),
+                             gl_vendor=gl_info.get("GL_VENDOR")),
+                notes=["ours: stats timings_ms total - load of render(scene, world=preloaded); "
+                       "llvmpipe: clear + draw + ctx.finish()",
+                       "one worker process per thread count (LP_NUM_THREADS set before the GL "
+                       "context, numba.set_num_threads for ours); configurations interleaved "
+                       "per round; median and IQR of the repeats",
+                       "ratio = llvmpipe median / ours median; psnr over pixels covered in both "
+                       "images and off silhouettes (null: identical, or nothing compared)"])
+
+
+def _fmt(v, spec):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, spec)
+
+
+def _ms(s):
+    return f"{s['median']:.1f} ({s['q1']:.1f}-{s['q3']:.1f})"
+
+
+def report(head, workers, records):
+    """The Markdown report (a string)."""
+    m = head["machine"]
+    lines = [f"# Ours vs OpenGL on llvmpipe ({head['config']}, {head['date'][:19]}Z)", "",
+             f"- command: `{head['command']}`",
+             f"- machine: {m['cpu']}, {m['cpu_count']} CPUs, {m['platform']}; load average "
+             f"before {head['load_average_before']}, after {head.get('load_average_after')}",
+             f"- versions: Python {m['python']}, Numba {m['numba']}, NumPy {m['numpy']}, "
+             f"moderngl {m['moderngl']}; GL_RENDERER `{m['gl_renderer']}`, GL_VERSION "
+             f"`{m['gl_version']}`",
+             f"- ours: render() total - load (warm, preloaded world); llvmpipe: clear + draw + "
+             f"ctx.finish(), {head['color_format'].upper()} + depth24; median (q1-q3) of "
+             f"{head['repeats']} interleaved repeats; OMP_WAIT_POLICY={head['omp_wait_policy']}"]
+    for w in workers:
+        lines.append(f"- worker T={w['threads']}: numba threads {w['numba_threads']} "
+                     f"({w['threading_layer']}), LP_NUM_THREADS={w['lp_num_threads']}, "
+                     f"compile/cache {w['compile_ms']} ms, {w['worker_s']} s")
+    lines += ["", "| scene | tris | resolution | cov | T | shading | ours ms | llvmpipe ms | "
+              "ratio | >= 2 | ours ns/px | ours ns/tri | PSNR dB | mismatch |",
+              "|---|---:|---|---:|---:|---|---:|---:|---:|---|---:|---:|---:|---:|"]
+    order = {"scenes": 0, "sweep": 1}
+    for r in sorted(records, key=lambda r: (order[r["group"]], r["scene"].startswith("torus"),
+                                            r["triangles"], r["width"] * r["height"],
+                                            r["threads"], r["shading"])):
+        lines.append(
+            f"| {r['scene']} | {r['triangles']} | {r['width']}x{r['height']} "
+            f"| {r['coverage']:.0%} | {r['threads']} | {r['shading']} | {_ms(r['ours_ms'])} "
+            f"| {_ms(r['gl_ms'])} | {r['ratio']:.2f} | "
+            f"{'yes' if r['ratio'] >= TARGET_RATIO else 'no'} "
+            f"| {_fmt(r['ours_ns_per_pixel'], '.1f')} | {_fmt(r['ours_ns_per_triangle'], '.0f')} "
+            f"| {_fmt(r['psnr'], '.1f')} | {r['mismatch']} |")
+    met = sum(r["ratio"] >= TARGET_RATIO for r in records)
+    lines += ["", f"Ratio target (llvmpipe/ours >= {TARGET_RATIO:g}): met in {met} of "
+              f"{len(records)} rows."]
+
+    lines += ["", f"Ours 2-thread vs 1-thread speed-up, 3840x2160 phong (target >= "
+              f"{TARGET_THREAD_SPEEDUP:g}; llvmpipe's alongside):", ""]
+    by = {(r["scene"], r["width"], r["height"], r["shading"], r["threads"]): r for r in records}
+    rows = sorted({k[0] for k in by if k[1:4] == (3840, 2160, "phong")})
+    any_row = False
+    for name in rows:
+        one, two = (by.get((name, 3840, 2160, "phong", t)) for t in (1, 2))
+        if one and two:
+            any_row = True
+            s = one["ours_ms"]["median"] / two["ours_ms"]["median"]
+            g = one["gl_ms"]["median"] / two["gl_ms"]["median"]
+            lines.append(f"- {name}: ours {one['ours_ms']['median']:.1f} -> "
+                         f"{two['ours_ms']['median']:.1f} ms, x{s:.2f} "
+                         f"({'met' if s >= TARGET_THREAD_SPEEDUP else 'not met'}); llvmpipe "
+                         f"{one['gl_ms']['median']:.1f} -> {two['gl_ms']['median']:.1f} ms, "
+                         f"x{g:.2f}")
+    if not any_row:
+        lines.append("- (needs 3840x2160 phong at 1 and 2 threads)")
+
+    psnrs = [r["psnr"] for r in records if r["shading"] == "phong"]
+    finite = [p for p in psnrs if p is not None and math.isfinite(p)]
+    lines += ["", "Correctness, ours phong vs GL phong over covered interior pixels (silhouettes "
+              f"excluded): PSNR min {_fmt(min(finite) if finite else None, '.1f')} dB, median "
+              f"{_fmt(float(np.median(finite)) if finite else None, '.1f')} dB over "
+              f"{len(psnrs)} rows; coverage mismatches off silhouettes: "
+              f"{sum(r['mismatch'] for r in records)} pixels in all rows."]
+    return "\n".join(lines) + "\n"
+
+
+def run(config_name, threads, out_dir, color_format, argv):
+    """Parent: check the peer, run one worker per thread count, write JSONL and Markdown."""
+    try:
+        probe = peer_gl.create_context()
+    except peer_gl.PeerUnavailable as e:
+        print(f"error: the GL peer is unavailable: {e}", file=sys.stderr)
+        return 1
+    gl_info = dict(probe.info)
+    probe.release()
+    if "llvmpipe" not in str(gl_info.get("GL_RENDERER", "")):
+        print(f"warning: GL_RENDERER is {gl_info.get('GL_RENDERER')!r}, not llvmpipe",
+              file=sys.stderr)
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")   # as renderer/jit.py and bench_shading
+    config = CONFIGS[config_name](threads)
+    head = header(config, argv, _load_average(), gl_info, color_format)
+    workers, records = [], []
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        for t in threads:
+            path = os.path.join(tmp, f"worker{t}.jsonl")
+            env = dict(os.environ, LP_NUM_THREADS=str(t))
+            cmd = ([sys.executable, os.path.abspath(__file__), "--worker", "--threads", str(t),
+                    "--worker-out", path, "--color-format", color_format]
+                   + ([f"--{config_name}"] if config_name != "default" else []))
+            print(f"worker: {t} thread(s) (LP_NUM_THREADS={t})", file=sys.stderr, flush=True)
+            done = subprocess.run(cmd, env=env)
+            if done.returncode != 0:
+                print(f"error: the {t}-thread worker failed (status {done.returncode})",
+                      file=sys.stderr)
+                return 1
+            with open(path) as fh:
+                rows = [json.loads(line) for line in fh]
+            workers += [r for r in rows if r["record"] == "worker"]
+            records += [r for r in rows if r["record"] == "run"]
+    head["load_average_after"] = _load_average()
+    head["run_s"] = round(time.perf_counter() - t0, 1)
+    text = report(head, workers, records)
+    print(text)
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "peer.jsonl"), "w") as fh:
+        for r in [head] + workers + records:
+            fh.write(json.dumps(_jsonable(r)) + "\n")
+    with open(os.path.join(out_dir, "peer.md"), "w") as fh:
+        fh.write(text)
+    print(f"wrote {os.path.join(out_dir, 'peer.jsonl')} and peer.md ({head['run_s']} s)",
+          file=sys.stderr)
+    return 0
+
+
+def main(argv=None):
+    argv = sys.argv if argv is None else argv
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_const", const="quick", dest="config",
+                      help="sphere_5120 at 1920x1080 and 3840x2160, 3 repeats (< 1 min)")
+    mode.add_argument("--full", action="store_const", const="full", dest="config",
+                      help="11 repeats, the sphere sweep at both resolutions")
+    p.add_argument("--threads", default="1,2",
+                   help="comma-separated thread counts for both renderers (default 1,2)")
+    p.add_argument("--color-format", choices=sorted(peer_gl.COLOR_FORMATS), default="rgba32f",
+                   help="GL colour attachment (default rgba32f: like our float32 image)")
+    p.add_argument("--out", default=DEFAULT_OUT, help="folder for peer.jsonl and peer.md")
+    p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--worker-out", help=argparse.SUPPRESS)
+    args = p.parse_args(argv[1:])
+    config = args.config or "default"
+    try:
+        threads = [int(t) for t in args.threads.split(",")]
+        if any(t < 1 for t in threads):
+            raise ValueError
+    except ValueError:
+        p.error(f"--threads: expected positive integers like 1,2, got {args.threads!r}")
+    if args.worker:
+        worker(config, threads[0], args.worker_out, args.color_format)
+        return 0
+    return run(config, threads, args.out, args.color_format, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
