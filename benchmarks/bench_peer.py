@@ -25,7 +25,9 @@ Method of measurement
   preloaded world). Wall time around render() is recorded too (ours_wall_ms).
 - llvmpipe: clear + draw + ctx.finish() (perf_counter), RGBA32F colour + depth24 (see
   peer_gl.py for why), uniforms set before the clock starts, no read-back in the timing (the
-  read-back of one warm frame is reported apart as gl_read_ms).
+  read-back of one warm RGBA32F frame is reported apart as gl_read_ms). --color-format rgba8
+  times an 8-bit unorm attachment instead (llvmpipe's fast path; the correctness image is still
+  read from RGBA32F).
 - Reported: median and IQR (q1-q3) of the repeats; ratio = llvmpipe median / ours median
   (target >= 2: ours at least twice as fast); ours per covered pixel and per input triangle
   (ns, total time divided by each); ours 2-thread vs 1-thread speed-up on 3840x2160 phong
@@ -214,11 +216,13 @@ def run_case(case, repeats, peer, world, color_format):
         configs.append(dict(shading=shading, scene=scene,
                             inputs=peer_gl.peer_inputs(scene, world), ours=[], wall=[], gl=[],
                         stages=[]))
-    # Warm: one untimed render each; these give the correctness images.
+    # Warm: one untimed render each; these give the correctness images (GL's always read from
+    # RGBA32F, whatever format is timed: an 8-bit image would measure its own quantization).
     for c in configs:
         result = render(c["scene"], world=world)
-        frame = peer.render_inputs(c["shading"], c["inputs"], read=True,
-                                   color_format=color_format)
+        frame = peer.render_inputs(c["shading"], c["inputs"], read=True, color_format="rgba32f")
+        if color_format != "rgba32f":
+            peer.render_inputs(c["shading"], c["inputs"], color_format=color_format)  # warm
         covered = result.extras["vis"].triangle >= 0
         c["stats"] = result.stats
         c["check"] = compare_images(result.image, covered, frame)
