@@ -219,16 +219,16 @@ def run_case(case, repeats, peer, world, color_format):
     # Warm: one untimed render each; these give the correctness images (GL's always read from
     # RGBA32F, whatever format is timed: an 8-bit image would measure its own quantization).
     for c in configs:
-        result = render(c["scene"], world=world)
+        image, covered, c["stats"] = peer_gl.render_ours_with_coverage(c["scene"], world)
+        render(c["scene"], world=world)   # warm the configuration that is timed
         frame = peer.render_inputs(c["shading"], c["inputs"], read=True, color_format="rgba32f")
         if color_format != "rgba32f":
             peer.render_inputs(c["shading"], c["inputs"], color_format=color_format)  # warm
-        covered = result.extras["vis"].triangle >= 0
-        c["stats"] = result.stats
-        c["check"] = compare_images(result.image, covered, frame)
+        c["check"] = compare_images(image, covered, frame)
         c["gl_read_ms"] = frame.read_ms
         c["gl_pixels_covered"] = int(frame.covered.sum())
-        del result, frame
+        c["pixels_covered"] = int(covered.sum())
+        del image, covered, frame
     gc.collect()
     gc.disable()
     try:
@@ -249,11 +249,11 @@ def run_case(case, repeats, peer, world, color_format):
     for c in configs:
         ours, gl = _spread(c["ours"]), _spread(c["gl"])
         s = c["stats"]
-        pixels = s["pixels_covered"]
+        pixels = c["pixels_covered"]
         records.append(dict(
             record="run", group=case.group, scene=case.name, width=case.width,
             height=case.height, threads=case.threads, shading=c["shading"], repeats=repeats,
-            triangles=s["triangles_in"], triangles_rasterized=s["triangles_rasterized"],
+            triangles=s["triangles_in"], triangles_rasterized=s.get("triangles_rasterized"),
             pixels_covered=pixels, coverage=pixels / (case.width * case.height),
             gl_pixels_covered=c["gl_pixels_covered"],
             ours_ms=ours, ours_wall_ms=_spread(c["wall"]), gl_ms=gl,

@@ -352,6 +352,20 @@ class GLPeer:
 
 # ---- Comparing the peer's image with ours ---------------------------------------------------
 
+def render_ours_with_coverage(scene, world):
+    """(image (H, W, 3) float32, covered (H, W) bool, stats) from our renderer. Coverage comes
+    from the documented depth output (window depth, 1 = empty), not from pipeline internals, so
+    it survives changes to the visibility buffer; asking for it may add work, so time renders
+    without it."""
+    from renderer.pipeline import render
+    from renderer.scene import with_overrides
+
+    outputs = tuple(dict.fromkeys(tuple(scene.render.outputs) + ("color", "depth")))
+    result = render(with_overrides(scene, outputs=outputs), world=world)
+    depth = np.asarray(result.extras["depth"])
+    return result.image, depth.reshape(depth.shape[:2]) < 1.0, result.stats
+
+
 def silhouette_mask(*coverages):
     """(H, W) bool: pixels whose 3x3 neighbourhood (clamped at the border) is not uniformly
     covered or uniformly empty in at least one of the (H, W) bool coverage masks."""

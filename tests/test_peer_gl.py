@@ -85,13 +85,13 @@ def _with_material(scene, **changes):
 
 def _ours_and_gl(peer, world, scene, shading, gl_scene=None):
     """(our image, our coverage, GLFrame); the GL side may draw a different scene."""
-    from renderer.pipeline import render
     from renderer.scene import with_overrides
 
-    result = render(with_overrides(scene, shading=shading), world=world)
+    image, covered, _ = peer_gl.render_ours_with_coverage(with_overrides(scene, shading=shading),
+                                                          world)
     peer.upload_world(world)
     frame = peer.render_inputs(shading, peer_gl.peer_inputs(gl_scene or scene, world), read=True)
-    return result.image, result.extras["vis"].triangle >= 0, frame
+    return image, covered, frame
 
 
 @pytest.mark.parametrize("shading", ["phong", "gouraud"])
