@@ -1,11 +1,11 @@
 #!/usr/bin/env python
 """Our renderer against OpenGL on Mesa's llvmpipe (benchmarks/peer_gl.py), same scenes, same run.
 
-    python benchmarks/bench_peer.py --quick     # one sphere, 2 resolutions, 1 and 2 threads (<1 min)
-    python benchmarks/bench_peer.py             # the issue's scenes + a sphere sweep at 1920x1080
-    python benchmarks/bench_peer.py --full      # more repeats, the sweep at both resolutions
+    python benchmarks/bench_peer.py --quick   # one sphere, 2 resolutions, 1 and 2 threads (<1 min)
+    python benchmarks/bench_peer.py           # the issue's scenes + a sphere sweep at 1920x1080
+    python benchmarks/bench_peer.py --full    # more repeats, the sweep at both resolutions
 
-Needs the peer: `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri`, `pip install -e
+Needs the peer: `apt-get install libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri`, `pip install -e
 ".[peers]"`; without it the script says so in one line and exits with status 1.
 
 Method of measurement

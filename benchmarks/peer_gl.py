@@ -1,7 +1,7 @@
 """An optional peer for the benchmarks: the same scene drawn by OpenGL (moderngl, headless EGL,
 Mesa's llvmpipe) with GLSL Gouraud and Phong shaders written to this renderer's conventions.
 
-Install (Debian): `apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri` and
+Install (Debian): `apt-get install libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri` and
 `pip install -e ".[peers]"`. Nothing else in the project imports this module; moderngl is
 imported when a context is created, and a missing module or EGL display raises PeerUnavailable
 with a one-line reason.
@@ -205,7 +205,7 @@ def create_context():
         return moderngl.create_standalone_context(backend="egl")
     except Exception as e:  # glcontext raises plain Exceptions for a missing libEGL or display
         raise PeerUnavailable(f"no headless EGL context ({type(e).__name__}: {e}); on Debian: "
-                              "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri") from e
+                              "apt-get install libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri") from e
 
 
 class GLPeer:
