@@ -9,7 +9,7 @@ from . import __version__
 from .errors import UserError
 from .atomic_write import write_json  # noqa: F401  (re-exported for the CLI)
 from .image_io import check_writable, write_image
-from .mesh import mesh_extensions
+from .mesh import PLAIN_FORMATS, mesh_extensions
 from .pipeline import render, warm_up  # noqa: F401  (re-exported for the CLI)
 from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
 
@@ -27,7 +27,9 @@ def load_input(path):
         return load_scene(path)
     if os.path.isdir(path):
         raise UserError(f"{path}: is a directory, not a scene or mesh file")
-    known = mesh_extensions()
+    # OBJ and PLY are recognised without asking trimesh (importing it costs 0.5 s, and mesh.py
+    # reads plain files of those two itself).
+    known = PLAIN_FORMATS if ext in PLAIN_FORMATS else mesh_extensions()
     if ext not in known:
         raise UserError(f"{path}: unknown file type '.{ext}'; give a scene (.toml) or a mesh "
                         f"({', '.join('.' + e for e in sorted(known) if e in COMMON_MESH)}, ...)")

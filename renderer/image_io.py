@@ -10,8 +10,11 @@ import tempfile
 
 import numpy as np
 
+from numba import prange
+
 from .atomic_write import publish
 from .errors import UserError
+from .jit import njit_parallel
 
 LINEAR_HALF = {".exr"}
 LINEAR_FLOAT = {".tif", ".tiff", ".hdr", ".pfm"}
@@ -28,8 +31,63 @@ def srgb_decode(encoded):
     return np.where(c <= 0.04045, c / 12.92, np.power((c + 0.055) / 1.055, 2.4))
 
 
+def to_8bit_reference(linear):
+    """(...) uint8 sRGB code values of linear values: the sRGB curve in float64, times 255,
+    rounded half to even. NaN and values <= 0 give 0, values >= 1 (and +inf) 255. The exact
+    definition the fast path (to_8bit) reproduces."""
+    return np.round(srgb_encode(np.asarray(linear, np.float64)) * 255.0).astype(np.uint8)
+
+
+def _thresholds(float_type, uint_type):
+    """(256,) float_type: entry k-1 is the smallest value of float_type that to_8bit_reference
+    maps to k or more (k = 1..255); the last entry is NaN, which no comparison passes. Found by
+    bisection over the bit patterns of [0, 1] (non-negative floats sort as their bits do), 255
+    searches side by side. Exact for every input of float_type, given that the reference is
+    non-decreasing there (checked for all float32 values in [0, 1] once; the tests check every
+    boundary and its neighbours)."""
+    k = np.arange(1, 256)
+    lo = np.zeros(255, uint_type)
+    hi = np.full(255, np.array(1.0, float_type).view(uint_type))
+    while (lo < hi).any():
+        mid = lo + (hi - lo) // 2
+        ok = to_8bit_reference(mid.view(float_type)) >= k
+        hi = np.where(ok, mid, hi)
+        lo = np.where(ok, lo, mid + 1)
+    return np.append(lo.view(float_type), float_type(np.nan))
+
+
+_THRESHOLDS_F32 = None
+
+
 def to_8bit(linear):
-    return np.round(srgb_encode(linear) * 255.0).astype(np.uint8)
+    """(...) uint8 sRGB code values of linear values, equal to to_8bit_reference for every
+    input. float32 arrays (the renderer's images) take the parallel threshold kernel: about
+    15 ms for a 1920x1080 RGB image on 2 cores, where np.power over 6M values took 100-400 ms;
+    other dtypes take the reference."""
+    global _THRESHOLDS_F32
+    linear = np.asarray(linear)
+    if linear.dtype != np.float32:
+        return to_8bit_reference(linear)
+    if _THRESHOLDS_F32 is None:
+        _THRESHOLDS_F32 = _thresholds(np.float32, np.uint32)
+    flat = np.ascontiguousarray(linear).reshape(-1)
+    out = np.empty(flat.shape, np.uint8)
+    _encode_8bit(flat, _THRESHOLDS_F32, out)
+    return out.reshape(linear.shape)
+
+
+@njit_parallel
+def _encode_8bit(flat, thresholds, out):
+    """out[i] = how many of thresholds[:255] are <= flat[i]: a branch-free binary search, 8
+    steps over the 256 sorted entries (the NaN pad never passes, nor does a NaN input, so NaN
+    gives 0; -inf 0, +inf 255)."""
+    for i in prange(flat.size):
+        x = flat[i]
+        k = 0
+        for step in (128, 64, 32, 16, 8, 4, 2, 1):
+            if thresholds[k + step - 1] <= x:
+                k += step
+        out[i] = k
 
 
 def check_writable(path):

@@ -59,7 +59,16 @@ def _file_normals(geometry):
 
 def _parts(path):
     """[(positions, normals or None, faces)] in the file's world frame: scenes are flattened with
-    their node transforms, so multi-part files keep their layout."""
+    their node transforms, so multi-part files keep their layout. Plain OBJ and PLY files are read
+    without trimesh (see _read_plain); everything else, and anything unusual in those, by
+    trimesh."""
+    plain = _read_plain(path)
+    if plain is not None:
+        return plain
+    return _parts_trimesh(path)
+
+
+def _parts_trimesh(path):
     import trimesh
 
     try:
@@ -91,6 +100,199 @@ def _parts(path):
     raise UserError(f"{path}: holds a {type(loaded).__name__} with no triangles, not a mesh")
 
 
+# ---- Plain OBJ and PLY without trimesh ---------------------------------------------------------
+# Importing trimesh pulls in scipy: 0.5 s, more than loading and rendering the full-resolution
+# bunny at 1920x1080 together. Most meshes are files of the plainest kind, which numpy reads in a
+# few passes. These readers accept only that kind, exactly, and return None for anything else
+# (other records, odd whitespace, short lines, bad numbers, indices out of range, ...), which
+# then goes to trimesh: so errors, and every file they do not accept, behave as before. For the
+# files they accept they give what trimesh.load(path, process=False) gives (tests compare the
+# two on every shared mesh and on generated files).
+
+PLAIN_FORMATS = ("obj", "ply")
+
+# PLY scalar type names (trimesh's table).
+_PLY_TYPES = {"char": "i1", "uchar": "u1", "short": "i2", "ushort": "u2", "int": "i4",
+              "uint": "u4", "float": "f4", "double": "f8", "int8": "i1", "uint8": "u1",
+              "int16": "i2", "uint16": "u2", "int32": "i4", "uint32": "u4", "int64": "i8",
+              "uint64": "u8", "float16": "f2", "float32": "f4", "float64": "f8"}
+_PLY_FORMATS = {b"format ascii 1.0": None, b"format binary_little_endian 1.0": "<",
+                b"format binary_big_endian 1.0": ">"}
+
+
+def _read_plain(path):
+    """[(positions, normals or None, faces int64)] for a plain OBJ or PLY file, else None."""
+    ext = os.path.splitext(path)[1].lower().lstrip(".")
+    if ext not in PLAIN_FORMATS:
+        return None
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError:
+        return None  # trimesh reports it (permission denied, ...)
+    import warnings
+
+    # np.fromstring stops at text it cannot parse with only a DeprecationWarning: make that an
+    # error, so bad numbers fall back instead of being read short.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        try:
+            part = _read_plain_obj(data) if ext == "obj" else _read_plain_ply(data)
+        except ValueError:
+            return None
+    return None if part is None else [part]
+
+
+def _numbers(text, dtype, count):
+    """`count` whitespace-separated numbers of text as a 1-D array, or None if there are not
+    exactly that many."""
+    values = np.fromstring(text, dtype=dtype, sep=" ")
+    return values if len(values) == count else None
+
+
+def _read_plain_obj(data):
+    """An OBJ holding only `v x y z` and `f a b c` lines (1-based positive indices; `#` comments
+    and blank lines allowed), with vertices no face uses dropped as trimesh drops them."""
+    if (not data.isascii() or len(data.translate(None, _CONTROL)) != len(data)
+            or any(s in data for s in (b"\\", b"+e", b"-e", b"mtllib", b"usemtl"))):
+        return None  # control characters, continuations, exponent quirks, materials
+    # Lines as byte ranges and their first two bytes, classified with array operations (a
+    # Python loop over the bunny's 105,000 lines costs more than all of the rest).
+    b = np.frombuffer(data + b"\n\n", np.uint8)  # every line, even the last, ends in \n
+    ends = np.flatnonzero(b == 10)
+    starts = np.r_[0, ends[:-1] + 1]
+    first, second = b[starts], b[np.minimum(starts + 1, len(b) - 1)]
+    is_v = (first == ord("v")) & (second == ord(" "))
+    is_f = (first == ord("f")) & (second == ord(" "))
+    tokens = _tokens_per_line(b, starts)
+    others = ~(is_v | is_f | (first == ord("#")))
+    nv, nf = int(is_v.sum()), int(is_f.sum())
+    # Other lines must be blank; v and f lines hold 4 tokens each (the letter and 3 numbers).
+    if (nv == 0 or nf == 0 or tokens[others].any() or (tokens[is_v] != 4).any()
+            or (tokens[is_f] != 4).any()):
+        return None
+    # The letters occur only at line starts (inside a number they would add a token and fail
+    # the count), so blanking them leaves just the numbers.
+    positions = _numbers(_lines(data, starts, ends, is_v).replace(b"v", b" "), np.float64, 3 * nv)
+    text = _lines(data, starts, ends, is_f).replace(b"f", b" ")
+    if positions is None or text.translate(None, b"0123456789 \n"):
+        return None  # only unsigned decimal integers: no negative (relative) or v/vt/vn refs
+    faces = _numbers(text, np.int64, 3 * nf)
+    if faces is None or faces.min() < 1 or faces.max() > nv:
+        return None
+    faces = faces.reshape(-1, 3) - 1
+    positions = positions.reshape(-1, 3)
+    used = np.zeros(len(positions), bool)
+    used[faces] = True
+    if not used.all():
+        faces = (np.cumsum(used) - 1)[faces]
+        positions = positions[used]
+    return positions, None, faces
+
+
+# Bytes 0-31 but tab and newline: carriage returns, vertical tabs, form feeds, NUL, ...
+_CONTROL = bytes(c for c in range(32) if c not in (9, 10))
+
+
+def _tokens_per_line(b, starts):
+    """(lines,) int64: how many blank-separated tokens each line of text b (uint8, lines
+    starting at `starts`, each ending in a newline) holds; blanks are space, tab and newline."""
+    blank = (b == 32) | (b == 10) | (b == 9)
+    token_start = ~blank
+    token_start[1:] &= blank[:-1]
+    return np.add.reduceat(token_start.view(np.uint8), starts, dtype=np.int64)
+
+
+def _lines(data, starts, ends, mask):
+    """The lines of data where mask is set, each with its newline, joined: one slice per run of
+    consecutive chosen lines."""
+    edges = np.flatnonzero(np.diff(np.r_[False, mask, False].astype(np.int8)))
+    return b"".join(data[starts[i]:ends[j - 1] + 1] for i, j in zip(edges[::2], edges[1::2]))
+
+
+def _read_plain_ply(data):
+    """A PLY with one `vertex` element of scalar properties (x, y, z required; nx, ny, nz kept as
+    normals) and one `face` element holding only a list of 3 vertex indices per face."""
+    end = data.find(b"\nend_header\n")
+    if end < 0:
+        return None
+    header = data[:end].split(b"\n")
+    body = memoryview(data)[end + 12:]
+    if len(header) < 2 or header[0] != b"ply" or header[1] not in _PLY_FORMATS:
+        return None
+    endian = _PLY_FORMATS[header[1]]
+    elements = []
+    for line in header[2:]:
+        words = line.decode("ascii", "replace").split()
+        if words and words[0] in ("comment", "obj_info"):
+            continue
+        if len(words) == 3 and words[0] == "element" and words[2].isdigit():
+            elements.append((words[1], int(words[2]), []))
+        elif words and words[0] == "property" and elements:
+            elements[-1][2].append(words[1:])
+        else:
+            return None
+    if [e[0] for e in elements] != ["vertex", "face"]:
+        return None
+    (_, nv, vprops), (_, nf, fprops) = elements
+    names = [p[1] for p in vprops if len(p) == 2 and p[0] in _PLY_TYPES]
+    if (nv == 0 or nf == 0 or len(names) != len(vprops) or len(set(names)) != len(names)
+            or not {"x", "y", "z"} <= set(names)):
+        return None
+    if (len(fprops) != 1 or len(fprops[0]) != 4 or fprops[0][0] != "list"
+            or fprops[0][3] not in ("vertex_indices", "vertex_index")
+            or fprops[0][1] not in _PLY_TYPES or fprops[0][2] not in _PLY_TYPES
+            or _PLY_TYPES[fprops[0][1]][0] not in "iu" or _PLY_TYPES[fprops[0][2]][0] not in "iu"):
+        return None
+    vtypes = [_PLY_TYPES[p[0]] for p in vprops]
+    if endian is None:
+        vertex, counts, index = _ply_ascii_body(bytes(body), names, vtypes, nv, nf,
+                                                _PLY_TYPES[fprops[0][2]])
+        if vertex is None:
+            return None
+    else:
+        vdtype = np.dtype([(n, endian + t) for n, t in zip(names, vtypes)])
+        fdtype = np.dtype([("count", endian + _PLY_TYPES[fprops[0][1]]),
+                           ("index", endian + _PLY_TYPES[fprops[0][2]], (3,))])
+        if len(body) != nv * vdtype.itemsize + nf * fdtype.itemsize:
+            return None  # a truncated or padded file, or lists longer than 3: trimesh decides
+        vertex = np.frombuffer(body, vdtype, nv)
+        faces = np.frombuffer(body, fdtype, nf, offset=nv * vdtype.itemsize)
+        counts, index = faces["count"], faces["index"]
+    if not (counts == 3).all():
+        return None
+    positions = np.column_stack([vertex[c] for c in "xyz"]).astype(np.float64)
+    normals = (np.column_stack([vertex[c] for c in ("nx", "ny", "nz")]).astype(np.float64)
+               if {"nx", "ny", "nz"} <= set(names) else None)
+    return positions, normals, index.astype(np.int64)
+
+
+def _ply_ascii_body(body, names, vtypes, nv, nf, index_type):
+    """(vertex columns {name: array}, face counts, (F, 3) indices) of an ASCII PLY body whose
+    lines are exactly nv vertex rows of len(names) numbers and nf rows `3 a b c`, else
+    (None, None, None). Values are parsed as float64 and cast to the declared types, as trimesh
+    does."""
+    fail = None, None, None
+    if body.translate(None, b"0123456789.-+eE \n"):
+        return fail  # tabs, carriage returns, nan/inf words, ...: trimesh reads those
+    b = np.frombuffer(body + b"\n", np.uint8)
+    per_line = _tokens_per_line(b, np.r_[0, np.flatnonzero(b == 10)[:-1] + 1])
+    k = len(names)
+    if (len(per_line) < nv + nf or (per_line[:nv] != k).any()
+            or (per_line[nv:nv + nf] != 4).any() or per_line[nv + nf:].any()):
+        return fail  # rows of other lengths, or more rows: trimesh decides
+    values = _numbers(body, np.float64, nv * k + nf * 4)
+    if values is None:
+        return fail
+    rows = values[:nv * k].reshape(nv, k)
+    vertex = {n: rows[:, i].astype(t) for i, (n, t) in enumerate(zip(names, vtypes))}
+    face_rows = values[nv * k:].reshape(nf, 4)
+    index = face_rows[:, 1:]
+    if (index != np.round(index)).any() or np.abs(index).max() >= 2**31:
+        return fail
+    return vertex, face_rows[:, 0], index.astype(index_type)
+
+
 def face_normals(positions, faces):
     """(F, 3) unit geometric normals; (0, 0, 0) for zero-area faces."""
     p0, p1, p2 = (positions[faces[:, i]] for i in range(3))
@@ -103,10 +305,11 @@ def smooth_normals(positions, faces):
     """(V, 3) angle-weighted vertex normals over positions merged by exact equality, so seams
     that split a vertex (UVs, patch borders) do not make shading discontinuous. Rows may be zero
     where incident faces cancel; repair_normals fixes those."""
-    unique, merged = np.unique(positions, axis=0, return_inverse=True)
-    merged = merged.reshape(-1)
+    unique, merged = unique_rows(positions)
     fn = face_normals(positions, faces)
-    acc = np.zeros((len(unique), 3))
+    # Corner weights, corner 0 of every face, then corner 1, then corner 2: bincount adds them
+    # in that order, the order np.add.at over the corners took, so the sums keep their bits.
+    weighted = np.empty((3, len(faces), 3))
     for corner in range(3):
         a = positions[faces[:, corner]]
         b = positions[faces[:, (corner + 1) % 3]] - a
@@ -114,8 +317,29 @@ def smooth_normals(positions, faces):
         cos = np.einsum("ij,ij->i", b, c)
         sin = np.linalg.norm(np.cross(b, c), axis=1)
         angle = np.arctan2(sin, cos)  # well defined for degenerate corners (0 weight)
-        np.add.at(acc, merged[faces[:, corner]], fn * angle[:, None])
+        np.multiply(fn, angle[:, None], out=weighted[corner])
+    del fn, a, b, c
+    target = merged[faces.T.reshape(-1)]
+    acc = np.stack([np.bincount(target, weighted[..., k].reshape(-1), len(unique))
+                    for k in range(3)], axis=1)
     return acc[merged]
+
+
+def unique_rows(rows):
+    """(unique rows in lexicographic order, inverse (N,) int64 with unique[inverse] == rows):
+    what np.unique(rows, axis=0, return_inverse=True) gives for rows with no NaN and no -0.0
+    (load_mesh makes every zero +0.0), from a stable lexsort of the columns; np.unique sorts a
+    structured view, 5-10x slower."""
+    order = np.lexsort(rows.T[::-1])
+    ranked = rows[order]
+    first = np.empty(len(rows), bool)
+    first[:1] = True
+    np.any(ranked[1:] != ranked[:-1], axis=1, out=first[1:])
+    unique = ranked[first]
+    del ranked
+    inverse = np.empty(len(rows), np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return unique, inverse
 
 
 def repair_normals(normals, positions, faces):
@@ -165,7 +389,9 @@ def load_mesh(path):
         offset += len(v)
     if not faces:
         raise UserError(f"{path}: contains no triangles (empty, truncated or not a mesh file)")
-    positions = np.concatenate(positions)
+    # Adding +0.0 turns -0.0 into +0.0 and changes nothing else: exact-equality merging then
+    # sees equal values as equal bits, whichever sign of zero a file wrote.
+    positions = np.concatenate(positions) + 0.0
     faces = np.concatenate(faces)
     normals = np.concatenate(normals)
 
@@ -204,6 +430,7 @@ def load_mesh(path):
             normals[bad] = smooth_normals(positions, faces)[bad]
     bad_before = int((~(np.linalg.norm(normals, axis=1) > 1e-12)).sum())
     normals, repaired = repair_normals(normals, positions, faces)
+    normals += 0.0
     positions, normals, faces = weld(positions, normals, faces)
     return (MeshData(positions, normals, faces),
             LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
@@ -242,9 +469,7 @@ def weld(positions, normals, faces):
     """Merge vertices equal in both position and normal, so edges across UV or patch seams are
     shared by index (the adaptive split relies on shared edges to stay crack-free). Vertices with
     one position but different normals stay apart: those are creases the file asked for."""
-    key = np.concatenate([positions, normals], axis=1)
-    unique, inverse = np.unique(key, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
+    unique, inverse = unique_rows(np.concatenate([positions, normals], axis=1))
     return (np.ascontiguousarray(unique[:, :3]), np.ascontiguousarray(unique[:, 3:]),
             inverse[faces].astype(np.int32))
 

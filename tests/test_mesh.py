@@ -127,3 +127,181 @@ def test_multi_part_scene_is_flattened_with_transforms(tmp_path):
     for sel in (mesh.positions[:, 0] > 2, mesh.positions[:, 2] < -2):
         c = mesh.positions[sel].mean(0)
         assert (np.einsum("ij,ij->i", mesh.normals[sel], mesh.positions[sel] - c) > 0).all()
+
+
+# ---- Plain OBJ / PLY read without trimesh ----------------------------------------------------
+
+def _ply_bytes(positions, faces, fmt="binary_little_endian", normals=None, vertex_type="float",
+               index_type="int", extra=None):
+    """A PLY file's bytes: x y z [nx ny nz] [extra uchar property] per vertex, `3 a b c` faces."""
+    types = {"float": "f4", "double": "f8", "int": "i4", "uint": "u4", "uchar": "u1"}
+    end = {"binary_little_endian": "<", "binary_big_endian": ">", "ascii": "<"}[fmt]
+    names = ["x", "y", "z"] + (["nx", "ny", "nz"] if normals is not None else [])
+    vd = [(n, end + types[vertex_type]) for n in names] + ([("red", "u1")] if extra else [])
+    vert = np.zeros(len(positions), vd)
+    for i, n in enumerate("xyz"):
+        vert[n] = positions[:, i]
+    if normals is not None:
+        for i, n in enumerate(("nx", "ny", "nz")):
+            vert[n] = normals[:, i]
+    if extra:
+        vert["red"] = np.arange(len(positions)) % 256
+    face = np.zeros(len(faces), [("n", "u1"), ("i", end + types[index_type], (3,))])
+    face["n"], face["i"] = 3, faces
+    header = ["ply", f"format {fmt} 1.0", "comment made by the tests", f"element vertex {len(vert)}"]
+    header += [f"property {vertex_type} {n}" for n in names] + (["property uchar red"] if extra else [])
+    header += [f"element face {len(face)}", f"property list uchar {index_type} vertex_indices",
+               "end_header"]
+    head = ("\n".join(header) + "\n").encode()
+    if fmt != "ascii":
+        return head + vert.tobytes() + face.tobytes()
+    rows = [" ".join(repr(float(v)) if vertex_type in ("float", "double") else str(int(v))
+                     for v in row) for row in vert.tolist()]
+    rows += ["3 " + " ".join(map(str, f)) for f in faces]
+    return head + ("\n".join(rows) + "\n").encode()
+
+
+def _grid(n=6, rng=None):
+    ys, xs = np.mgrid[0:n + 1, 0:n + 1]
+    z = np.zeros(xs.shape) if rng is None else rng.uniform(-0.2, 0.2, xs.shape)
+    pos = np.stack([xs.ravel() / n, ys.ravel() / n, z.ravel()], axis=1)
+    a = (ys[:-1, :-1] * (n + 1) + xs[:-1, :-1]).ravel()
+    faces = np.concatenate([np.stack([a, a + 1, a + n + 2], 1), np.stack([a, a + n + 2, a + n + 1], 1)])
+    return pos, faces
+
+
+def _same_parts(path):
+    """Assert the plain reader accepted the file and gives trimesh's arrays, bit for bit."""
+    from renderer.mesh import _parts_trimesh, _read_plain
+
+    plain = _read_plain(path)
+    assert plain is not None, path
+    reference = _parts_trimesh(path)
+    assert len(plain) == len(reference) == 1
+    for mine, theirs in zip(plain[0], reference[0]):
+        if theirs is None:
+            assert mine is None
+        else:
+            assert mine.dtype == theirs.dtype and mine.shape == theirs.shape
+            assert np.array_equal(mine.view(np.uint8), theirs.view(np.uint8))
+
+
+@pytest.mark.parametrize("name,plain", [("stanford-bunny.obj", True), ("bunny.ply", True),
+                                        ("teapot.obj", True), ("spot.obj", False),
+                                        ("suzanne.obj", False), ("cylinder.obj", False),
+                                        ("cube_compressed.obj", False)])
+def test_plain_reader_on_shared_meshes(name, plain):
+    from renderer.mesh import _read_plain
+
+    path = shared_mesh(name)
+    if plain:
+        _same_parts(path)  # the plain files most meshes are: no trimesh, same arrays
+    else:
+        assert _read_plain(path) is None  # vt / vn / quads: trimesh reads these
+
+
+@pytest.mark.parametrize("fmt", ["binary_little_endian", "binary_big_endian", "ascii"])
+@pytest.mark.parametrize("normals,vertex_type,index_type,extra", [
+    (False, "float", "int", False), (True, "float", "uint", True), (True, "double", "int", False),
+    (False, "int", "int", True)])
+def test_plain_ply_matches_trimesh(tmp_path, rng, fmt, normals, vertex_type, index_type, extra):
+    pos, faces = _grid(rng=rng)
+    pos = pos * (7 if vertex_type == "int" else 1)
+    nrm = rng.normal(size=pos.shape) if normals else None
+    path = tmp_path / "m.ply"
+    path.write_bytes(_ply_bytes(pos, faces, fmt, nrm, vertex_type, index_type, extra))
+    _same_parts(str(path))
+
+
+def test_plain_obj_matches_trimesh(tmp_path, rng):
+    pos, faces = _grid(rng=rng)
+    lines = ["# comment, then a blank line", ""]
+    lines += [f"v {float(x)!r} {float(y)!r} {z:.6e}" for x, y, z in pos[:20]]
+    lines += ["f " + " ".join(str(i + 1) for i in f) for f in faces[:30]]  # faces between vertices
+    lines += [f"v {x} {y}   {z} " for x, y, z in pos[20:]] + ["v 9 9 9"]  # unreferenced vertex
+    lines += ["f " + " ".join(str(i + 1) for i in f) for f in faces[30:]]
+    path = tmp_path / "m.obj"
+    path.write_text("\n".join(lines))  # no final newline
+    _same_parts(str(path))
+    mesh, _ = load_mesh(str(path))
+    assert len(mesh.faces) == len(faces) and not (mesh.positions == 9).all(axis=1).any()
+
+
+@pytest.mark.parametrize("text", [
+    TETRA_OBJ.replace("f 1 3 2", "f 1//1 3//1 2//1") + "vn 0 0 1\n",    # normals
+    TETRA_OBJ + "vt 0 0\n",                                              # a record trimesh reads
+    "o thing\n" + TETRA_OBJ, "g part\n" + TETRA_OBJ, "s 1\n" + TETRA_OBJ,
+    "mtllib x.mtl\n" + TETRA_OBJ, TETRA_OBJ.replace("f 1 3 2", "usemtl red\nf 1 3 2"),
+    TETRA_OBJ.replace("f 1 3 2", "f -4 -2 -3"),                          # relative indices
+    TETRA_OBJ.replace("f 1 3 2", "f 1 3 2 4"),                           # a quad
+    TETRA_OBJ.replace("f 1 3 2", "f 1 3"), TETRA_OBJ.replace("v 1 0 0", "v 1 0"),
+    TETRA_OBJ.replace("v 1 0 0", "v 1 0 0 1"), TETRA_OBJ.replace("v 1 0 0", "v 1 0 0 0.5 0.5 0.5"),
+    TETRA_OBJ.replace("v 1 0 0", "v 1 0 x"), TETRA_OBJ.replace("f 1 3 2", "f 1 3 2.5"),
+    TETRA_OBJ.replace("f 1 3 2", "f 1 3 9"), TETRA_OBJ.replace("f 1 3 2", "f 0 3 2"),
+    TETRA_OBJ.replace("\n", "\r\n"), TETRA_OBJ.replace("v 1 0 0", "v 1 \\\n0 0"),
+    " " + TETRA_OBJ, TETRA_OBJ.replace("v 1 0 0", "v\t1 0 0"), TETRA_OBJ.replace("v 1 0 0", "v 1.0-e1 0 0"),
+    "v 0 0 0\nv 1 0 0\nv 0 1 0\n",                                       # no faces
+    TETRA_OBJ + "# caf\u00e9\n",                                          # not ASCII
+])
+def test_obj_outside_the_plain_form_goes_to_trimesh(tmp_path, text):
+    from renderer.mesh import _read_plain
+
+    path = tmp_path / "m.obj"
+    path.write_bytes(text.encode())
+    assert _read_plain(str(path)) is None
+
+
+def test_ply_outside_the_plain_form_goes_to_trimesh(tmp_path):
+    from renderer.mesh import _read_plain
+
+    pos, faces = _grid()
+    good = _ply_bytes(pos, faces)
+    head, body = good.split(b"end_header\n")
+    cases = {
+        "truncated": good[:-5], "padded": good + b"\0",
+        "edge element": head + b"element edge 0\nproperty int vertex1\nend_header\n" + body,
+        "face colour": head.replace(b"end_header", b"") + b"property uchar red\nend_header\n" + body,
+        "not 3": good[:len(head) + 11 + len(pos) * 12] + b"\x04" + good[len(head) + 12 + len(pos) * 12:],
+        "ascii tabs": _ply_bytes(pos, faces, "ascii").replace(b"3 ", b"3\t", 1),
+        "ascii short row": _ply_bytes(pos, faces, "ascii").replace(b"\n3 ", b" 0\n3 ", 1),
+        "no end_header": good.replace(b"end_header", b"end_head"),
+        "unknown type": good.replace(b"property float x", b"property float128 x"),
+    }
+    for label, data in cases.items():
+        path = tmp_path / "m.ply"
+        path.write_bytes(data)
+        assert _read_plain(str(path)) is None, label
+    assert _read_plain(str(tmp_path / "absent.ply")) is None
+
+
+def test_plain_files_load_without_importing_trimesh(tmp_path):
+    # trimesh (with scipy) costs 0.5 s to import, more than the rest of a bunny render.
+    import subprocess
+    import sys
+
+    obj = write(str(tmp_path / "t.obj"), TETRA_OBJ)
+    ply = tmp_path / "g.ply"
+    ply.write_bytes(_ply_bytes(*_grid()))
+    code = ("import sys; from renderer import api; from renderer.mesh import load_mesh; "
+            f"api.load_input({obj!r}); load_mesh({obj!r}); load_mesh({str(ply)!r}); "
+            "print('trimesh' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_signed_zeros_merge_and_load_as_positive(tmp_path):
+    # -0.0 and 0.0 are one position (exact equality): one welded vertex, stored as +0.0.
+    text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv -0.0 -0.0 -0.0\nv 0 -1 0\nf 1 2 3\nf 4 5 2\n"
+    mesh, _ = load_mesh(write(str(tmp_path / "z.obj"), text))
+    assert len(mesh.positions) == 4 and not np.signbit(mesh.positions[mesh.positions == 0]).any()
+    assert not np.signbit(mesh.normals[mesh.normals == 0]).any()
+
+
+def test_unique_rows_matches_numpy(rng):
+    from renderer.mesh import unique_rows
+
+    rows = rng.integers(0, 3, (500, 4)).astype(np.float64) * 0.5  # many repeats
+    unique, inverse = unique_rows(rows)
+    ref_unique, ref_inverse = np.unique(rows, axis=0, return_inverse=True)
+    np.testing.assert_array_equal(unique, ref_unique)
+    np.testing.assert_array_equal(inverse, ref_inverse.reshape(-1))
