@@ -16,6 +16,11 @@ from .atomic_write import publish
 from .errors import UserError
 from .jit import njit_parallel
 
+# PNG: one filter (Up, 0x20) at zlib level 3 instead of libpng's per-row filter search at
+# OpenImageIO's level 6. Measured on 1920x1080 renders (benchmarks/README.md): 21-31 ms instead of
+# 74-104 ms, files 20-34% larger (bunny 160 KB instead of 134 KB). Lossless either way.
+PNG_SETTINGS = {"png:filter": 0x20, "png:compressionLevel": 3}
+
 LINEAR_HALF = {".exr"}
 LINEAR_FLOAT = {".tif", ".tiff", ".hdr", ".pfm"}
 
@@ -135,6 +140,9 @@ def write_image(path, rgb, data=False):
         spec = oiio.ImageSpec(width, height, channels, fmt)
         if not data:
             spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
+        if ext == ".png":
+            for key, value in PNG_SETTINGS.items():
+                spec.attribute(key, value)
         if not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
             raise UserError(f"{path}: cannot write image ({out.geterror() or oiio.geterror()})")
         publish(tmp, path)

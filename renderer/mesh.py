@@ -293,12 +293,32 @@ def _ply_ascii_body(body, names, vtypes, nv, nf, index_type):
     return vertex, face_rows[:, 0], index.astype(index_type)
 
 
+def _cross(a, b):
+    """Row-wise a x b of (N, 3) arrays: np.cross's products and differences in its order (so
+    the same bits), without its copies and axis shuffles (2x faster)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a[:, 1] * b[:, 2], a[:, 2] * b[:, 1], out=out[:, 0])
+    np.subtract(a[:, 2] * b[:, 0], a[:, 0] * b[:, 2], out=out[:, 1])
+    np.subtract(a[:, 0] * b[:, 1], a[:, 1] * b[:, 0], out=out[:, 2])
+    return out
+
+
+def _face_cross(positions, faces):
+    """(F, 3) (p1 - p0) x (p2 - p0): twice the area times the unit normal."""
+    p0 = positions[faces[:, 0]]
+    return _cross(positions[faces[:, 1]] - p0, positions[faces[:, 2]] - p0)
+
+
+def _unit(cross, length):
+    """cross / length row-wise, (0, 0, 0) where length is 0."""
+    length = length[:, None]
+    return np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+
+
 def face_normals(positions, faces):
     """(F, 3) unit geometric normals; (0, 0, 0) for zero-area faces."""
-    p0, p1, p2 = (positions[faces[:, i]] for i in range(3))
-    cross = np.cross(p1 - p0, p2 - p0)
-    length = np.linalg.norm(cross, axis=1, keepdims=True)
-    return np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+    cross = _face_cross(positions, faces)
+    return _unit(cross, np.linalg.norm(cross, axis=1))
 
 
 def smooth_normals(positions, faces):
@@ -306,22 +326,30 @@ def smooth_normals(positions, faces):
     that split a vertex (UVs, patch borders) do not make shading discontinuous. Rows may be zero
     where incident faces cancel; repair_normals fixes those."""
     unique, merged = unique_rows(positions)
-    fn = face_normals(positions, faces)
-    # Corner weights, corner 0 of every face, then corner 1, then corner 2: bincount adds them
-    # in that order, the order np.add.at over the corners took, so the sums keep their bits.
-    weighted = np.empty((3, len(faces), 3))
-    for corner in range(3):
-        a = positions[faces[:, corner]]
-        b = positions[faces[:, (corner + 1) % 3]] - a
-        c = positions[faces[:, (corner + 2) % 3]] - a
+    return _smooth_normals(positions, faces, face_normals(positions, faces), merged, len(unique))
+
+
+def _smooth_normals(positions, faces, fn, merged, merged_count):
+    """smooth_normals with the face normals fn (F, 3) and the merged positions (inverse (V,)
+    into merged_count unique positions) given."""
+    # Corner angles from the three edge vectors; p0 - p1 is exactly -(p1 - p0), so these are
+    # the values the per-corner differences gave.
+    p0, p1, p2 = (positions[faces[:, k]] for k in range(3))
+    e01, e02, e12 = p1 - p0, p2 - p0, p2 - p1
+    del p0, p1, p2
+    angle = np.empty((3, len(faces)))
+    for corner, (b, c) in enumerate(((e01, e02), (e12, -e01), (-e02, -e12))):
         cos = np.einsum("ij,ij->i", b, c)
-        sin = np.linalg.norm(np.cross(b, c), axis=1)
-        angle = np.arctan2(sin, cos)  # well defined for degenerate corners (0 weight)
-        np.multiply(fn, angle[:, None], out=weighted[corner])
-    del fn, a, b, c
+        sin = np.linalg.norm(_cross(b, c), axis=1)
+        np.arctan2(sin, cos, out=angle[corner])  # well defined for degenerate corners (0 weight)
+    del e01, e02, e12
+    # Sum fn * angle per merged position, corner 0 of every face first, then corner 1, then
+    # corner 2: bincount adds in that order, the order np.add.at over the corners took, so the
+    # sums keep their bits.
     target = merged[faces.T.reshape(-1)]
-    acc = np.stack([np.bincount(target, weighted[..., k].reshape(-1), len(unique))
-                    for k in range(3)], axis=1)
+    acc = np.empty((merged_count, 3))
+    for k in range(3):
+        acc[:, k] = np.bincount(target, (fn[:, k] * angle).reshape(-1), merged_count)
     return acc[merged]
 
 
@@ -342,15 +370,16 @@ def unique_rows(rows):
     return unique, inverse
 
 
-def repair_normals(normals, positions, faces):
+def repair_normals(normals, positions, faces, fn=None):
     """Unit normals; rows that are zero-length or non-finite take the normal of the first
-    non-degenerate face using the vertex, else +Z. Returns (normals, repaired count)."""
+    non-degenerate face using the vertex, else +Z. fn: face_normals(positions, faces) if known.
+    Returns (normals, repaired count)."""
     normals = np.array(normals, np.float64)
     length = np.linalg.norm(normals, axis=1)
     bad = ~np.isfinite(length) | (length < 1e-12)
     normals[~bad] /= length[~bad, None]
     if bad.any():
-        fn = face_normals(positions, faces)
+        fn = face_normals(positions, faces) if fn is None else fn
         fallback = np.zeros_like(normals)
         fallback[:, 2] = 1.0
         good_face = np.linalg.norm(fn, axis=1) > 0
@@ -362,14 +391,9 @@ def repair_normals(normals, positions, faces):
     return normals, int(bad.sum())
 
 
-def load_mesh(path):
-    """MeshData and LoadReport for a mesh file. Raises UserError for unreadable or empty input."""
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise UserError(f"{path}: no such file")
-    if os.path.isdir(path):
-        raise UserError(f"{path}: is a directory, not a mesh file")
-    parts = _parts(path)
+def _concatenate(path, parts):
+    """(positions (V, 3) float64 with every zero +0.0, file normals (V, 3) float64 or None,
+    faces (F, 3) int32) of the parts with faces, checked."""
     positions, normals, faces = [], [], []
     offset = 0
     had_file_normals = bool(parts) and all(n is not None for _, n, _ in parts)
@@ -384,57 +408,98 @@ def load_mesh(path):
         if not np.isfinite(v).all():
             raise UserError(f"{path}: vertex positions contain NaN or Inf")
         positions.append(v)
-        normals.append(n if n is not None and had_file_normals else np.full(v.shape, np.nan))
-        faces.append(f + offset)
+        if had_file_normals:
+            normals.append(n)
+        faces.append(f + offset if offset else f)
         offset += len(v)
     if not faces:
         raise UserError(f"{path}: contains no triangles (empty, truncated or not a mesh file)")
+    if offset >= 2**31:
+        raise UserError(f"{path}: {offset} vertices; at most {2**31 - 1} are supported")
     # Adding +0.0 turns -0.0 into +0.0 and changes nothing else: exact-equality merging then
     # sees equal values as equal bits, whichever sign of zero a file wrote.
-    positions = np.concatenate(positions) + 0.0
-    faces = np.concatenate(faces)
-    normals = np.concatenate(normals)
+    positions = (np.concatenate(positions) if len(positions) > 1 else positions[0]) + 0.0
+    normals = np.concatenate(normals).astype(np.float64) if had_file_normals else None
+    faces = np.concatenate(faces).astype(np.int32)
+    return positions, normals, faces
+
+
+def load_mesh(path):
+    """MeshData and LoadReport for a mesh file. Raises UserError for unreadable or empty input."""
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise UserError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a directory, not a mesh file")
+    positions, normals, faces = _concatenate(path, _parts(path))
+    had_file_normals = normals is not None
 
     # Drop faces that cover no area (repeated index or collinear corners): they raster nothing
     # and have no normal.
-    area2 = np.linalg.norm(np.cross(positions[faces[:, 1]] - positions[faces[:, 0]],
-                                    positions[faces[:, 2]] - positions[faces[:, 0]]), axis=1)
+    cross = _face_cross(positions, faces)
+    area2 = np.linalg.norm(cross, axis=1)
     keep = area2 > 0
-    dropped = int((~keep).sum())
-    faces = faces[keep]
-    if len(faces) == 0:
+    dropped = len(faces) - int(keep.sum())
+    if len(faces) == dropped:
         raise UserError(f"{path}: every triangle has zero area")
     # Exact duplicates (same corners, same winding) draw the same pixels twice: drop them.
     # A face repeated with the opposite winding is a two-sided "fin" and is kept.
-    canonical = _rotate_min_first(faces).astype(np.int64)
-    order = np.lexsort((canonical[:, 2], canonical[:, 1], canonical[:, 0]))
-    ranked = canonical[order]
-    repeat = np.r_[False, (ranked[1:] == ranked[:-1]).all(axis=1)]
-    keep_dup = np.ones(len(faces), bool)
-    keep_dup[order[repeat]] = False  # a stable sort keeps the first occurrence of each face
-    duplicates = int(repeat.sum())
-    faces = faces[keep_dup]
+    if dropped:
+        faces, cross, area2 = faces[keep], cross[keep], area2[keep]
+    keep = _first_occurrences(faces, len(positions))
+    duplicates = len(faces) - int(keep.sum())
+    if duplicates:
+        faces, cross, area2 = faces[keep], cross[keep], area2[keep]
+    del keep
     non_manifold, inconsistent = edge_defects(faces)
     # Unreferenced vertices carry no shading and would only inflate the counts below.
     used = np.zeros(len(positions), bool)
     used[faces.reshape(-1)] = True
-    new_index = np.cumsum(used) - 1
-    positions, normals, faces = positions[used], normals[used], new_index[faces]
+    if not used.all():
+        faces = (np.cumsum(used, dtype=np.int64) - 1).astype(np.int32)[faces]
+        positions = positions[used]
+        normals = normals[used] if had_file_normals else None
+    del used
 
+    fn = _unit(cross, area2)  # face_normals(positions, faces), from the same cross product
+    del cross, area2
+    unique, merged = unique_rows(positions)
     if not had_file_normals:
-        normals = smooth_normals(positions, faces)
+        normals = _smooth_normals(positions, faces, fn, merged, len(unique))
     else:
         # Zero-length or NaN file normals take the smooth normal where that one is usable.
         bad = ~(np.linalg.norm(normals, axis=1) > 1e-12)
         if bad.any():
-            normals[bad] = smooth_normals(positions, faces)[bad]
+            normals[bad] = _smooth_normals(positions, faces, fn, merged, len(unique))[bad]
     bad_before = int((~(np.linalg.norm(normals, axis=1) > 1e-12)).sum())
-    normals, repaired = repair_normals(normals, positions, faces)
+    normals, repaired = repair_normals(normals, positions, faces, fn)
+    del fn
     normals += 0.0
-    positions, normals, faces = weld(positions, normals, faces)
+    positions, normals, faces = _weld(normals, faces, unique, merged)
     return (MeshData(positions, normals, faces),
             LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
                        non_manifold, inconsistent))
+
+
+def _first_occurrences(faces, vertex_count):
+    """(F,) bool: False for a face whose corners, in the same cyclic order, an earlier face
+    already has."""
+    canonical = _rotate_min_first(faces).astype(np.int64)
+    n = np.int64(max(vertex_count, 1))
+    if vertex_count < 2**20:
+        # One int64 key per face (n^3 < 2^60): one stable sort instead of lexsort's three.
+        key = (canonical[:, 0] * n + canonical[:, 1]) * n + canonical[:, 2]
+        del canonical
+        order = np.argsort(key, kind="stable")
+        ranked = key[order]
+        repeat = np.r_[False, ranked[1:] == ranked[:-1]]
+    else:
+        order = np.lexsort((canonical[:, 2], canonical[:, 1], canonical[:, 0]))
+        ranked = canonical[order]
+        repeat = np.r_[False, (ranked[1:] == ranked[:-1]).all(axis=1)]
+    keep = np.ones(len(faces), bool)
+    keep[order[repeat]] = False  # a stable sort keeps the first occurrence of each face
+    return keep
 
 
 def _rotate_min_first(faces):
@@ -469,9 +534,30 @@ def weld(positions, normals, faces):
     """Merge vertices equal in both position and normal, so edges across UV or patch seams are
     shared by index (the adaptive split relies on shared edges to stay crack-free). Vertices with
     one position but different normals stay apart: those are creases the file asked for."""
-    unique, inverse = unique_rows(np.concatenate([positions, normals], axis=1))
-    return (np.ascontiguousarray(unique[:, :3]), np.ascontiguousarray(unique[:, 3:]),
-            inverse[faces].astype(np.int32))
+    unique, merged = unique_rows(positions)
+    return _weld(normals, faces, unique, merged)
+
+
+def _weld(normals, faces, unique_positions, merged):
+    """weld() given the merged positions (unique_positions[merged] == positions). The result is
+    sorted by (position, normal), as np.unique over the six columns sorts it."""
+    count = len(unique_positions)
+    # The first vertex of each merged position; if every vertex has its position's normal (no
+    # creases, the usual case), welding is the position merge itself.
+    first = np.empty(count, np.int64)
+    first[merged[::-1]] = np.arange(len(merged) - 1, -1, -1)
+    if (normals == normals[first][merged]).all():
+        return (unique_positions, np.ascontiguousarray(normals[first]),
+                merged[faces].astype(np.int32))
+    # Creases: sort by (merged position, normal); merged indices follow position order.
+    order = np.lexsort((normals[:, 2], normals[:, 1], normals[:, 0], merged))
+    ranked_m, ranked_n = merged[order], normals[order]
+    new = np.r_[True, (ranked_m[1:] != ranked_m[:-1])
+                | (ranked_n[1:] != ranked_n[:-1]).any(axis=1)]
+    inverse = np.empty(len(merged), np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return (np.ascontiguousarray(unique_positions[ranked_m[new]]),
+            np.ascontiguousarray(ranked_n[new]), inverse[faces].astype(np.int32))
 
 
 def mesh_extensions():

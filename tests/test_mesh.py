@@ -305,3 +305,43 @@ def test_unique_rows_matches_numpy(rng):
     ref_unique, ref_inverse = np.unique(rows, axis=0, return_inverse=True)
     np.testing.assert_array_equal(unique, ref_unique)
     np.testing.assert_array_equal(inverse, ref_inverse.reshape(-1))
+
+
+def _weld_reference(positions, normals, faces):
+    unique, inverse = np.unique(np.concatenate([positions, normals], axis=1), axis=0,
+                                return_inverse=True)
+    return unique[:, :3], unique[:, 3:], inverse.reshape(-1)[faces]
+
+
+@pytest.mark.parametrize("creases", [False, True])
+def test_weld_matches_np_unique_over_position_and_normal(rng, creases):
+    from renderer.mesh import weld
+
+    pos = rng.integers(0, 4, (300, 3)).astype(np.float64)  # many shared positions
+    _, group = np.unique(pos, axis=0, return_inverse=True)
+    normals = rng.normal(size=(group.max() + 1, 3))[group.reshape(-1)]  # one per position
+    if creases:
+        normals[::7] = rng.normal(size=normals[::7].shape)
+    faces = rng.integers(0, len(pos), (400, 3))
+    for mine, ref in zip(weld(pos, normals, faces), _weld_reference(pos, normals, faces)):
+        np.testing.assert_array_equal(mine, ref)
+
+
+def test_smooth_normals_keep_the_bits_of_the_per_corner_sum(rng):
+    # The np.add.at formulation the bincount one replaced, corner by corner.
+    from renderer.mesh import face_normals
+
+    pos, faces = _grid(12, rng)
+    pos = np.concatenate([pos, pos[:20]])  # duplicated positions merge
+    faces = np.concatenate([faces, rng.integers(len(pos) - 20, len(pos), (5, 3))])
+    unique, merged = np.unique(pos, axis=0, return_inverse=True)
+    merged = merged.reshape(-1)
+    fn = face_normals(pos, faces)
+    acc = np.zeros((len(unique), 3))
+    for corner in range(3):
+        a = pos[faces[:, corner]]
+        b = pos[faces[:, (corner + 1) % 3]] - a
+        c = pos[faces[:, (corner + 2) % 3]] - a
+        angle = np.arctan2(np.linalg.norm(np.cross(b, c), axis=1), np.einsum("ij,ij->i", b, c))
+        np.add.at(acc, merged[faces[:, corner]], fn * angle[:, None])
+    assert np.array_equal(smooth_normals(pos, faces).view(np.uint64), acc[merged].view(np.uint64))
