@@ -107,20 +107,20 @@ def _high_water():
 
 
 class Sampler:
-    """Peak resident set since the last reset(), sampled every millisecond."""
+    """The resident set sampled every millisecond by a daemon thread: (time, bytes) pairs."""
 
     def __init__(self):
-        self.peak = _rss()
+        self.samples = [(time.perf_counter(), _rss())]
         self.stop = False
         threading.Thread(target=self._run, daemon=True).start()
 
     def _run(self):
         while not self.stop:
-            self.peak = max(self.peak, _rss())
+            self.samples.append((time.perf_counter(), _rss()))
             time.sleep(0.001)
 
-    def reset(self):
-        self.peak = _rss()
+    def peak(self, t0, t1):
+        return max((r for t, r in self.samples if t0 <= t <= t1), default=0)
 
 
 def run_worker(mesh, shading, width, height, out_json):
@@ -137,13 +137,13 @@ def run_worker(mesh, shading, width, height, out_json):
     @contextmanager
     def stage(name):
         start, water = _rss(), _high_water()
-        sampler.reset()
         t = time.perf_counter()
         yield
-        ms = (time.perf_counter() - t) * 1e3
+        t_end = time.perf_counter()
+        ms = (t_end - t) * 1e3
         end, water_after = _rss(), _high_water()
         # A new high-water mark set during the stage is a peak the samples may have missed.
-        peak = max(sampler.peak, end, water_after if water_after > water else 0)
+        peak = max(sampler.peak(t, t_end), start, end, water_after if water_after > water else 0)
         records.append(dict(stage=name, ms=round(ms, 1), start_mb=round(start / MB),
                             peak_mb=round(peak / MB), end_mb=round(end / MB)))
 

@@ -8,9 +8,10 @@ import numpy as np
 from . import __version__
 from .errors import UserError
 from .atomic_write import write_json  # noqa: F401  (re-exported for the CLI)
-from .image_io import check_writable, write_image
+from .image_io import check_writable, warm_up_encoder, write_image
 from .mesh import PLAIN_FORMATS, mesh_extensions
-from .pipeline import render, warm_up  # noqa: F401  (re-exported for the CLI)
+from .pipeline import render  # noqa: F401  (re-exported for the CLI)
+from .pipeline import warm_up as warm_up_pipeline
 from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
 
 # The mesh formats an unknown-extension error names first (trimesh reads more).
@@ -47,6 +48,15 @@ def check_outputs(image_path, stats_path=None, *extra_images):
             raise UserError(f"{stats_path}: folder {folder} does not exist")
         if not os.access(folder, os.W_OK):
             raise UserError(f"{stats_path}: folder {folder} is not writable")
+
+
+def warm_up(scene):
+    """Compile or load from the cache every kernel rendering and writing `scene` will call (the
+    pipeline's and the image encoder's), so the stage timings hold none of it. Returns ms."""
+    t = time.perf_counter()
+    warm_up_pipeline(scene)
+    warm_up_encoder()
+    return (time.perf_counter() - t) * 1e3
 
 
 def set_threads(threads):

@@ -81,6 +81,11 @@ def to_8bit(linear):
     return out.reshape(linear.shape)
 
 
+def warm_up_encoder():
+    """Compile (or load from Numba's cache) the encode kernel on a one-pixel image."""
+    to_8bit(np.zeros((1, 1, 3), np.float32))
+
+
 @njit_parallel
 def _encode_8bit(flat, thresholds, out):
     """out[i] = how many of thresholds[:255] are <= flat[i]: a branch-free binary search, 8

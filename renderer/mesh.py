@@ -305,8 +305,20 @@ def _cross(a, b):
 
 def _face_cross(positions, faces):
     """(F, 3) (p1 - p0) x (p2 - p0): twice the area times the unit normal."""
-    p0 = positions[faces[:, 0]]
-    return _cross(positions[faces[:, 1]] - p0, positions[faces[:, 2]] - p0)
+    out = np.empty((len(faces), 3))
+    for rows in _chunks(len(faces)):
+        f = faces[rows]
+        p0 = positions[f[:, 0]]
+        out[rows] = _cross(positions[f[:, 1]] - p0, positions[f[:, 2]] - p0)
+    return out
+
+
+def _row_norms(v):
+    """(N,) np.linalg.norm(v, axis=1), a slice at a time (the same bits, no (N, 3) squares)."""
+    out = np.empty(len(v))
+    for rows in _chunks(len(v)):
+        out[rows] = np.linalg.norm(v[rows], axis=1)
+    return out
 
 
 def _unit(cross, length):
@@ -332,17 +344,17 @@ def smooth_normals(positions, faces):
 def _smooth_normals(positions, faces, fn, merged, merged_count):
     """smooth_normals with the face normals fn (F, 3) and the merged positions (inverse (V,)
     into merged_count unique positions) given."""
-    # Corner angles from the three edge vectors; p0 - p1 is exactly -(p1 - p0), so these are
-    # the values the per-corner differences gave.
-    p0, p1, p2 = (positions[faces[:, k]] for k in range(3))
-    e01, e02, e12 = p1 - p0, p2 - p0, p2 - p1
-    del p0, p1, p2
+    # Corner angles from the three edge vectors, a slice of faces at a time; p0 - p1 is exactly
+    # -(p1 - p0), so these are the values the per-corner differences gave.
     angle = np.empty((3, len(faces)))
-    for corner, (b, c) in enumerate(((e01, e02), (e12, -e01), (-e02, -e12))):
-        cos = np.einsum("ij,ij->i", b, c)
-        sin = np.linalg.norm(_cross(b, c), axis=1)
-        np.arctan2(sin, cos, out=angle[corner])  # well defined for degenerate corners (0 weight)
-    del e01, e02, e12
+    for rows in _chunks(len(faces)):
+        p0, p1, p2 = (positions[faces[rows, k]] for k in range(3))
+        e01, e02, e12 = p1 - p0, p2 - p0, p2 - p1
+        for corner, (b, c) in enumerate(((e01, e02), (e12, -e01), (-e02, -e12))):
+            cos = np.einsum("ij,ij->i", b, c)
+            sin = np.linalg.norm(_cross(b, c), axis=1)
+            # Well defined for degenerate corners (0 weight).
+            np.arctan2(sin, cos, out=angle[corner, rows])
     # Sum fn * angle per merged position, corner 0 of every face first, then corner 1, then
     # corner 2: bincount adds in that order, the order np.add.at over the corners took, so the
     # sums keep their bits.
@@ -437,7 +449,7 @@ def load_mesh(path):
     # Drop faces that cover no area (repeated index or collinear corners): they raster nothing
     # and have no normal.
     cross = _face_cross(positions, faces)
-    area2 = np.linalg.norm(cross, axis=1)
+    area2 = _row_norms(cross)
     keep = area2 > 0
     dropped = len(faces) - int(keep.sum())
     if len(faces) == dropped:
@@ -484,16 +496,18 @@ def load_mesh(path):
 def _first_occurrences(faces, vertex_count):
     """(F,) bool: False for a face whose corners, in the same cyclic order, an earlier face
     already has."""
-    canonical = _rotate_min_first(faces).astype(np.int64)
     n = np.int64(max(vertex_count, 1))
     if vertex_count < 2**20:
         # One int64 key per face (n^3 < 2^60): one stable sort instead of lexsort's three.
-        key = (canonical[:, 0] * n + canonical[:, 1]) * n + canonical[:, 2]
-        del canonical
+        key = np.empty(len(faces), np.int64)
+        for rows in _chunks(len(faces)):
+            c = _rotate_min_first(faces[rows]).astype(np.int64)
+            key[rows] = (c[:, 0] * n + c[:, 1]) * n + c[:, 2]
         order = np.argsort(key, kind="stable")
         ranked = key[order]
         repeat = np.r_[False, ranked[1:] == ranked[:-1]]
     else:
+        canonical = _rotate_min_first(faces).astype(np.int64)
         order = np.lexsort((canonical[:, 2], canonical[:, 1], canonical[:, 0]))
         ranked = canonical[order]
         repeat = np.r_[False, (ranked[1:] == ranked[:-1]).all(axis=1)]
@@ -513,21 +527,44 @@ def edge_defects(faces):
     """(non-manifold edge count, inconsistently wound edge count) over vertex indices: an
     undirected edge used by more than two faces; a directed edge used twice (its two faces
     disagree on the winding)."""
-    a = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]]).astype(np.int64)
-    b = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]]).astype(np.int64)
-    n = int(max(a.max(), b.max())) + 1
+    n = np.int64(faces.max()) + 1
     # One int64 key per edge (n^2 < 2^63 for any mesh that fits in memory): a 1-D sort, far
-    # cheaper than np.unique over rows.
-    directed = np.sort(a * n + b)
-    undirected = np.sort(np.minimum(a, b) * n + np.maximum(a, b))
+    # cheaper than np.unique over rows. Filled a slice at a time and sorted in place, so the
+    # only full-size arrays are the two key arrays.
+    directed = np.empty(3 * len(faces), np.int64)
+    undirected = np.empty_like(directed)
+    for corner in range(3):
+        for rows in _chunks(len(faces)):
+            a = faces[rows, corner].astype(np.int64)
+            b = faces[rows, (corner + 1) % 3].astype(np.int64)
+            at = slice(corner * len(faces) + rows.start, corner * len(faces) + rows.stop)
+            directed[at] = a * n + b
+            undirected[at] = np.minimum(a, b) * n + np.maximum(a, b)
+    directed.sort()
+    undirected.sort()
     return _max_run_over(undirected, 2), _max_run_over(directed, 1)
 
 
 def _max_run_over(sorted_keys, limit):
-    """How many distinct keys occur more than `limit` times in a sorted array."""
-    starts = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
-    runs = np.diff(np.r_[starts, len(sorted_keys)])
-    return int((runs > limit).sum())
+    """How many distinct keys occur more than `limit` times in a sorted array: a run longer than
+    limit has its first element equal to the one `limit` places on."""
+    if len(sorted_keys) <= limit:
+        return 0
+    long_run = sorted_keys[limit:] == sorted_keys[:-limit]
+    run_start = np.empty(len(long_run), bool)
+    run_start[0] = True
+    np.not_equal(sorted_keys[1:len(long_run)], sorted_keys[:len(long_run) - 1], out=run_start[1:])
+    return int(np.count_nonzero(long_run & run_start))
+
+
+# Faces per slice where work goes a slice at a time: temporaries of ~24 MB per (F, 3) float64
+# array instead of full-size ones (a 10M-face mesh would need 240 MB for each).
+CHUNK = 1 << 20
+
+
+def _chunks(count):
+    """Slices covering range(count) in steps of CHUNK."""
+    return [slice(i, min(i + CHUNK, count)) for i in range(0, count, CHUNK)] or [slice(0, 0)]
 
 
 def weld(positions, normals, faces):

@@ -345,3 +345,34 @@ def test_smooth_normals_keep_the_bits_of_the_per_corner_sum(rng):
         angle = np.arctan2(np.linalg.norm(np.cross(b, c), axis=1), np.einsum("ij,ij->i", b, c))
         np.add.at(acc, merged[faces[:, corner]], fn * angle[:, None])
     assert np.array_equal(smooth_normals(pos, faces).view(np.uint64), acc[merged].view(np.uint64))
+
+
+def test_slices_do_not_change_the_result(tmp_path, monkeypatch, rng):
+    # Work done a slice of faces at a time (for memory) gives the bits of one slice.
+    from renderer import mesh as mesh_module
+
+    pos, faces = _grid(20, rng)
+    faces = np.concatenate([faces, faces[:9], faces[:5, ::-1]])  # duplicates and fins
+    path = tmp_path / "g.ply"
+    path.write_bytes(_ply_bytes(pos, faces))
+    whole, report = load_mesh(str(path))
+    monkeypatch.setattr(mesh_module, "CHUNK", 7)
+    sliced, sliced_report = load_mesh(str(path))
+    assert report == sliced_report and report.dropped_duplicate_faces == 9
+    for a, b in zip(whole, sliced):
+        assert np.array_equal(a, b)
+
+
+def test_edge_defect_counts_against_counting_every_edge(rng):
+    from collections import Counter
+
+    from renderer.mesh import edge_defects
+
+    faces = rng.integers(0, 12, (200, 3))
+    faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
+                  & (faces[:, 0] != faces[:, 2])]
+    directed = Counter((int(f[k]), int(f[(k + 1) % 3])) for f in faces for k in range(3))
+    undirected = Counter(tuple(sorted(e)) for f in faces for e in
+                         ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])))
+    expected = (sum(c > 2 for c in undirected.values()), sum(c > 1 for c in directed.values()))
+    assert edge_defects(faces) == expected
