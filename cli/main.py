@@ -9,6 +9,24 @@ MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, 
 SHADINGS = ["flat", "gouraud", "paper", "adaptive", "phong", "hybrid"]
 
 
+def _is_command_process():
+    """True when this process is the `gouraud` command itself (the console script or
+    `python -m gouraud_cli.main`), not a test runner or a program calling main()."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    return (os.path.basename(argv0) in ("gouraud", "gouraud.exe")
+            or os.path.abspath(argv0) == os.path.abspath(__file__))
+
+
+def _exit_now(code):
+    """Exit at once after a finished command. Tearing down the interpreter (freeing Numba's and
+    LLVM's objects, numpy's arrays, thousands of modules) takes 150 ms, 13% of a whole bunny
+    render; every output is already written, closed and renamed into place, and no atexit
+    handler of ours or of the libraries we use does work that matters, so skip it."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 def _fail(message, verbose):
     if verbose:
         import traceback
@@ -97,6 +115,8 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
     for warning in result.warnings:
         click.echo(f"warning: {warning}", err=True)
     click.echo(api.summary(stats, output), err=True)
+    if _is_command_process():
+        _exit_now(0)
 
 
 @main.command()

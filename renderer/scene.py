@@ -2,10 +2,8 @@
 
 Every error names the file and the key (dotted, e.g. `lights[1].direction`) and is a UserError.
 """
-import difflib
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -105,7 +103,7 @@ class _Checker:
             self.fail(key, f"expected a table, got {_kind(value)}")
         for k in value:
             if k not in allowed:
-                close = difflib.get_close_matches(k, allowed, n=1)
+                close = _close_matches(k, allowed)
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
                 where = f"{key}.{k}" if key else k
                 self.fail(where, f"unknown key{hint}; allowed: {', '.join(allowed)}")
@@ -151,10 +149,16 @@ class _Checker:
         if not isinstance(value, str):
             self.fail(key, f"expected a string, got {_kind(value)}")
         if value not in choices:
-            close = difflib.get_close_matches(value, choices, n=1)
+            close = _close_matches(value, choices)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             self.fail(key, f"'{value}' is not one of {', '.join(choices)}{hint}")
         return value
+
+
+def _close_matches(word, choices):
+    import difflib  # only for error messages
+
+    return difflib.get_close_matches(word, choices, n=1)
 
 
 def _kind(value):
@@ -170,6 +174,8 @@ def _nonzero(check, v, key):
 
 def parse_scene_text(text, path):
     """Scene from TOML text; `path` names the file in messages and anchors relative mesh paths."""
+    import tomllib  # here, not at the top: a bare mesh file (the common case) needs no TOML
+
     check = _Checker(path)
     try:
         doc = tomllib.loads(text)

@@ -117,3 +117,23 @@ def test_outputs_get_normal_permissions(tmp_path):
     os.umask(umask)
     for f in (out, stats):
         assert (f.stat().st_mode & 0o777) == (0o666 & ~umask)
+
+
+def test_the_command_process_exits_at_once_with_everything_written(tmp_path):
+    # The real command skips interpreter teardown (os._exit) after a render: exit code 0, the
+    # summary on stderr, the image and stats complete. CliRunner runs (above) return normally.
+    import subprocess
+    import sys
+
+    from gouraud_cli.main import _is_command_process
+
+    assert not _is_command_process()
+    path = quad_scene(str(tmp_path))
+    out, stats = tmp_path / "q.png", tmp_path / "s.json"
+    proc = subprocess.run([sys.executable, "-m", "gouraud_cli.main", "render", path, "-o", str(out),
+                           "--width", "20", "--height", "10", "--stats-json", str(stats)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith(f"{out}: 20x10 gouraud")
+    assert read_image(str(out)).shape == (10, 20, 3)
+    assert json.loads(stats.read_text())["width"] == 20
