@@ -17,8 +17,9 @@ from .errors import UserError
 from .jit import njit_parallel
 
 # PNG: one filter (Up, 0x20) at zlib level 3 instead of libpng's per-row filter search at
-# OpenImageIO's level 6. Measured on 1920x1080 renders (benchmarks/README.md): 21-31 ms instead of
-# 74-104 ms, files 20-34% larger (bunny 160 KB instead of 134 KB). Lossless either way.
+# OpenImageIO's level 6. Measured on three 1920x1080 renders (bunny gouraud and phong, shapes
+# scene; median of 7 writes on 2 cores): 20-31 ms instead of 74-104 ms, files 20-34% larger
+# (bunny 160 KB instead of 134 KB). Level 1 saves 3-10 ms more for 10% more size. Lossless.
 PNG_SETTINGS = {"png:filter": 0x20, "png:compressionLevel": 3}
 
 LINEAR_HALF = {".exr"}
@@ -88,9 +89,9 @@ def warm_up_encoder():
 
 @njit_parallel
 def _encode_8bit(flat, thresholds, out):
-    """out[i] = how many of thresholds[:255] are <= flat[i]: a branch-free binary search, 8
-    steps over the 256 sorted entries (the NaN pad never passes, nor does a NaN input, so NaN
-    gives 0; -inf 0, +inf 255)."""
+    """out[i] = how many of thresholds[:255] are <= flat[i]: a binary search of 8 fixed steps
+    over the 256 sorted entries (the NaN pad never passes, nor does a NaN input, so NaN gives 0;
+    -inf 0, +inf 255)."""
     for i in prange(flat.size):
         x = flat[i]
         k = 0

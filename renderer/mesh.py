@@ -293,6 +293,16 @@ def _ply_ascii_body(body, names, vtypes, nv, nf, index_type):
     return vertex, face_rows[:, 0], index.astype(index_type)
 
 
+# Faces per slice where work goes a slice at a time: temporaries of ~24 MB per (F, 3) float64
+# array instead of full-size ones (a 10M-face mesh would need 240 MB for each).
+CHUNK = 1 << 20
+
+
+def _chunks(count):
+    """Slices covering range(count) in steps of CHUNK."""
+    return [slice(i, min(i + CHUNK, count)) for i in range(0, count, CHUNK)] or [slice(0, 0)]
+
+
 def _cross(a, b):
     """Row-wise a x b of (N, 3) arrays: np.cross's products and differences in its order (so
     the same bits), without its copies and axis shuffles (2x faster)."""
@@ -555,16 +565,6 @@ def _max_run_over(sorted_keys, limit):
     run_start[0] = True
     np.not_equal(sorted_keys[1:len(long_run)], sorted_keys[:len(long_run) - 1], out=run_start[1:])
     return int(np.count_nonzero(long_run & run_start))
-
-
-# Faces per slice where work goes a slice at a time: temporaries of ~24 MB per (F, 3) float64
-# array instead of full-size ones (a 10M-face mesh would need 240 MB for each).
-CHUNK = 1 << 20
-
-
-def _chunks(count):
-    """Slices covering range(count) in steps of CHUNK."""
-    return [slice(i, min(i + CHUNK, count)) for i in range(0, count, CHUNK)] or [slice(0, 0)]
 
 
 def weld(positions, normals, faces):
