@@ -123,6 +123,22 @@ class Sampler:
         return max((r for t, r in self.samples if t0 <= t <= t1), default=0)
 
 
+# Steps of renderer/pipeline.py recorded inside its stages, when present.
+STEPS = ("load_world", "_split", "_light_surface", "check_fits", "to_clip", "clip_triangles",
+         "setup_triangles", "rasterize", "resolve_pixels", "_extra_outputs")
+
+
+def _array_bytes(value):
+    """Bytes of the numpy arrays in value (arrays, tuples, NamedTuples, lists, dicts)."""
+    if isinstance(value, np.ndarray):
+        return value.nbytes
+    if isinstance(value, dict):
+        return sum(_array_bytes(v) for v in value.values())
+    if isinstance(value, (tuple, list)):
+        return sum(_array_bytes(v) for v in value)
+    return 0
+
+
 def run_worker(mesh, shading, width, height, out_json):
     t_start, rss_start = time.perf_counter(), _rss()
     sys.path.insert(0, PROJECT)
@@ -138,14 +154,33 @@ def run_worker(mesh, shading, width, height, out_json):
     def stage(name):
         start, water = _rss(), _high_water()
         t = time.perf_counter()
-        yield
+        extra = {}
+        yield extra
         t_end = time.perf_counter()
         ms = (t_end - t) * 1e3
         end, water_after = _rss(), _high_water()
         # A new high-water mark set during the stage is a peak the samples may have missed.
         peak = max(sampler.peak(t, t_end), start, end, water_after if water_after > water else 0)
         records.append(dict(stage=name, ms=round(ms, 1), start_mb=round(start / MB),
-                            peak_mb=round(peak / MB), end_mb=round(end / MB)))
+                            peak_mb=round(peak / MB), end_mb=round(end / MB), **extra))
+
+    # The pipeline's steps inside its stages, where they exist under these names (so a renamed
+    # step is skipped, not an error): each call is recorded like a stage, with the bytes of the
+    # arrays it returns.
+    def wrap(name, fn):
+        def wrapped(*args, **kwargs):
+            if not in_render[0]:
+                return fn(*args, **kwargs)
+            with stage("    " + name) as extra:
+                result = fn(*args, **kwargs)
+                extra["returned_mb"] = round(_array_bytes(result) / MB)
+            return result
+        return wrapped
+
+    for name in STEPS:
+        fn = getattr(pipeline, name, None)
+        if callable(fn):
+            setattr(pipeline, name, wrap(name, fn))
 
     real_stage = getattr(pipeline, "_stage", None)
     if real_stage is not None:
@@ -184,10 +219,12 @@ def run_worker(mesh, shading, width, height, out_json):
 @click.option("--shadings", default="gouraud,phong", show_default=True)
 @click.option("--adaptive-up-to", type=int, default=1_000_000, show_default=True,
               help="Also run --shading adaptive on meshes up to this many triangles.")
+@click.option("--normals", type=click.Choice(["both", "with", "without"]), default="both",
+              show_default=True, help="Meshes with vertex normals, without, or both.")
 @click.option("--stages/--no-stages", default=True, show_default=True,
               help="Per-stage resident set from an in-process worker run.")
 @click.option("--worker", nargs=5, hidden=True, default=None)
-def main(sizes, width, height, shadings, adaptive_up_to, stages, worker):
+def main(sizes, width, height, shadings, adaptive_up_to, normals, stages, worker):
     if worker:
         mesh, shading, w, h, out_json = worker
         return run_worker(mesh, shading, int(w), int(h), out_json)
@@ -208,7 +245,8 @@ def main(sizes, width, height, shadings, adaptive_up_to, stages, worker):
                             os.path.join(work, "w.png"), "--width", "64", "--height", "48"], work)
         rows = []
         for n in (int(s) for s in sizes.split(",")):
-            for with_normals in (False, True):
+            for with_normals in {"both": (False, True), "with": (True,),
+                                 "without": (False,)}[normals]:
                 mesh = os.path.join(work, f"torus_{n}_{'n' if with_normals else 'p'}.ply")
                 t = time.perf_counter()
                 write_ply(mesh, *torus(n, with_normals))
@@ -247,12 +285,14 @@ def main(sizes, width, height, shadings, adaptive_up_to, stages, worker):
                             rec = json.load(fh)
                         row["stages"] = rec["records"]
                         print(f"    per stage (resident MB: start -> peak -> end; worker max RSS "
-                              f"{rec['max_rss_mb']} MB; indented: the pipeline's stages, in "
-                              "order, inside render):")
+                              f"{rec['max_rss_mb']} MB; indented: the pipeline's stages and "
+                              "their steps, in the order they ended):")
                         for r in rec["records"]:
-                            print(f"      {r['stage']:14s} {r['start_mb']:6d} -> {r['peak_mb']:6d} "
+                            returned = (f", returns {r['returned_mb']} MB of arrays"
+                                        if "returned_mb" in r else "")
+                            print(f"      {r['stage']:18s} {r['start_mb']:6d} -> {r['peak_mb']:6d} "
                                   f"-> {r['end_mb']:6d}   (+{r['peak_mb'] - r['start_mb']} MB "
-                                  f"peak, {r['ms']:.0f} ms)")
+                                  f"peak, {r['ms']:.0f} ms{returned})")
                 os.remove(mesh)
         print("\n" + json.dumps(rows))
     finally:

@@ -1,4 +1,6 @@
 """Loading: file normals kept, smooth normals computed over merged positions, repairs."""
+import os
+
 import numpy as np
 import pytest
 
@@ -376,3 +378,25 @@ def test_edge_defect_counts_against_counting_every_edge(rng):
                          ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])))
     expected = (sum(c > 2 for c in undirected.values()), sum(c > 1 for c in directed.values()))
     assert edge_defects(faces) == expected
+
+
+def test_the_memory_benchmark_torus_loads_clean(tmp_path):
+    # benchmarks/bench_memory.py's generated meshes: closed, no defects, file normals kept.
+    import importlib.util
+
+    from tests.conftest import PROJECT
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_memory", os.path.join(PROJECT, "benchmarks", "bench_memory.py"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    for normals in (False, True):
+        pos, nrm, faces = bench.torus(5000, normals)
+        path = str(tmp_path / "t.ply")
+        bench.write_ply(path, pos, nrm, faces)
+        _same_parts(path)
+        mesh, report = load_mesh(path)
+        assert len(mesh.faces) == len(faces) >= 5000 and len(mesh.positions) == len(pos)
+        assert report == (0, 0, normals, 0, 0, 0)
+        if normals:  # the file's analytic normals, welded with their positions
+            assert np.abs(np.linalg.norm(mesh.normals, axis=1) - 1).max() < 1e-6
