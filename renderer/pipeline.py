@@ -7,15 +7,16 @@ from typing import NamedTuple
 import numpy as np
 
 from . import camera as cam
-from .clip import clip_triangles, to_clip
+from .clip import to_clip
 from .memory import check_fits
 from .mesh import load_mesh
-from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, resolve_pixels
-from .raster import rasterize, setup_triangles
+from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, Surface
+from .raster import bin_triangles, rasterize, setup_triangles
 from .scene import auto_camera
 from .plan import plan_effects
 from .shading import (TERMS_AMBIENT, TERMS_AMBIENT_DIFFUSE, TERMS_DIFFUSE, TERMS_SPECULAR,
                       make_lights, make_materials, oriented_face_normals, shade_vertices)
+from .tiles import render_image
 
 PIXEL_MODE = {"flat": MODE_FLAT, "gouraud": MODE_GOURAUD, "paper": MODE_GOURAUD,
               "adaptive": MODE_GOURAUD, "phong": MODE_PHONG, "hybrid": MODE_HYBRID}
@@ -110,19 +111,14 @@ def _oriented_face_normals(world):
     return out
 
 
-def pixel_normals(vis, setup, raster_tris, world):
+def pixel_normals(vis, world):
     """(H, W, 3) float32 unit world-space normals as Phong interpolates them; 0 on background."""
-    out = np.zeros(vis.triangle.shape + (3,), np.float32)
-    covered = vis.triangle >= 0
-    t = vis.triangle[covered]
-    b = np.stack([1.0 - vis.b1[covered] - vis.b2[covered], vis.b1[covered], vis.b2[covered]],
-                 axis=1).astype(np.float64)
-    rows = np.arange(len(t))[:, None]
-    corner_bary = raster_tris.source_bary[t[:, None], setup.corner[t].astype(np.int64)]
-    source_bary = np.einsum("nk,nkj->nj", b, corner_bary)
-    corner_normals = world.normals[world.faces[raster_tris.source_face[t]]]
-    n = np.einsum("nj,njc->nc", source_bary, corner_normals)
-    del rows
+    out = np.zeros(vis.face.shape + (3,), np.float32)
+    covered = vis.face >= 0
+    b1 = vis.b1[covered].astype(np.float64)
+    b2 = vis.b2[covered].astype(np.float64)
+    bary = np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+    n = np.einsum("nj,njc->nc", bary, world.normals[world.faces[vis.face[covered]]])
     length = np.linalg.norm(n, axis=1, keepdims=True)
     out[covered] = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
     return out
@@ -133,13 +129,6 @@ def terms_name(terms):
     names = [n for bit, n in ((TERMS_AMBIENT, "ambient"), (TERMS_DIFFUSE, "diffuse"),
                               (TERMS_SPECULAR, "specular")) if terms & bit]
     return "+".join(names) or "none"
-
-
-def piece_ids(vis, source_face):
-    """(H, W) int32: the mesh face drawn at each pixel, -1 for background."""
-    if len(source_face) == 0:
-        return np.full(vis.triangle.shape, -1, np.int32)
-    return np.where(vis.triangle >= 0, source_face[np.maximum(vis.triangle, 0)], -1).astype(np.int32)
 
 
 def _split(shading, world, materials, lights, eye, settings, split_objects):
@@ -187,22 +176,22 @@ def _highlight_faces(world, materials, lights, eye, settings):
 
 
 def _light_corners(points, normals, material, materials, lights, ambient, eye, terms, two_sided):
-    """(front, back) colours at points (N, 3) with normals (N, 3); back lights -N and is the
-    same array when no material is two-sided."""
-    front = np.empty((len(points), 3))
-    shade_vertices(points, normals, material, materials, lights, ambient, eye, terms, False, front)
-    if not two_sided:
-        return front, front
-    back = np.empty_like(front)
-    shade_vertices(points, normals, material, materials, lights, ambient, eye, terms, True, back)
-    return front, back
+    """(S, N, 3) colours at points (N, 3) with normals (N, 3): [0] lit from the front and, when
+    some material is two-sided (S = 2), [1] lit with -N for the back."""
+    out = np.empty((2 if two_sided else 1, len(points), 3))
+    shade_vertices(points, normals, material, materials, lights, ambient, eye, terms, False,
+                   out[0])
+    if two_sided:
+        shade_vertices(points, normals, material, materials, lights, ambient, eye, terms, True,
+                       out[1])
+    return out
 
 
 class Lighting(NamedTuple):
     """What the pixel stage interpolates; arrays a mode does not read are empty."""
-    face_rgb: tuple       # (front, back) (F, 3) float64: flat
-    vertex_rgb: tuple     # (front, back) (V, 3) float64: gouraud, paper, adaptive, hybrid
-    base_rgb: tuple       # (front, back) (V, 3) float64: hybrid's ambient + diffuse
+    face_rgb: np.ndarray     # (S, F, 3) float64: flat (S: sides, see _light_corners)
+    vertex_rgb: np.ndarray   # (S, V, 3) float64: gouraud, paper, adaptive, hybrid
+    base_rgb: np.ndarray     # (S, V, 3) float64: hybrid's ambient + diffuse
     face_normal: np.ndarray  # (F, 3) float64: flat, and per-pixel lighting's fallback
     face_flag: np.ndarray    # (F,) bool: hybrid's highlight faces
 
@@ -218,7 +207,7 @@ def _light_surface(shading, world, materials, lights, ambient, eye, plan, settin
     """Lighting at faces (flat) or vertices (the Gouraud family), as the plan says."""
     terms = plan.terms
     empty = np.zeros((0, 3))
-    face_rgb = vertex_rgb = base_rgb = (empty, empty)
+    face_rgb = vertex_rgb = base_rgb = np.zeros((1, 0, 3))
     # Face normals: flat shading's normal, and per-pixel lighting's fallback where interpolated
     # normals cancel; the vertex-lit modes never read them.
     face_normal = (_oriented_face_normals(world) if shading in ("flat", "phong", "hybrid")
@@ -242,7 +231,11 @@ def _light_surface(shading, world, materials, lights, ambient, eye, plan, settin
     return Lighting(face_rgb, vertex_rgb, base_rgb, face_normal, face_flag)
 
 
-def _extra_outputs(scene, image, vis, setup, raster_tris, world, source_world, split):
+# Outputs drawn from the frame-sized visibility buffer (written only when one is asked for).
+VISIBILITY_OUTPUTS = ("debug_splits", "depth", "normals")
+
+
+def _extra_outputs(scene, image, vis, world, source_world, split):
     """{kind: image array} for each output asked for besides colour; nothing else is made."""
     outputs = scene.render.outputs
     extras = {}
@@ -252,15 +245,14 @@ def _extra_outputs(scene, image, vis, setup, raster_tris, world, source_world, s
         unsplit = np.zeros(len(world.faces), np.int8)
         face_class = unsplit if split is None else split.face_class
         face_depth = unsplit if split is None else split.face_depth
-        extras["debug_splits"] = split_debug_image(piece_ids(vis, raster_tris.source_face),
-                                                   face_class, face_depth, image,
+        extras["debug_splits"] = split_debug_image(vis.face, face_class, face_depth, image,
                                                    scene.background)
     if "depth" in outputs:
         # NDC depth mapped to [0, 1] (OpenGL's window depth), 1 where nothing was drawn.
         extras["depth"] = np.where(np.isfinite(vis.depth), (vis.depth + 1.0) * 0.5,
                                    1.0).astype(np.float32)[..., None]
     if "normals" in outputs:
-        extras["normals"] = pixel_normals(vis, setup, raster_tris, world)
+        extras["normals"] = pixel_normals(vis, world)
     if "error" in outputs:
         from .debug_view import error_map
         from .scene import with_overrides
@@ -272,8 +264,11 @@ def _extra_outputs(scene, image, vis, setup, raster_tris, world, source_world, s
     return extras
 
 
-def render(scene, world=None):
-    """RenderResult for a validated Scene. `world` may be passed in to skip loading."""
+def render(scene, world=None, keep_visibility=False, out=None):
+    """RenderResult for a validated Scene. `world` may be passed in to skip loading;
+    keep_visibility=True also returns the frame's VisBuffer as extras["vis"] (made anyway when
+    an output needs it); out: a (H, W, 3) float32 frame buffer to render into and return as
+    the image (reused across frames, as a GL framebuffer is)."""
     timings = {"split": 0.0}
     warnings = []
     stats = {}
@@ -307,35 +302,42 @@ def render(scene, world=None):
         clip_from_world = (cam.clip_from_view(camera.fov_y, width / height, camera.near,
                                               camera.far)
                            @ cam.view_from_world(camera.eye, camera.target, camera.up))
-        raster_tris = clip_triangles(to_clip(clip_from_world, world.positions), world.faces)
-    if len(raster_tris.source_face) == 0:
+        clip_pos = to_clip(clip_from_world, world.positions)
+
+    with _stage(timings, "raster"):
+        tris = setup_triangles(clip_pos, world.faces, width, height, settings.cull_backfaces)
+        bins = bin_triangles(tris, width, height)
+    if len(tris.face) == 0:
         warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
                         "background only")
 
-    with _stage(timings, "raster"):
-        setup = setup_triangles(raster_tris.clip_xyzw, width, height, settings.cull_backfaces)
-        vis = rasterize(setup, width, height)
-
     with _stage(timings, "shade"):
-        image = resolve_pixels(PIXEL_MODE[shading], vis, setup, raster_tris, world.faces,
-                               world.face_material, lighting.face_rgb, lighting.vertex_rgb,
-                               lighting.base_rgb, world.positions, world.normals,
-                               lighting.face_normal, lighting.face_flag, materials, lights,
-                               ambient, eye, plan.terms, scene.background)
-    if not np.isfinite(image).all():
+        surface = Surface(world.faces, world.face_material, lighting.face_rgb,
+                          lighting.vertex_rgb, lighting.base_rgb, world.positions,
+                          world.normals, lighting.face_normal, lighting.face_flag)
+        image, covered, bad = render_image(PIXEL_MODE[shading], tris, width, height, surface,
+                                           materials, lights, ambient, eye, plan.terms,
+                                           scene.background, bins, out)
+    if bad:
         # A guarded kernel never produces these; refuse rather than write a corrupt image.
         raise RuntimeError("non-finite pixel values; this is a bug, please report it")
 
-    extras = _extra_outputs(scene, image, vis, setup, raster_tris, world, source_world, split)
-    extras.update(vis=vis, raster_source_face=raster_tris.source_face, world=world)
+    vis = None
+    if keep_visibility or any(k in settings.outputs for k in VISIBILITY_OUTPUTS):
+        with _stage(timings, "outputs"):
+            vis = rasterize(tris, width, height, bins)
+    extras = _extra_outputs(scene, image, vis, world, source_world, split)
+    extras.update(world=world)
+    if vis is not None:
+        extras["vis"] = vis
     if split is not None:
         extras["split"] = split
     timings["total"] = (time.perf_counter() - t_start) * 1e3
     stats.update(plan.as_dict())
     stats.update(lighting_terms=terms_name(plan.terms), shading=shading, width=width,
                  height=height, triangles_in=len(source_world.faces),
-                 triangles_rasterized=int(len(raster_tris.source_face)),
-                 pixels_covered=int((vis.triangle >= 0).sum()),
+                 triangles_rasterized=int(len(tris.face)),
+                 pixels_covered=covered,
                  camera=dict(eye=list(map(float, camera.eye)),
                              target=list(map(float, camera.target)), fov_y=camera.fov_y,
                              near=camera.near, far=camera.far),

@@ -1,210 +1,468 @@
-"""Edge-function rasterizer into a visibility buffer (triangle id, barycentrics, depth).
+"""Triangle setup, binning and span rasterization with exact fixed-point edge functions.
 
 Pineda (1988) edge functions on fixed-point vertex positions (SUBPIXEL_BITS fractional bits,
-as GPUs snap), the Direct3D/OpenGL top-left fill rule, a z-buffer (less-than: on equal depth the
-earlier triangle wins), and perspective-correct barycentrics. Tile-parallel: triangles are binned
-to TILE x TILE screen tiles in order, and each tile is rasterized by one thread in triangle order,
-so the image does not depend on the thread count.
+as GPUs snap), the Direct3D/OpenGL top-left fill rule and a z-buffer (less-than: on equal depth
+the earlier triangle wins). Setup works on the indexed mesh: every vertex is projected once,
+faces wholly inside the guard band (nearly all) become raster triangles without copying their
+corners through a clip stage, and only faces crossing the near/far plane or the guard band are
+clipped (clip.py). Triangles are binned to TILE x TILE screen tiles in order; tiles.py
+rasterizes and shades each tile on one thread in triangle order, so the image does not depend
+on the thread count.
 
 Pixel convention: x = (ndc_x + 1) / 2 * W, y = (1 - ndc_y) / 2 * H, row 0 at the top, pixel
 centres at +0.5.
-
-VisBuffer arrays, (H, W) each:
-    triangle : int32, raster triangle index, -1 where nothing was drawn
-    b1, b2   : float32, perspective-correct barycentrics of corners 1 and 2 (b0 = 1 - b1 - b2);
-               undefined where triangle is -1
-    depth    : float32, NDC z in [-1, 1]; +inf where nothing was drawn
 """
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import prange
 
-from .jit import njit, njit_parallel
+from .clip import MAX_POLY, OUT_CLIP, clip_polygon, vertex_outcodes
+from .jit import njit, njit_inline, njit_parallel
 
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS
 TILE = 32
+# Triangles per binning chunk: chunks are binned in parallel and merged in chunk order, which
+# keeps each tile's list in triangle order.
+BIN_CHUNK = 16384
+FLAG_FRONT = 1  # counter-clockwise in NDC (front-facing)
+
+
+class Triangles(NamedTuple):
+    """Raster triangles after setup (structure of arrays, T rows), corners in source order.
+
+    fx, fy: (T, 3) int32 fixed-point screen positions (x * SUBPIXEL, y * SUBPIXEL; the guard
+    band bounds them to +-4.5 * 16384 * 256 < 2^31, and edge products stay below 2^53, so they
+    are exact in int64 and float64); z_plane: (T, 3) float64, NDC depth = c0 + c1 px + c2 py
+    over pixel indices; w_plane: (T, 3, 3) float64, the planes of q1, q2 and W = q0 + q1 + q2
+    with q_i = l_i / w_i (perspective-correct b_i = q_i / W); bbox: (T, 4) int32 inclusive pixel box x0, y0, x1, y1 (every row here covers >= 1 pixel
+    centre of the box); flags: (T,) uint8 FLAG_*; face: (T,) int32 source face; clip_ref: (T,)
+    int32 row of clip_bary for a clipped piece, -1 for a whole face; clip_bary: (C, 3, 3)
+    float64, row i = barycentrics of piece corner i in the source face."""
+    fx: np.ndarray
+    fy: np.ndarray
+    z_plane: np.ndarray
+    w_plane: np.ndarray
+    bbox: np.ndarray
+    flags: np.ndarray
+    face: np.ndarray
+    clip_ref: np.ndarray
+    clip_bary: np.ndarray
 
 
 class VisBuffer(NamedTuple):
-    triangle: np.ndarray
+    """What each pixel shows, (H, W) each; written only when an output or a test asks for it.
+    face: int32 source face, -1 where nothing was drawn; b1, b2: float32 perspective-correct
+    barycentrics of the face's corners 1 and 2 (b0 = 1 - b1 - b2), 0 on background; depth:
+    float32 NDC z in [-1, 1], +inf on background."""
+    face: np.ndarray
     b1: np.ndarray
     b2: np.ndarray
     depth: np.ndarray
 
-
-class Setup(NamedTuple):
-    """Per raster triangle, after snapping; corners reordered so the area is positive."""
-    fx: np.ndarray       # (T, 3) int64, fixed-point x
-    fy: np.ndarray       # (T, 3) int64, fixed-point y
-    z: np.ndarray        # (T, 3) float64, NDC z
-    inv_w: np.ndarray    # (T, 3) float64
-    corner: np.ndarray   # (T, 3) int8, original corner index of each reordered corner
-    bbox: np.ndarray     # (T, 4) int32, pixel bbox x0, y0, x1, y1 (inclusive); x0 > x1 if empty
-    front: np.ndarray    # (T,) bool, counter-clockwise in NDC (front-facing)
-
-
-@njit_parallel
-def _setup(clip_xyzw, width, height, cull_back, fx, fy, z, inv_w, corner, bbox, front):
-    for t in prange(clip_xyzw.shape[0]):
-        X = np.empty(3, np.int64)
-        Y = np.empty(3, np.int64)
-        for i in range(3):
-            # Clipping guarantees w >= near > 0, so this division is safe.
-            iw = 1.0 / clip_xyzw[t, i, 3]
-            x_px = (clip_xyzw[t, i, 0] * iw + 1.0) * 0.5 * width
-            y_px = (1.0 - clip_xyzw[t, i, 1] * iw) * 0.5 * height
-            X[i] = np.int64(np.floor(x_px * SUBPIXEL + 0.5))
-            Y[i] = np.int64(np.floor(y_px * SUBPIXEL + 0.5))
-            z[t, i] = clip_xyzw[t, i, 2] * iw
-            inv_w[t, i] = iw
-        area = (X[1] - X[0]) * (Y[2] - Y[0]) - (X[2] - X[0]) * (Y[1] - Y[0])
-        # With y pointing down, a triangle counter-clockwise in NDC has negative area here.
-        is_front = area < 0
-        front[t] = is_front
-        order = (0, 2, 1) if is_front else (0, 1, 2)
-        for k in range(3):
-            corner[t, k] = order[k]
-        zz = (z[t, order[0]], z[t, order[1]], z[t, order[2]])
-        ww = (inv_w[t, order[0]], inv_w[t, order[1]], inv_w[t, order[2]])
-        for k in range(3):
-            fx[t, k] = X[order[k]]
-            fy[t, k] = Y[order[k]]
-            z[t, k] = zz[k]
-            inv_w[t, k] = ww[k]
-        if area == 0 or (cull_back and not is_front):
-            bbox[t, 0], bbox[t, 1], bbox[t, 2], bbox[t, 3] = 1, 1, 0, 0
-            continue
-        # Pixel (i, j) has its centre at (i + 0.5, j + 0.5): covered columns satisfy
-        # i * S + S/2 in [min X, max X].
-        x0 = (min(X[0], X[1], X[2]) - SUBPIXEL // 2 + SUBPIXEL - 1) // SUBPIXEL
-        x1 = (max(X[0], X[1], X[2]) - SUBPIXEL // 2) // SUBPIXEL
-        y0 = (min(Y[0], Y[1], Y[2]) - SUBPIXEL // 2 + SUBPIXEL - 1) // SUBPIXEL
-        y1 = (max(Y[0], Y[1], Y[2]) - SUBPIXEL // 2) // SUBPIXEL
-        bbox[t, 0] = max(x0, 0)
-        bbox[t, 1] = max(y0, 0)
-        bbox[t, 2] = min(x1, width - 1)
-        bbox[t, 3] = min(y1, height - 1)
+    @property
+    def triangle(self):
+        # The name the tests and older callers use for `face`.
+        return self.face
 
 
 @njit
-def _bin(bbox, tiles_x, tiles_y):
-    """Per-tile triangle lists in triangle order: (offsets (tiles + 1,), indices)."""
-    n_tiles = tiles_x * tiles_y
-    counts = np.zeros(n_tiles + 1, np.int64)
-    for t in range(bbox.shape[0]):
-        if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
+def _project(clip_pos, v, width, height):
+    """Fixed-point x, y, NDC z and 1/w of vertex v (w > 0 inside the clip volume)."""
+    iw = 1.0 / clip_pos[v, 3]
+    x_px = (clip_pos[v, 0] * iw + 1.0) * 0.5 * width
+    y_px = (1.0 - clip_pos[v, 1] * iw) * 0.5 * height
+    return (np.int32(np.floor(x_px * SUBPIXEL + 0.5)), np.int32(np.floor(y_px * SUBPIXEL + 0.5)),
+            clip_pos[v, 2] * iw, iw)
+
+
+@njit
+def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
+    """Inclusive pixel box of the pixel centres the corners' box holds (x0 > x1 if none): pixel
+    i has its centre at i * S + S/2."""
+    half = SUBPIXEL // 2
+    bx0 = max((min(x0, x1, x2) - half + SUBPIXEL - 1) // SUBPIXEL, 0)
+    bx1 = min((max(x0, x1, x2) - half) // SUBPIXEL, width - 1)
+    by0 = max((min(y0, y1, y2) - half + SUBPIXEL - 1) // SUBPIXEL, 0)
+    by1 = min((max(y0, y1, y2) - half) // SUBPIXEL, height - 1)
+    return bx0, by0, bx1, by1
+
+
+@njit
+def _area2(x0, y0, x1, y1, x2, y2):
+    # Twice the signed area with y down: negative for counter-clockwise in NDC (front-facing).
+    return ((np.int64(x1) - x0) * (np.int64(y2) - y0)
+            - (np.int64(x2) - x0) * (np.int64(y1) - y0))
+
+
+@njit
+def _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
+    """Whether a projected triangle can cover a pixel centre (and survives back-face culling)."""
+    area = _area2(x0, y0, x1, y1, x2, y2)
+    if area == 0 or (cull_back and area > 0):
+        return False
+    bx0, by0, bx1, by1 = _pixel_box(x0, y0, x1, y1, x2, y2, width, height)
+    return bx0 <= bx1 and by0 <= by1
+
+
+@njit
+def _write(tris, o, X, Y, Z, IW, face, clip_ref, width, height):
+    for i in range(3):
+        tris.fx[o, i] = X[i]
+        tris.fy[o, i] = Y[i]
+    area2 = _area2(X[0], Y[0], X[1], Y[1], X[2], Y[2])
+    tris.flags[o] = FLAG_FRONT if area2 < 0 else 0
+    bx0, by0, bx1, by1 = _pixel_box(X[0], Y[0], X[1], Y[1], X[2], Y[2], width, height)
+    if area2 == 0:
+        bx0, bx1 = 1, 0
+        area2 = 1  # never rasterized; keeps the planes below finite
+    tris.bbox[o, 0] = bx0
+    tris.bbox[o, 1] = by0
+    tris.bbox[o, 2] = bx1
+    tris.bbox[o, 3] = by1
+    tris.face[o] = face
+    tris.clip_ref[o] = clip_ref
+    # Planes over pixel indices (px, py), from the same snapped corners coverage uses:
+    # l_i = e_i / area are the screen-space barycentrics; depth is affine in them, and
+    # q_i = l_i / w_i and their sum W give the perspective-correct b_i = q_i / W.
+    e, sx, sy, _, area = edge_terms(np.int64(X[0]), np.int64(Y[0]), np.int64(X[1]),
+                                    np.int64(Y[1]), np.int64(X[2]), np.int64(Y[2]))
+    inv_area = 1.0 / area
+    for k in range(3):
+        tris.z_plane[o, k] = 0.0
+        tris.w_plane[o, 2, k] = 0.0
+    for i in range(3):
+        terms = (e[i] * inv_area, sx[i] * inv_area, sy[i] * inv_area)
+        for k in range(3):
+            tris.z_plane[o, k] += Z[i] * terms[k]
+            q = IW[i] * terms[k]
+            if i > 0:
+                tris.w_plane[o, i - 1, k] = q
+            tris.w_plane[o, 2, k] += q
+
+
+@njit_parallel
+def _count(clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
+    """counts[f]: raster triangles face f becomes; clipped[f]: it crosses a clip plane."""
+    for f in prange(faces.shape[0]):
+        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        counts[f] = 0
+        clipped[f] = False
+        if outcode[i0] & outcode[i1] & outcode[i2]:
+            continue  # wholly outside one plane (or wholly off-screen)
+        if (outcode[i0] | outcode[i1] | outcode[i2]) & OUT_CLIP:
+            clipped[f] = True
+            c = np.empty((3, 4))
+            for i in range(3):
+                c[i, :] = clip_pos[faces[f, i], :]
+            poly = np.empty((MAX_POLY, 4))
+            bary = np.empty((MAX_POLY, 3))
+            n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
+            counts[f] = max(n - 2, 0)
             continue
-        for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
-            for tx in range(bbox[t, 0] // TILE, bbox[t, 2] // TILE + 1):
-                counts[ty * tiles_x + tx + 1] += 1
-    offsets = np.cumsum(counts)
-    cursor = offsets[:-1].copy()
+        x0, y0, _, _ = _project(clip_pos, i0, width, height)
+        x1, y1, _, _ = _project(clip_pos, i1, width, height)
+        x2, y2, _, _ = _project(clip_pos, i2, width, height)
+        if _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
+            counts[f] = 1
+
+
+@njit_parallel
+def _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
+          clip_bary):
+    # clip_bary is tris.clip_bary passed on its own: written through the tuple inside prange,
+    # the values were lost.
+    for f in prange(faces.shape[0]):
+        if counts[f] == 0:
+            continue
+        o = offsets[f]
+        X = np.empty(3, np.int32)
+        Y = np.empty(3, np.int32)
+        Z = np.empty(3)
+        IW = np.empty(3)
+        if not clipped[f]:
+            for i in range(3):
+                X[i], Y[i], Z[i], IW[i] = _project(clip_pos, faces[f, i], width, height)
+            _write(tris, o, X, Y, Z, IW, f, -1, width, height)
+            continue
+        c = np.empty((3, 4))
+        for i in range(3):
+            c[i, :] = clip_pos[faces[f, i], :]
+        poly = np.empty((MAX_POLY, 4))
+        bary = np.empty((MAX_POLY, 3))
+        n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
+        for k in range(n - 2):  # fan: the clipped polygon is convex
+            ref = clip_offsets[f] + k
+            for i, src in enumerate((0, k + 1, k + 2)):
+                X[i], Y[i], Z[i], IW[i] = _project(poly, src, width, height)
+                clip_bary[ref, i, :] = bary[src, :]
+            _write(tris, o + k, X, Y, Z, IW, f, ref, width, height)
+
+
+def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
+    """Triangles for an indexed mesh: clip_pos (V, 4) float64 homogeneous clip coordinates,
+    faces (F, 3) int32. Faces that cannot cover a pixel centre are dropped here."""
+    clip_pos = np.ascontiguousarray(clip_pos, np.float64)
+    faces = np.ascontiguousarray(faces, np.int32)
+    outcode = np.empty(len(clip_pos), np.uint16)
+    vertex_outcodes(clip_pos, outcode)
+    counts = np.empty(len(faces), np.int64)
+    clipped = np.empty(len(faces), np.bool_)
+    _count(clip_pos, outcode, faces, width, height, bool(cull_backfaces), counts, clipped)
+    offsets = np.zeros(len(faces), np.int64)
+    clip_offsets = np.zeros(len(faces), np.int64)
+    if len(faces):
+        np.cumsum(counts[:-1], out=offsets[1:])
+        np.cumsum((counts * clipped)[:-1], out=clip_offsets[1:])
+    total = int(counts.sum())
+    n_clip = int((counts * clipped).sum())
+    tris = Triangles(np.empty((total, 3), np.int32), np.empty((total, 3), np.int32),
+                     np.empty((total, 3)), np.empty((total, 3, 3)), np.empty((total, 4), np.int32),
+                     np.empty(total, np.uint8), np.empty(total, np.int32),
+                     np.empty(total, np.int32), np.empty((n_clip, 3, 3)))
+    _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
+          tris.clip_bary)
+    if cull_backfaces and n_clip:
+        # Clipped pieces were counted before their orientation was known.
+        keep = (tris.flags & FLAG_FRONT) != 0
+        tris = tris._replace(**{k: getattr(tris, k)[keep] for k in
+                                ("fx", "fy", "z_plane", "w_plane", "bbox", "flags", "face", "clip_ref")})
+    return tris
+
+
+def soup_setup(clip_xyzw, width, height, cull_backfaces=False):
+    """Triangles for a triangle soup (T, 3, 4) of clip coordinates (tests and tools)."""
+    clip_xyzw = np.ascontiguousarray(clip_xyzw, np.float64)
+    faces = np.arange(3 * len(clip_xyzw), dtype=np.int32).reshape(-1, 3)
+    return setup_triangles(clip_xyzw.reshape(-1, 4), faces, width, height, cull_backfaces)
+
+
+@njit_parallel
+def _bin_count(bbox, tiles_x, n_tiles, counts):
+    n_chunks = counts.shape[0]
+    for c in prange(n_chunks):
+        for t in range(c * BIN_CHUNK, min((c + 1) * BIN_CHUNK, bbox.shape[0])):
+            if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
+                continue
+            for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
+                for tx in range(bbox[t, 0] // TILE, bbox[t, 2] // TILE + 1):
+                    counts[c, ty * tiles_x + tx] += 1
+
+
+@njit_parallel
+def _bin_fill(bbox, tiles_x, cursor, indices):
+    n_chunks = cursor.shape[0]
+    for c in prange(n_chunks):
+        for t in range(c * BIN_CHUNK, min((c + 1) * BIN_CHUNK, bbox.shape[0])):
+            if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
+                continue
+            for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
+                for tx in range(bbox[t, 0] // TILE, bbox[t, 2] // TILE + 1):
+                    k = ty * tiles_x + tx
+                    indices[cursor[c, k]] = t
+                    cursor[c, k] += 1
+
+
+@njit
+def _bin_offsets(counts, offsets, cursor):
+    """offsets (tiles + 1,): each tile's slice of the index list; cursor (chunks, tiles): where
+    each chunk writes in it, chunks in order (so each tile's list stays in triangle order)."""
+    n_chunks, n_tiles = counts.shape
+    total = 0
+    for k in range(n_tiles):
+        offsets[k] = total
+        for c in range(n_chunks):
+            cursor[c, k] = total
+            total += counts[c, k]
+    offsets[n_tiles] = total
+
+
+def bin_triangles(tris, width, height):
+    """(offsets (tiles + 1,) int64, indices int32): the triangles touching each tile, in
+    triangle order; tiles row-major, TILE pixels square."""
+    tiles_x = (width + TILE - 1) // TILE
+    n_tiles = tiles_x * ((height + TILE - 1) // TILE)
+    n_chunks = max(1, -(-len(tris.face) // BIN_CHUNK))
+    counts = np.zeros((n_chunks, n_tiles), np.int64)
+    _bin_count(tris.bbox, tiles_x, n_tiles, counts)
+    offsets = np.empty(n_tiles + 1, np.int64)
+    cursor = np.empty_like(counts)
+    _bin_offsets(counts, offsets, cursor)
     indices = np.empty(offsets[-1], np.int32)
-    for t in range(bbox.shape[0]):
-        if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
-            continue
-        for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
-            for tx in range(bbox[t, 0] // TILE, bbox[t, 2] // TILE + 1):
-                k = ty * tiles_x + tx
-                indices[cursor[k]] = t
-                cursor[k] += 1
+    _bin_fill(tris.bbox, tiles_x, cursor, indices)
     return offsets, indices
 
 
-@njit
+@njit_inline
 def _is_top_left(dx, dy):
-    # Corners are ordered clockwise on screen (positive area, y down): a top edge is horizontal
-    # and runs in +x, a left edge runs upwards (dy < 0).
+    # For an edge of a clockwise (on screen, y down) triangle: a top edge is horizontal and runs
+    # in +x, a left edge runs upwards (dy < 0).
     return (dy == 0 and dx > 0) or dy < 0
 
 
-@njit_parallel
-def _raster_tiles(s_fx, s_fy, s_z, s_inv_w, s_bbox, offsets, indices, tiles_x, width, height,
-                  tri_out, b1_out, b2_out, depth_out):
-    n_tiles = offsets.shape[0] - 1
+@njit_inline
+def edge_terms(x0, y0, x1, y1, x2, y2):
+    """Per edge i (opposite corner i) of the triangle with fixed-point corners (int64): the
+    edge function at pixel (0, 0)'s centre oriented so that inside is e_i >= 0, its step per
+    pixel in x and in y, and the fill-rule bias (0 or -1); and the positive doubled area.
+    Returns (e, sx, sy, bias, area), int64 tuples."""
+    area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+    s = np.int64(1) if area > 0 else np.int64(-1)
     half = SUBPIXEL // 2
-    for tile in prange(n_tiles):
-        tx0 = (tile % tiles_x) * TILE
-        ty0 = (tile // tiles_x) * TILE
-        tx1 = min(tx0 + TILE, width) - 1
-        ty1 = min(ty0 + TILE, height) - 1
-        # Each tile clears its own part of the buffers (in parallel, not one serial memset).
-        for py in range(ty0, ty1 + 1):
-            for px in range(tx0, tx1 + 1):
-                tri_out[py, px] = -1
+    # e_i(cx, cy) = dx_i (cy - ya) - dy_i (cx - xa) for the edge a -> b opposite corner i.
+    dx0, dy0 = x2 - x1, y2 - y1
+    dx1, dy1 = x0 - x2, y0 - y2
+    dx2, dy2 = x1 - x0, y1 - y0
+    e0 = s * (dx0 * (half - y1) - dy0 * (half - x1))
+    e1 = s * (dx1 * (half - y2) - dy1 * (half - x2))
+    e2 = s * (dx2 * (half - y0) - dy2 * (half - x0))
+    # A counter-clockwise triangle is the clockwise one traversed backwards: flip each edge.
+    b0 = 0 if _is_top_left(s * dx0, s * dy0) else -1
+    b1 = 0 if _is_top_left(s * dx1, s * dy1) else -1
+    b2 = 0 if _is_top_left(s * dx2, s * dy2) else -1
+    return ((e0, e1, e2), (-s * dy0 * SUBPIXEL, -s * dy1 * SUBPIXEL, -s * dy2 * SUBPIXEL),
+            (s * dx0 * SUBPIXEL, s * dx1 * SUBPIXEL, s * dx2 * SUBPIXEL),
+            (np.int64(b0), np.int64(b1), np.int64(b2)), s * area)
+
+
+@njit_inline
+def edge_setup(tris, t):
+    """edge_terms of raster triangle t."""
+    return edge_terms(np.int64(tris.fx[t, 0]), np.int64(tris.fy[t, 0]),
+                      np.int64(tris.fx[t, 1]), np.int64(tris.fy[t, 1]),
+                      np.int64(tris.fx[t, 2]), np.int64(tris.fy[t, 2]))
+
+
+@njit_inline
+def _span_limits(v, step, lo, hi):
+    """Narrow [lo, hi] (pixel offsets k from the span start) to the k with v + k * step >= 0."""
+    if step == 0:
+        return (lo, hi) if v >= 0 else (1, 0)
+    if step > 0:
+        if v < 0:
+            lo = max(lo, (-v + step - 1) // step)
+        return lo, hi
+    if v < 0:
+        return 1, 0
+    return lo, min(hi, v // (-step))
+
+
+@njit_inline
+def raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf):
+    """Depth-test triangle t into one tile's buffers (TILE * TILE, row-major from (tx0, ty0)):
+    zbuf float64 depth, tbuf int32 raster triangle. Each row's covered span is solved exactly
+    from the integer edge functions, so only covered pixels are visited."""
+    px0 = max(tris.bbox[t, 0], tx0)
+    px1 = min(tris.bbox[t, 2], tx1)
+    py0 = max(tris.bbox[t, 1], ty0)
+    py1 = min(tris.bbox[t, 3], ty1)
+    if px0 > px1 or py0 > py1:
+        return
+    e, sx, sy, bias, _ = edge_setup(tris, t)
+    zc, zx, zy = tris.z_plane[t, 0], tris.z_plane[t, 1], tris.z_plane[t, 2]
+    n = px1 - px0
+    for py in range(py0, py1 + 1):
+        # Edge values at (px0, py), as exact integers.
+        v0 = e[0] + sx[0] * px0 + sy[0] * py
+        v1 = e[1] + sx[1] * px0 + sy[1] * py
+        v2 = e[2] + sx[2] * px0 + sy[2] * py
+        lo, hi = _span_limits(v0 + bias[0], sx[0], 0, n)
+        lo, hi = _span_limits(v1 + bias[1], sx[1], lo, hi)
+        lo, hi = _span_limits(v2 + bias[2], sx[2], lo, hi)
+        if lo > hi:
+            continue
+        z_row = zc + zy * py
+        row = (py - ty0) * TILE - tx0
+        for px in range(px0 + lo, px0 + hi + 1):
+            z = z_row + zx * px
+            i = row + px
+            if z < zbuf[i]:
+                zbuf[i] = z
+                tbuf[i] = t
+
+
+@njit_inline
+def perspective_bary(tris, t, px, py):
+    """Perspective-correct barycentrics (of the raster triangle's corners) at pixel (px, py)."""
+    wp = tris.w_plane
+    q1 = wp[t, 0, 0] + wp[t, 0, 1] * px + wp[t, 0, 2] * py
+    q2 = wp[t, 1, 0] + wp[t, 1, 1] * px + wp[t, 1, 2] * py
+    w = wp[t, 2, 0] + wp[t, 2, 1] * px + wp[t, 2, 2] * py
+    # 1/w > 0 at every corner and the l_i >= 0 at a covered pixel, so W > 0.
+    inv = 1.0 / w
+    b1 = q1 * inv
+    b2 = q2 * inv
+    return 1.0 - b1 - b2, b1, b2
+
+
+@njit_inline
+def source_bary(tris, t, px, py):
+    """(s0, s1, s2): pixel (px, py)'s barycentrics in raster triangle t's source face (a
+    clipped piece composes its corners' barycentrics). Floats only: a mixed int/float tuple
+    made this several times slower when inlined."""
+    b0, b1, b2 = perspective_bary(tris, t, px, py)
+    c = tris.clip_ref[t]
+    if c < 0:
+        return b0, b1, b2
+    sb = tris.clip_bary
+    return (b0 * sb[c, 0, 0] + b1 * sb[c, 1, 0] + b2 * sb[c, 2, 0],
+            b0 * sb[c, 0, 1] + b1 * sb[c, 1, 1] + b2 * sb[c, 2, 1],
+            b0 * sb[c, 0, 2] + b1 * sb[c, 1, 2] + b2 * sb[c, 2, 2])
+
+
+@njit
+def _visibility_tile(tile, tris, offsets, indices, tiles_x, width, height, face_out, b1_out,
+                     b2_out, depth_out):
+    tx0 = (tile % tiles_x) * TILE
+    ty0 = (tile // tiles_x) * TILE
+    tx1 = min(tx0 + TILE, width) - 1
+    ty1 = min(ty0 + TILE, height) - 1
+    zbuf = np.full(TILE * TILE, np.inf)
+    tbuf = np.full(TILE * TILE, -1, np.int32)
+    for k in range(offsets[tile], offsets[tile + 1]):
+        raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
+    for py in range(ty0, ty1 + 1):
+        for px in range(tx0, tx1 + 1):
+            i = (py - ty0) * TILE + (px - tx0)
+            t = tbuf[i]
+            if t < 0:
+                face_out[py, px] = -1
+                b1_out[py, px] = 0.0
+                b2_out[py, px] = 0.0
                 depth_out[py, px] = np.inf
-        # A float64 depth buffer per tile: exact ordering for tests, cast once at the end.
-        zbuf = np.full((TILE, TILE), np.inf)
-        for k in range(offsets[tile], offsets[tile + 1]):
-            t = indices[k]
-            x0, y0 = s_fx[t, 0], s_fy[t, 0]
-            x1, y1 = s_fx[t, 1], s_fy[t, 1]
-            x2, y2 = s_fx[t, 2], s_fy[t, 2]
-            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-            inv_area = 1.0 / area  # setup gave area > 0 to every binned triangle
-            # Edge i is opposite corner i; the bias makes pixels exactly on an edge belong only
-            # to the triangle for which that edge is top or left.
-            bias0 = 0 if _is_top_left(x2 - x1, y2 - y1) else -1
-            bias1 = 0 if _is_top_left(x0 - x2, y0 - y2) else -1
-            bias2 = 0 if _is_top_left(x1 - x0, y1 - y0) else -1
-            px0 = max(s_bbox[t, 0], tx0)
-            px1 = min(s_bbox[t, 2], tx1)
-            py0 = max(s_bbox[t, 1], ty0)
-            py1 = min(s_bbox[t, 3], ty1)
-            z0, z1, z2 = s_z[t, 0], s_z[t, 1], s_z[t, 2]
-            w0, w1, w2 = s_inv_w[t, 0], s_inv_w[t, 1], s_inv_w[t, 2]
-            for py in range(py0, py1 + 1):
-                cy = np.int64(py) * SUBPIXEL + half
-                cx = np.int64(px0) * SUBPIXEL + half
-                e0 = (x2 - x1) * (cy - y1) - (y2 - y1) * (cx - x1)
-                e1 = (x0 - x2) * (cy - y2) - (y0 - y2) * (cx - x2)
-                e2 = (x1 - x0) * (cy - y0) - (y1 - y0) * (cx - x0)
-                for px in range(px0, px1 + 1):
-                    if e0 + bias0 >= 0 and e1 + bias1 >= 0 and e2 + bias2 >= 0:
-                        l0 = e0 * inv_area
-                        l1 = e1 * inv_area
-                        l2 = e2 * inv_area
-                        z = l0 * z0 + l1 * z1 + l2 * z2
-                        lx = px - tx0
-                        ly = py - ty0
-                        if z < zbuf[ly, lx]:
-                            zbuf[ly, lx] = z
-                            q0 = l0 * w0
-                            q1 = l1 * w1
-                            q2 = l2 * w2
-                            # 1/w > 0 at every corner and l >= 0 inside, so the sum is > 0.
-                            inv = 1.0 / (q0 + q1 + q2)
-                            tri_out[py, px] = t
-                            b1_out[py, px] = q1 * inv
-                            b2_out[py, px] = q2 * inv
-                            depth_out[py, px] = z
-                    e0 -= (y2 - y1) * SUBPIXEL
-                    e1 -= (y0 - y2) * SUBPIXEL
-                    e2 -= (y1 - y0) * SUBPIXEL
+                continue
+            _, s1, s2 = source_bary(tris, t, px, py)
+            face_out[py, px] = tris.face[t]
+            b1_out[py, px] = s1
+            b2_out[py, px] = s2
+            depth_out[py, px] = zbuf[i]
 
 
-def setup_triangles(clip_xyzw, width, height, cull_backfaces=False):
-    """Setup for (T, 3, 4) clip coordinates (all w > 0, inside the guard band)."""
-    n = len(clip_xyzw)
-    s = Setup(np.zeros((n, 3), np.int64), np.zeros((n, 3), np.int64), np.zeros((n, 3)),
-              np.zeros((n, 3)), np.zeros((n, 3), np.int8), np.zeros((n, 4), np.int32),
-              np.zeros(n, np.bool_))
-    _setup(np.ascontiguousarray(clip_xyzw, np.float64), width, height, cull_backfaces, *s)
-    return s
+@njit_parallel
+def _visibility_tiles(tris, offsets, indices, tiles_x, width, height, face_out, b1_out,
+                      b2_out, depth_out):
+    # One call per tile: the per-pixel helpers are inlined into the tile function, which
+    # numba's parallel array analysis cannot do inside a prange body.
+    for tile in prange(offsets.shape[0] - 1):
+        _visibility_tile(tile, tris, offsets, indices, tiles_x, width, height, face_out, b1_out,
+                         b2_out, depth_out)
 
 
-def rasterize(setup, width, height):
-    """VisBuffer for triangles prepared by setup_triangles. Barycentrics refer to the reordered
-    corners; setup.corner maps them back."""
-    tiles_x = (width + TILE - 1) // TILE
-    tiles_y = (height + TILE - 1) // TILE
-    offsets, indices = _bin(setup.bbox, tiles_x, tiles_y)
-    # The tile kernel clears `triangle` and `depth`; b1, b2 are defined only where a triangle
-    # was drawn (triangle >= 0), and nothing reads them elsewhere.
+def rasterize(tris, width, height, bins=None):
+    """VisBuffer of Triangles (for outputs that need it and for tests; colour renders shade
+    each tile directly, tiles.py)."""
+    if bins is None:
+        bins = bin_triangles(tris, width, height)
     vis = VisBuffer(np.empty((height, width), np.int32), np.empty((height, width), np.float32),
                     np.empty((height, width), np.float32), np.empty((height, width), np.float32))
-    _raster_tiles(setup.fx, setup.fy, setup.z, setup.inv_w, setup.bbox, offsets, indices, tiles_x,
-                  width, height, *vis)
+    _visibility_tiles(tris, bins[0], bins[1], (width + TILE - 1) // TILE, width, height, *vis)
     return vis
+
+
+def set_tile_chunks(n):
+    """Hand tiles to threads n at a time, first come first served (numba's default splits the
+    range into one static block per thread, which leaves a thread idle when the object sits in
+    one half of the frame). Returns the previous setting."""
+    return numba.set_parallel_chunksize(n)

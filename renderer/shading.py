@@ -14,7 +14,7 @@ import numpy as np
 
 from numba import prange
 
-from .jit import njit, njit_parallel
+from .jit import njit, njit_inline, njit_parallel
 
 LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1
@@ -111,48 +111,83 @@ def specular_power(cos_nh, shininess):
     return c ** shininess
 
 
+# Per-pixel lighting skips the power where max(0, N.H)^n cannot reach this value (in linear
+# pixel units, per light): a 40th of the smallest step of an 8-bit sRGB image (1/255/12.92).
+SPECULAR_FLOOR = 2.0 ** -17
+
+
+def specular_cutoffs(materials, lights):
+    """(M,) float64: per material, the cosine below which ks * specular_color * radiance *
+    cos^n < SPECULAR_FLOOR for every light, so per-pixel lighting may skip the power; -inf
+    where nothing may be skipped (n = 0: cos^0 = 1), 2 where the term is never visible."""
+    peak = (materials.ks * materials.specular_color.max(axis=1)
+            * (lights.radiance.max() if len(lights.kind) else 0.0))
+    out = np.full(len(materials.ks), -np.inf)
+    for m in range(len(out)):
+        n = materials.shininess[m]
+        if n == 0.0:
+            continue
+        out[m] = 2.0 if peak[m] <= SPECULAR_FLOOR else (SPECULAR_FLOOR / peak[m]) ** (1.0 / n)
+    return out
+
+
+@njit_inline
+def blinn_phong_arrays(px, py, pz, nx, ny, nz, m, albedo, ka, kd, ks, shininess, specular_color,
+                       spec_cutoff, light_kind, light_vector, light_radiance, ambient, eye,
+                       terms):
+    """blinn_phong with the Materials and Lights fields passed one by one: the form per-pixel
+    code calls (a tuple's fields read per pixel cost reference counting, see pixels.py).
+    spec_cutoff (M,): specular_cutoffs, or -inf for the exact power everywhere."""
+    with_ambient = (terms & TERMS_AMBIENT) != 0
+    with_diffuse = (terms & TERMS_DIFFUSE) != 0
+    with_specular = (terms & TERMS_SPECULAR) != 0
+    ar = albedo[m, 0]
+    ag = albedo[m, 1]
+    ab = albedo[m, 2]
+    r = g = b = 0.0
+    if with_ambient:
+        r = ka[m] * ambient[0] * ar
+        g = ka[m] * ambient[1] * ag
+        b = ka[m] * ambient[2] * ab
+    if not (with_diffuse or with_specular):
+        return r, g, b
+    kd_m = kd[m] if with_diffuse else 0.0
+    ks_m = ks[m]
+    n_exp = shininess[m]
+    vx, vy, vz = unit3(eye[0] - px, eye[1] - py, eye[2] - pz)
+    for j in range(light_kind.shape[0]):
+        if light_kind[j] == LIGHT_DIRECTIONAL:
+            lx, ly, lz = light_vector[j, 0], light_vector[j, 1], light_vector[j, 2]
+        else:
+            lx, ly, lz = unit3(light_vector[j, 0] - px, light_vector[j, 1] - py,
+                               light_vector[j, 2] - pz)
+        ndl = nx * lx + ny * ly + nz * lz
+        if ndl <= 0.0:
+            continue
+        ndl = min(ndl, 1.0)
+        dr = kd_m * ndl
+        sr = 0.0
+        if with_specular and ks_m > 0.0:
+            hx, hy, hz = unit3(lx + vx, ly + vy, lz + vz)
+            ndh = nx * hx + ny * hy + nz * hz
+            if ndh >= spec_cutoff[m]:
+                sr = ks_m * specular_power(ndh, n_exp)
+        r += light_radiance[j, 0] * (dr * ar + sr * specular_color[m, 0])
+        g += light_radiance[j, 1] * (dr * ag + sr * specular_color[m, 1])
+        b += light_radiance[j, 2] * (dr * ab + sr * specular_color[m, 2])
+    return r, g, b
+
+
 @njit
 def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, terms):
     """Linear RGB at point p with unit normal n, material row m.
 
     ambient: (3,) float64 = ambient color * intensity; eye: (3,) float64.
     terms: TERMS_* mask of the terms to evaluate (the others count as zero)."""
-    with_ambient = (terms & TERMS_AMBIENT) != 0
-    with_diffuse = (terms & TERMS_DIFFUSE) != 0
-    with_specular = (terms & TERMS_SPECULAR) != 0
-    ar = materials.albedo[m, 0]
-    ag = materials.albedo[m, 1]
-    ab = materials.albedo[m, 2]
-    r = g = b = 0.0
-    if with_ambient:
-        ka = materials.ka[m]
-        r = ka * ambient[0] * ar
-        g = ka * ambient[1] * ag
-        b = ka * ambient[2] * ab
-    if not (with_diffuse or with_specular):
-        return r, g, b
-    kd = materials.kd[m] if with_diffuse else 0.0
-    ks = materials.ks[m]
-    n_exp = materials.shininess[m]
-    vx, vy, vz = unit3(eye[0] - px, eye[1] - py, eye[2] - pz)
-    for j in range(lights.kind.shape[0]):
-        lx, ly, lz = light_direction(lights, j, px, py, pz)
-        ndl = nx * lx + ny * ly + nz * lz
-        if ndl <= 0.0:
-            continue
-        ndl = min(ndl, 1.0)
-        dr = kd * ndl
-        sr = 0.0
-        if with_specular and ks > 0.0:
-            hx, hy, hz = unit3(lx + vx, ly + vy, lz + vz)
-            sr = ks * specular_power(nx * hx + ny * hy + nz * hz, n_exp)
-        lr = lights.radiance[j, 0]
-        lg = lights.radiance[j, 1]
-        lb = lights.radiance[j, 2]
-        r += lr * (dr * ar + sr * materials.specular_color[m, 0])
-        g += lg * (dr * ag + sr * materials.specular_color[m, 1])
-        b += lb * (dr * ab + sr * materials.specular_color[m, 2])
-    return r, g, b
+    return blinn_phong_arrays(px, py, pz, nx, ny, nz, m, materials.albedo, materials.ka,
+                              materials.kd, materials.ks, materials.shininess,
+                              materials.specular_color, np.full(materials.ks.shape[0], -np.inf),
+                              lights.kind, lights.vector, lights.radiance, ambient, eye, terms)
 
 
 @njit

@@ -49,3 +49,11 @@ def quad_scene(folder, material="", lights=None, extra=""):
         {material}
         {extra}
         """)
+
+
+def render(scene, world=None):
+    """renderer.pipeline.render, also returning the visibility buffer (extras["vis"]) that
+    coverage checks read."""
+    from renderer.pipeline import render as pipeline_render
+
+    return pipeline_render(scene, world=world, keep_visibility=True)

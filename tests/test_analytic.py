@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from renderer.pipeline import render
+from tests.render_helpers import render
 from renderer.scene import load_scene, with_overrides
 from tests.conftest import shared_mesh
 from tests.render_helpers import quad_scene

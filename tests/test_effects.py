@@ -7,7 +7,7 @@ from click.testing import CliRunner
 
 from gouraud_cli.main import main
 from renderer.image_io import read_image
-from renderer.pipeline import render
+from tests.render_helpers import render
 from renderer.plan import plan_effects
 from renderer.scene import load_scene, with_overrides
 from renderer.shading import TERMS_AMBIENT_DIFFUSE, TERMS_ALL
@@ -126,10 +126,11 @@ def test_explain_prints_the_plan(tmp_path):
 
 
 def test_few_specialisations():
-    from renderer import pixels, shading
-    # Each compiled specialisation is one effect set; the suite's scenes need only a handful.
-    # One kernel per effect set, each compiled for one signature only.
-    assert 1 <= pixels.resolve_kernel.cache_info().currsize <= 4
+    from renderer import pixels, shading, tiles
+    # Each compiled specialisation is one effect set (and, per pixel, one shading mode); the
+    # suite's scenes need only a handful, each compiled for one signature only.
+    assert 1 <= tiles.render_tiles_kernel.cache_info().currsize <= 4 * 4
     assert 1 <= shading.shade_vertices_kernel.cache_info().currsize <= 4
-    for terms in (TERMS_AMBIENT_DIFFUSE, TERMS_ALL):
-        assert len(pixels.resolve_kernel(terms).signatures) <= 1
+    for mode in (pixels.MODE_FLAT, pixels.MODE_GOURAUD, pixels.MODE_PHONG, pixels.MODE_HYBRID):
+        for terms in (TERMS_AMBIENT_DIFFUSE, TERMS_ALL):
+            assert len(tiles.render_tiles_kernel(mode, terms).signatures) <= 1

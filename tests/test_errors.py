@@ -280,7 +280,8 @@ def test_fuzz_mesh_loading(tmp_path, seed, ext, random_bytes):
 def test_a_mesh_with_millions_of_triangles_renders(tmp_path):
     # 2 x 710^2 = 1,008,200 triangles, built in memory (writing and parsing an OBJ of that size
     # would only test trimesh).
-    from renderer.pipeline import WorldMesh, render
+    from renderer.pipeline import WorldMesh
+    from tests.render_helpers import render
     from renderer.scene import Camera, Light, Scene, SceneObject
 
     n = 710

@@ -3,7 +3,7 @@ import numba
 import numpy as np
 import pytest
 
-from renderer.pipeline import render
+from tests.render_helpers import render
 from renderer.scene import load_scene, with_overrides
 from tests.conftest import SCENES
 
@@ -41,7 +41,7 @@ def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_
     h = render(with_overrides(scene, shading="hybrid"))
     p = render(with_overrides(scene, shading="phong"))
     assert 0 < h.stats["highlight_faces"] < 120
-    piece = g.extras["raster_source_face"][np.maximum(g.extras["vis"].triangle, 0)]
+    piece = g.extras["vis"].face
     covered = g.extras["vis"].triangle >= 0
     from renderer.pipeline import _highlight_faces, scene_arrays, frame_camera
     world = g.extras["world"]

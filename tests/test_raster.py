@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from renderer import raster
-from renderer.clip import clip_triangles
+from renderer.clip import MAX_POLY, clip_polygon
 from tests import naive
 
 
@@ -20,8 +20,15 @@ def clip_from_px(tri_px, width, height, z=0.0):
 
 
 def raster_px(tri_px, width, height, z=0.0):
-    s = raster.setup_triangles(clip_from_px(tri_px, width, height, z), width, height)
+    s = raster.soup_setup(clip_from_px(tri_px, width, height, z), width, height)
     return raster.rasterize(s, width, height), s
+
+
+def pieces(tris):
+    """Each raster triangle of `tris` on its own (same clip_bary table)."""
+    for k in range(len(tris.face)):
+        yield tris._replace(**{f: getattr(tris, f)[k:k + 1] for f in tris._fields
+                               if f != "clip_bary"})
 
 
 def hit_count(tri_px, width, height):
@@ -119,7 +126,7 @@ def test_depth_test_nearer_wins_regardless_of_order():
     for order in ((0.5, -0.5), (-0.5, 0.5)):
         clip = np.concatenate([clip_from_px([big], 16, 16, order[0]),
                                clip_from_px([big], 16, 16, order[1])])
-        s = raster.setup_triangles(clip, 16, 16)
+        s = raster.soup_setup(clip, 16, 16)
         vis = raster.rasterize(s, 16, 16)
         nearer = int(np.argmin(order))
         covered = vis.triangle >= 0
@@ -128,66 +135,77 @@ def test_depth_test_nearer_wins_regardless_of_order():
 
 
 def test_perspective_correct_barycentrics():
-    # One triangle with different w per corner: b1 at a pixel must equal the perspective-correct
-    # value (l1/w1) / sum(l/w) computed from its screen-space barycentrics l.
+    # One triangle with different w per corner: the barycentrics at a pixel must equal the
+    # perspective-correct values (l_i/w_i) / sum(l/w) from its screen-space barycentrics l.
     clip = np.array([[[-1.0, -1.0, 0.0, 1.0], [4.0, -4.0, 0.0, 4.0], [-2.0, 2.0, 0.0, 2.0]]])
-    s = raster.setup_triangles(clip, 20, 20)
+    s = raster.soup_setup(clip, 20, 20)
     vis = raster.rasterize(s, 20, 20)
     ndc = clip[0, :, :2] / clip[0, :, 3:]
     px = np.stack([(ndc[:, 0] + 1) / 2 * 20, (1 - ndc[:, 1]) / 2 * 20], axis=1)
     w = clip[0, :, 3]
-    ys, xs = np.nonzero(vis.triangle >= 0)
+    ys, xs = np.nonzero(vis.face >= 0)
     assert len(ys) > 20
     for y, x in zip(ys, xs):
         p = np.array([x + 0.5, y + 0.5])
         m = np.column_stack([px[1] - px[0], px[2] - px[0]])
         l1, l2 = np.linalg.solve(m, p - px[0])
-        l = np.array([1 - l1 - l2, l1, l2])
-        q = l / w
+        q = np.array([1 - l1 - l2, l1, l2]) / w
         b = q / q.sum()
-        # setup reorders corners of a front-facing triangle as (0, 2, 1)
-        inv = {int(c): k for k, c in enumerate(s.corner[0])}
-        got = {1: vis.b1[y, x], 2: vis.b2[y, x]}
-        for orig in (1, 2):
-            k = inv[orig]
-            val = got[k] if k else 1 - vis.b1[y, x] - vis.b2[y, x]
-            assert abs(val - b[orig]) < 2e-3  # snapping moves corners up to 1/512 px
+        assert abs(vis.b1[y, x] - b[1]) < 2e-3  # snapping moves corners up to 1/512 px
+        assert abs(vis.b2[y, x] - b[2]) < 2e-3
 
 
 def test_near_plane_clipping_never_divides_by_nonpositive_w():
     # A triangle with one corner behind the eye (w < 0) and one on the eye plane (w = 0).
     clip_pos = np.array([[0.0, 0.0, 0.5, 1.0], [0.5, 0.2, -3.0, -2.0], [-0.4, 0.3, 0.0, 0.0]])
-    faces = np.array([[0, 1, 2]], np.int32)
-    tris = clip_triangles(clip_pos, faces)
-    assert len(tris.source_face) >= 1
-    w = tris.clip_xyzw[..., 3]
-    z = tris.clip_xyzw[..., 2]
+    poly = np.empty((MAX_POLY, 4))
+    bary = np.empty((MAX_POLY, 3))
+    n = clip_polygon(clip_pos.copy(), poly, bary, np.empty((MAX_POLY, 4)),
+                     np.empty((MAX_POLY, 3)))
+    assert n >= 3
+    w, z = poly[:n, 3], poly[:n, 2]
     assert (w > 0).all() and (z >= -w - 1e-12).all()
     # The clipped corners' barycentrics reproduce their clip positions.
-    recon = np.einsum("tij,jk->tik", tris.source_bary, clip_pos)
-    np.testing.assert_allclose(recon, tris.clip_xyzw, atol=1e-12)
-    s = raster.setup_triangles(tris.clip_xyzw, 32, 32)
-    vis = raster.rasterize(s, 32, 32)
-    covered = vis.triangle >= 0
+    np.testing.assert_allclose(bary[:n] @ clip_pos, poly[:n], atol=1e-12)
+    tris = raster.setup_triangles(clip_pos, np.array([[0, 1, 2]], np.int32), 32, 32)
+    assert len(tris.face) == n - 2 and (tris.clip_ref >= 0).all()
+    np.testing.assert_allclose(tris.clip_bary.sum(axis=2), 1.0, atol=1e-12)
+    vis = raster.rasterize(tris, 32, 32)
+    covered = vis.face >= 0
     assert covered.any()
     assert np.isfinite(vis.depth[covered]).all() and (np.abs(vis.depth[covered]) <= 1 + 1e-6).all()
+    assert (vis.b1[covered] >= -1e-6).all() and (vis.b2[covered] >= -1e-6).all()
 
 
 def test_triangle_behind_the_eye_is_culled():
     clip_pos = np.array([[0.0, 0.0, -2.0, -1.0], [0.5, 0.0, -2.0, -1.0], [0.0, 0.5, -2.0, -1.0]])
-    tris = clip_triangles(clip_pos, np.array([[0, 1, 2]], np.int32))
-    assert len(tris.source_face) == 0
+    tris = raster.setup_triangles(clip_pos, np.array([[0, 1, 2]], np.int32), 16, 16)
+    assert len(tris.face) == 0
 
 
 def test_guard_band_clipping_keeps_coverage():
     # A huge triangle reaching far outside the guard band covers the whole screen exactly once.
     clip_pos = np.array([[-1e4, -1e4, 0.0, 1.0], [1e4, -1e4, 0.0, 1.0], [0.0, 1e4, 0.0, 1.0]])
-    tris = clip_triangles(clip_pos, np.array([[0, 1, 2]], np.int32))
+    tris = raster.setup_triangles(clip_pos, np.array([[0, 1, 2]], np.int32), 16, 16)
+    assert len(tris.face) > 1
     hits = np.zeros((16, 16), np.int32)
-    for k in range(len(tris.source_face)):
-        s = raster.setup_triangles(tris.clip_xyzw[k:k + 1], 16, 16)
-        hits += raster.rasterize(s, 16, 16).triangle >= 0
+    for piece in pieces(tris):
+        hits += raster.rasterize(piece, 16, 16).face >= 0
     assert (hits == 1).all()
+
+
+def test_setup_drops_only_triangles_that_cover_no_pixel(rng):
+    # Culling in setup (no pixel centre in the box, zero area) never drops a triangle that
+    # covers a pixel (it may keep some that cover none: the box test is conservative).
+    tris_px = rng.uniform(-5, 37, size=(300, 3, 2))
+    tris_px[::3] = tris_px[::3, :1] + rng.uniform(-0.6, 0.6, size=(100, 3, 2))  # tiny ones
+    s = raster.soup_setup(clip_from_px(tris_px, 32, 32), 32, 32)
+    assert len(s.face) < 300
+    kept = set(s.face.tolist())
+    for t in range(300):
+        vis, _ = raster_px(tris_px[t:t + 1], 32, 32)
+        if t not in kept:
+            assert not (vis.face >= 0).any()
 
 
 def test_same_image_for_one_and_two_threads(rng):
@@ -198,7 +216,7 @@ def test_same_image_for_one_and_two_threads(rng):
     results = []
     for threads in (1, 2):
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        s = raster.setup_triangles(clip, 128, 96)
+        s = raster.soup_setup(clip, 128, 96)
         results.append(raster.rasterize(s, 128, 96))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     a, b = results
@@ -212,5 +230,5 @@ def test_same_image_for_one_and_two_threads(rng):
 
 def test_kernels_compile_once():
     raster_px([[(0, 0), (5, 0), (0, 5)]], 8, 8)
-    assert len(raster._raster_tiles.signatures) == 1
-    assert len(raster._setup.signatures) == 1
+    assert len(raster._visibility_tiles.signatures) == 1
+    assert len(raster._fill.signatures) == 1
