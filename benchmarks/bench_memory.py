@@ -125,7 +125,8 @@ class Sampler:
 
 # Steps of renderer/pipeline.py recorded inside its stages, when present.
 STEPS = ("load_world", "_split", "_light_surface", "check_fits", "to_clip", "clip_triangles",
-         "setup_triangles", "rasterize", "resolve_pixels", "_extra_outputs")
+         "setup_triangles", "bin_triangles", "rasterize", "resolve_pixels", "render_image",
+         "_extra_outputs")
 
 
 def _array_bytes(value):
