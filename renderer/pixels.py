@@ -1,22 +1,38 @@
-"""The colour of one visible pixel: what each shading mode interpolates.
+"""The colour of visible pixels: what each shading mode interpolates.
 
 Flat takes one colour per face, Gouraud interpolates vertex colours, Phong interpolates position
-and normal and lights every pixel with the same blinn_phong the vertices use, so the modes differ
-only in what is interpolated, never in coverage. Hybrid (a benchmark baseline) is Gouraud's
-ambient + diffuse plus the specular term lit per pixel on faces flagged as holding a highlight.
+and normal and lights every pixel with the Blinn-Phong model the vertices use (shading.py), so
+the modes differ only in what is interpolated, never in coverage. Hybrid (a benchmark baseline)
+is Gouraud's ambient + diffuse plus the specular term lit per pixel on faces flagged as holding
+a highlight.
+
+The work runs in passes over a list of visible pixels (a few tiles' worth, tiles.py), each pass
+a small function with a plain loop over a few arrays, which the compiler turns into tight (in
+part vectorised) code; the one call that cannot vectorise, the specular power, runs in its own
+pass over only the pixels that need it. Small functions with few arrays also matter for a
+numba-specific reason: arrays taken from a tuple or bound to a name in a large per-pixel loop
+are reference-counted per pixel, and on several threads those atomic updates cost more than
+the shading (measured 3-5x).
 """
-import functools
 from typing import NamedTuple
 
 import numpy as np
 
-from .jit import njit_inline
-from .shading import TERMS_SPECULAR, blinn_phong_arrays, unit3
+from .jit import njit
+from .shading import LIGHT_DIRECTIONAL, specular_power
 
 MODE_FLAT = 0
 MODE_GOURAUD = 1
 MODE_PHONG = 2
 MODE_HYBRID = 3
+
+# Columns of the material table (M, MAT_COLUMNS) and the light table (L, LIGHT_COLUMNS): the
+# Materials and Lights fields in one float64 array each.
+MAT_ALBEDO, MAT_KA, MAT_KD, MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_CUTOFF, MAT_TWO_SIDED = (
+    0, 3, 4, 5, 6, 7, 10, 11)
+MAT_COLUMNS = 12
+LIGHT_KIND, LIGHT_VECTOR, LIGHT_RADIANCE = 0, 1, 4
+LIGHT_COLUMNS = 7
 
 
 class Surface(NamedTuple):
@@ -34,75 +50,265 @@ class Surface(NamedTuple):
     face_flag: np.ndarray      # (F,) bool: hybrid's highlight faces
 
 
-def _make_shade_pixel(mode, terms):
-    # Takes every array on its own, never a tuple of them, and indexes them in place: numba
-    # reference-counts arrays taken from a tuple or bound to a local name, and per pixel, on
-    # several threads, those atomic updates cost more than the shading (measured: passing the
-    # Surface tuple made Phong 3x slower, reading materials.two_sided here Gouraud 5x).
-    @njit_inline
-    def shade_pixel(f, s0, s1, s2, front, faces, face_material, face_rgb, vertex_rgb,
-                    base_rgb, positions, normals, face_normal, face_flag, two_sided, albedo, ka,
-                    kd, ks, shininess, specular_color, spec_cutoff, light_kind, light_vector,
-                    light_radiance, ambient, eye):
-        """Linear RGB of face f seen at barycentrics (s0, s1, s2); front: the face is seen
-        from its front side. The arrays are Surface's, Materials' and Lights' fields."""
+def material_table(materials, spec_cutoff):
+    """(M, MAT_COLUMNS) float64 of Materials and shading.specular_cutoffs."""
+    return np.column_stack([materials.albedo, materials.ka, materials.kd, materials.ks,
+                            materials.shininess, materials.specular_color, spec_cutoff,
+                            materials.two_sided.astype(np.float64)]).reshape(-1, MAT_COLUMNS)
+
+
+def light_table(lights):
+    """(L, LIGHT_COLUMNS) float64 of Lights."""
+    return np.column_stack([lights.kind.astype(np.float64), lights.vector,
+                            lights.radiance]).reshape(-1, LIGHT_COLUMNS)
+
+
+@njit
+def _guarded_inverse(d):
+    # 1/d for a vector length d, 0 for a zero or non-finite one (no direction).
+    return 1.0 / d if (d > 1e-300 and d < np.inf) else 0.0
+
+
+@njit
+def barycentrics(n, xy, tri, w_plane, bary):
+    """bary (3, >= n): perspective-correct barycentrics of the raster triangles tri[:n] at
+    pixels xy (2, >= n) (x, y), from the triangles' planes (raster.Triangles.w_plane)."""
+    for k in range(n):
+        t = tri[k]
+        x = np.float64(xy[0, k])
+        y = np.float64(xy[1, k])
+        q1 = w_plane[t, 0, 0] + w_plane[t, 0, 1] * x + w_plane[t, 0, 2] * y
+        q2 = w_plane[t, 1, 0] + w_plane[t, 1, 1] * x + w_plane[t, 1, 2] * y
+        w = w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y
+        # 1/w > 0 at every corner and the l_i >= 0 at a covered pixel, so W > 0.
+        inv = 1.0 / w
+        bary[1, k] = q1 * inv
+        bary[2, k] = q2 * inv
+        bary[0, k] = 1.0 - q1 * inv - q2 * inv
+
+
+@njit
+def compose_clipped(n, tri, clip_ref, clip_bary, bary):
+    """Barycentrics of clipped pieces (rare) composed into their source face's."""
+    for k in range(n):
+        c = clip_ref[tri[k]]
+        if c < 0:
+            continue
+        b0, b1, b2 = bary[0, k], bary[1, k], bary[2, k]
+        for j in range(3):
+            bary[j, k] = b0 * clip_bary[c, 0, j] + b1 * clip_bary[c, 1, j] + b2 * clip_bary[c, 2, j]
+
+
+@njit
+def face_of_pixels(n, tri, tri_face, tri_flags, face_material, mat, fms):
+    """fms (3, >= n) int32: source face, material and side (1: the back of a two-sided face,
+    lit with -N) of each pixel."""
+    for k in range(n):
+        t = tri[k]
+        f = tri_face[t]
         m = face_material[f]
-        side = 0 if front or not two_sided[m] else 1
-        if mode == MODE_FLAT:
-            return (face_rgb[side, f, 0], face_rgb[side, f, 1],
-                    face_rgb[side, f, 2])
-        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        r = g = b = 0.0
-        flagged = mode == MODE_HYBRID and face_flag[f]
-        if mode == MODE_GOURAUD or (mode == MODE_HYBRID and not flagged):
-            r = (s0 * vertex_rgb[side, i0, 0] + s1 * vertex_rgb[side, i1, 0]
-                 + s2 * vertex_rgb[side, i2, 0])
-            g = (s0 * vertex_rgb[side, i0, 1] + s1 * vertex_rgb[side, i1, 1]
-                 + s2 * vertex_rgb[side, i2, 1])
-            b = (s0 * vertex_rgb[side, i0, 2] + s1 * vertex_rgb[side, i1, 2]
-                 + s2 * vertex_rgb[side, i2, 2])
-            return r, g, b
-        if flagged:
-            # Ambient + diffuse from the vertices, specular per pixel below.
-            r = (s0 * base_rgb[side, i0, 0] + s1 * base_rgb[side, i1, 0]
-                 + s2 * base_rgb[side, i2, 0])
-            g = (s0 * base_rgb[side, i0, 1] + s1 * base_rgb[side, i1, 1]
-                 + s2 * base_rgb[side, i2, 1])
-            b = (s0 * base_rgb[side, i0, 2] + s1 * base_rgb[side, i1, 2]
-                 + s2 * base_rgb[side, i2, 2])
-        # Phong: interpolate, renormalize (a zero-length blend falls back to the face normal).
-        px = (s0 * positions[i0, 0] + s1 * positions[i1, 0]
-              + s2 * positions[i2, 0])
-        py = (s0 * positions[i0, 1] + s1 * positions[i1, 1]
-              + s2 * positions[i2, 1])
-        pz = (s0 * positions[i0, 2] + s1 * positions[i1, 2]
-              + s2 * positions[i2, 2])
-        nx, ny, nz = unit3(
-            s0 * normals[i0, 0] + s1 * normals[i1, 0] + s2 * normals[i2, 0],
-            s0 * normals[i0, 1] + s1 * normals[i1, 1] + s2 * normals[i2, 1],
-            s0 * normals[i0, 2] + s1 * normals[i1, 2] + s2 * normals[i2, 2])
-        if nx == 0.0 and ny == 0.0 and nz == 0.0:
-            nx, ny, nz = face_normal[f, 0], face_normal[f, 1], face_normal[f, 2]
-        if side == 1:
-            nx, ny, nz = -nx, -ny, -nz
-        if mode == MODE_HYBRID:
-            lr, lg, lb = blinn_phong_arrays(px, py, pz, nx, ny, nz, m, albedo, ka, kd, ks,
-                                            shininess, specular_color, spec_cutoff,
-                                            light_kind, light_vector, light_radiance, ambient,
-                                            eye, TERMS_SPECULAR)
+        fms[0, k] = f
+        fms[1, k] = m
+        fms[2, k] = 1 if ((tri_flags[t] & 1) == 0 and mat[m, MAT_TWO_SIDED] != 0.0) else 0
+
+
+@njit
+def flat_colours(n, fms, face_rgb, rgb):
+    for k in range(n):
+        f, side = fms[0, k], fms[2, k]
+        for c in range(3):
+            rgb[c, k] = face_rgb[side, f, c]
+
+
+@njit
+def interpolate_colours(n, fms, bary, faces, vertex_rgb, rgb):
+    """rgb (3, >= n): vertex colours interpolated (Gouraud)."""
+    for k in range(n):
+        f, side = fms[0, k], fms[2, k]
+        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        for c in range(3):
+            rgb[c, k] = (bary[0, k] * vertex_rgb[side, v0, c] + bary[1, k] * vertex_rgb[side, v1, c]
+                         + bary[2, k] * vertex_rgb[side, v2, c])
+
+
+@njit
+def hybrid_base(n, fms, bary, faces, face_flag, base_rgb, rgb):
+    """On faces flagged for per-pixel specular, hybrid's ambient + diffuse replaces rgb."""
+    for k in range(n):
+        f, side = fms[0, k], fms[2, k]
+        if not face_flag[f]:
+            continue
+        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        for c in range(3):
+            rgb[c, k] = (bary[0, k] * base_rgb[side, v0, c] + bary[1, k] * base_rgb[side, v1, c]
+                         + bary[2, k] * base_rgb[side, v2, c])
+
+
+@njit
+def interpolate_points(n, fms, bary, faces, positions, eye, view):
+    """view (6, >= n): rows 0-2 the interpolated position p, rows 3-5 V = unit(eye - p) (0 at
+    the eye itself)."""
+    for k in range(n):
+        f = fms[0, k]
+        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        for c in range(3):
+            view[c, k] = (bary[0, k] * positions[v0, c] + bary[1, k] * positions[v1, c]
+                          + bary[2, k] * positions[v2, c])
+    for k in range(n):
+        vx = eye[0] - view[0, k]
+        vy = eye[1] - view[1, k]
+        vz = eye[2] - view[2, k]
+        iv = _guarded_inverse(np.sqrt(vx * vx + vy * vy + vz * vz))
+        view[3, k] = vx * iv
+        view[4, k] = vy * iv
+        view[5, k] = vz * iv
+
+
+@njit
+def interpolate_normals(n, fms, bary, faces, normals, face_normal, nrm):
+    """nrm (3, >= n): interpolated and renormalised normals; a zero-length (or non-finite)
+    blend falls back to the face normal; -N on the back of two-sided faces."""
+    for k in range(n):
+        f = fms[0, k]
+        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        for c in range(3):
+            nrm[c, k] = (bary[0, k] * normals[v0, c] + bary[1, k] * normals[v1, c]
+                         + bary[2, k] * normals[v2, c])
+    for k in range(n):
+        nx, ny, nz = nrm[0, k], nrm[1, k], nrm[2, k]
+        d = np.sqrt(nx * nx + ny * ny + nz * nz)
+        s = -1.0 if fms[2, k] == 1 else 1.0
+        if d > 1e-300 and d < np.inf:
+            inv = s / d
+            nrm[0, k] = nx * inv
+            nrm[1, k] = ny * inv
+            nrm[2, k] = nz * inv
         else:
-            lr, lg, lb = blinn_phong_arrays(px, py, pz, nx, ny, nz, m, albedo, ka, kd, ks,
-                                            shininess, specular_color, spec_cutoff,
-                                            light_kind, light_vector, light_radiance, ambient,
-                                            eye, terms)
-        return r + lr, g + lg, b + lb
-    return shade_pixel
+            f = fms[0, k]
+            nrm[0, k] = s * face_normal[f, 0]
+            nrm[1, k] = s * face_normal[f, 1]
+            nrm[2, k] = s * face_normal[f, 2]
 
 
-@functools.lru_cache(maxsize=None)
-def shade_pixel_function(mode, terms):
-    """The per-pixel shading function for one MODE_* and TERMS_* mask, both closure constants:
-    the other modes' code and the lighting terms a scene does not call for are folded out of
-    the pixel loop. (With the mode a run-time value, the Phong branch's reference counting ran
-    on every Gouraud pixel too: measured 10x slower.)"""
-    return _make_shade_pixel(int(mode), int(terms))
+@njit
+def add_ambient(n, fms, mat, ambient, rgb):
+    for k in range(n):
+        m = fms[1, k]
+        for c in range(3):
+            rgb[c, k] += mat[m, MAT_KA] * ambient[c] * mat[m, MAT_ALBEDO + c]
+
+
+@njit
+def add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, face_flag,
+              flagged_only, rgb, ndh_out):
+    """Light j's diffuse term into rgb; its N.H into ndh_out where the specular term is to be
+    added (lit, ks > 0, N.H at or above the material's cutoff, and for hybrid a flagged face),
+    -inf elsewhere."""
+    directional = light[j, LIGHT_KIND] == LIGHT_DIRECTIONAL
+    for k in range(n):
+        m = fms[1, k]
+        nx, ny, nz = nrm[0, k], nrm[1, k], nrm[2, k]
+        lx = light[j, LIGHT_VECTOR]
+        ly = light[j, LIGHT_VECTOR + 1]
+        lz = light[j, LIGHT_VECTOR + 2]
+        if not directional:
+            lx -= view[0, k]
+            ly -= view[1, k]
+            lz -= view[2, k]
+            # On the light itself there is no direction (guarded).
+            il = _guarded_inverse(np.sqrt(lx * lx + ly * ly + lz * lz))
+            lx, ly, lz = lx * il, ly * il, lz * il
+        ndl = nx * lx + ny * ly + nz * lz
+        lit = ndl > 0.0
+        ndl = min(ndl, 1.0) if lit else 0.0
+        if with_diffuse:
+            dr = mat[m, MAT_KD] * ndl
+            for c in range(3):
+                rgb[c, k] += light[j, LIGHT_RADIANCE + c] * dr * mat[m, MAT_ALBEDO + c]
+        if with_specular:
+            hx = lx + view[3, k]
+            hy = ly + view[4, k]
+            hz = lz + view[5, k]
+            ih = _guarded_inverse(np.sqrt(hx * hx + hy * hy + hz * hz))
+            ndh = (nx * hx + ny * hy + nz * hz) * ih
+            # Below the cutoff the power cannot reach a visible value (specular_cutoffs).
+            use = lit and mat[m, MAT_KS] > 0.0 and ndh >= mat[m, MAT_CUTOFF]
+            if flagged_only and not face_flag[fms[0, k]]:
+                use = False
+            ndh_out[k] = ndh if use else -np.inf
+
+
+@njit
+def add_specular(n, fms, ndh, mat, light, j, rgb):
+    """Light j's specular term where add_light left N.H (the power: one call per pixel that
+    needs it)."""
+    for k in range(n):
+        if ndh[k] == -np.inf:
+            continue
+        m = fms[1, k]
+        sr = mat[m, MAT_KS] * specular_power(ndh[k], mat[m, MAT_SHININESS])
+        for c in range(3):
+            rgb[c, k] += light[j, LIGHT_RADIANCE + c] * sr * mat[m, MAT_SPECULAR + c]
+
+
+@njit
+def write_pixels(n, xy, rgb, out):
+    """Store rgb (3, >= n) at pixels xy into out (H, W, 3); returns how many are non-finite
+    (guarded code never makes any; the caller refuses the image if so)."""
+    bad = 0
+    for k in range(n):
+        r, g, b = rgb[0, k], rgb[1, k], rgb[2, k]
+        if not (abs(r) + abs(g) + abs(b) < np.inf):
+            bad += 1
+        y, x = xy[1, k], xy[0, k]
+        out[y, x, 0] = r
+        out[y, x, 1] = g
+        out[y, x, 2] = b
+    return bad
+
+
+@njit
+def plane_colours(n, xy, tri, w_plane, planes, rgb):
+    """rgb (3, >= n): colours from the triangles' colour planes (attributes.colour_planes)."""
+    for k in range(n):
+        t = tri[k]
+        x = np.float64(xy[0, k])
+        y = np.float64(xy[1, k])
+        inv = 1.0 / (w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y)
+        for c in range(3):
+            rgb[c, k] = (planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y) * inv
+
+
+@njit
+def phong_inputs(n, xy, tri, w_plane, planes, eye, view, nrm):
+    """From the Phong planes (attributes.phong_planes): view (6, >= n) rows 0-2 the position,
+    rows 3-5 V = unit(eye - p) (0 at the eye itself); nrm (3, >= n) the unit normal, the face
+    normal where the interpolated one has zero (or non-finite) length."""
+    for k in range(n):
+        t = tri[k]
+        x = np.float64(xy[0, k])
+        y = np.float64(xy[1, k])
+        inv = 1.0 / (w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y)
+        for c in range(3):
+            view[c, k] = (planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y) * inv
+        # W > 0, so the normal plane's value has the interpolated normal's direction.
+        nx = planes[t, 3, 0] + planes[t, 3, 1] * x + planes[t, 3, 2] * y
+        ny = planes[t, 4, 0] + planes[t, 4, 1] * x + planes[t, 4, 2] * y
+        nz = planes[t, 5, 0] + planes[t, 5, 1] * x + planes[t, 5, 2] * y
+        d = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if d > 1e-300 and d < np.inf:
+            nrm[0, k] = nx / d
+            nrm[1, k] = ny / d
+            nrm[2, k] = nz / d
+        else:
+            nrm[0, k] = planes[t, 6, 0]
+            nrm[1, k] = planes[t, 6, 1]
+            nrm[2, k] = planes[t, 6, 2]
+    for k in range(n):
+        vx = eye[0] - view[0, k]
+        vy = eye[1] - view[1, k]
+        vz = eye[2] - view[2, k]
+        iv = _guarded_inverse(np.sqrt(vx * vx + vy * vy + vz * vz))
+        view[3, k] = vx * iv
+        view[4, k] = vy * iv
+        view[5, k] = vz * iv

@@ -68,17 +68,19 @@ class VisBuffer(NamedTuple):
         return self.face
 
 
-@njit
+@njit_inline
 def _project(clip_pos, v, width, height):
-    """Fixed-point x, y, NDC z and 1/w of vertex v (w > 0 inside the clip volume)."""
+    """(x, y, z, 1/w) of vertex v: x, y fixed-point (integers, held in float64 exactly: an
+    all-float tuple, as a mixed int/float one made the callers several times slower), NDC z,
+    1/w (w > 0 inside the clip volume)."""
     iw = 1.0 / clip_pos[v, 3]
     x_px = (clip_pos[v, 0] * iw + 1.0) * 0.5 * width
     y_px = (1.0 - clip_pos[v, 1] * iw) * 0.5 * height
-    return (np.int32(np.floor(x_px * SUBPIXEL + 0.5)), np.int32(np.floor(y_px * SUBPIXEL + 0.5)),
+    return (np.floor(x_px * SUBPIXEL + 0.5), np.floor(y_px * SUBPIXEL + 0.5),
             clip_pos[v, 2] * iw, iw)
 
 
-@njit
+@njit_inline
 def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
     """Inclusive pixel box of the pixel centres the corners' box holds (x0 > x1 if none): pixel
     i has its centre at i * S + S/2."""
@@ -90,14 +92,14 @@ def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
     return bx0, by0, bx1, by1
 
 
-@njit
+@njit_inline
 def _area2(x0, y0, x1, y1, x2, y2):
     # Twice the signed area with y down: negative for counter-clockwise in NDC (front-facing).
     return ((np.int64(x1) - x0) * (np.int64(y2) - y0)
             - (np.int64(x2) - x0) * (np.int64(y1) - y0))
 
 
-@njit
+@njit_inline
 def _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
     """Whether a projected triangle can cover a pixel centre (and survives back-face culling)."""
     area = _area2(x0, y0, x1, y1, x2, y2)
@@ -107,8 +109,13 @@ def _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
     return bx0 <= bx1 and by0 <= by1
 
 
-@njit
-def _write(tris, o, X, Y, Z, IW, face, clip_ref, width, height):
+@njit_inline
+def _write(tris, o, c0, c1, c2, face, clip_ref, width, height):
+    """Raster triangle o from projected corners c_i = (x, y, z, 1/w) (_project)."""
+    X = (np.int64(c0[0]), np.int64(c1[0]), np.int64(c2[0]))
+    Y = (np.int64(c0[1]), np.int64(c1[1]), np.int64(c2[1]))
+    Z = (c0[2], c1[2], c2[2])
+    IW = (c0[3], c1[3], c2[3])
     for i in range(3):
         tris.fx[o, i] = X[i]
         tris.fy[o, i] = Y[i]
@@ -117,7 +124,6 @@ def _write(tris, o, X, Y, Z, IW, face, clip_ref, width, height):
     bx0, by0, bx1, by1 = _pixel_box(X[0], Y[0], X[1], Y[1], X[2], Y[2], width, height)
     if area2 == 0:
         bx0, bx1 = 1, 0
-        area2 = 1  # never rasterized; keeps the planes below finite
     tris.bbox[o, 0] = bx0
     tris.bbox[o, 1] = by0
     tris.bbox[o, 2] = bx1
@@ -129,7 +135,8 @@ def _write(tris, o, X, Y, Z, IW, face, clip_ref, width, height):
     # q_i = l_i / w_i and their sum W give the perspective-correct b_i = q_i / W.
     e, sx, sy, _, area = edge_terms(np.int64(X[0]), np.int64(Y[0]), np.int64(X[1]),
                                     np.int64(Y[1]), np.int64(X[2]), np.int64(Y[2]))
-    inv_area = 1.0 / area
+    # A zero-area piece is never rasterized; area 1 keeps its planes finite.
+    inv_area = 1.0 / max(area, 1)
     for k in range(3):
         tris.z_plane[o, k] = 0.0
         tris.w_plane[o, 2, k] = 0.0
@@ -165,27 +172,30 @@ def _count(clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
         x0, y0, _, _ = _project(clip_pos, i0, width, height)
         x1, y1, _, _ = _project(clip_pos, i1, width, height)
         x2, y2, _, _ = _project(clip_pos, i2, width, height)
-        if _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
+        if _keeps(np.int64(x0), np.int64(y0), np.int64(x1), np.int64(y1), np.int64(x2),
+                  np.int64(y2), width, height, cull_back):
             counts[f] = 1
 
 
-@njit_parallel
-def _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
-          clip_bary):
+# Faces per call in the setup passes: the per-face helpers are inlined into one call per
+# chunk (a call per face passed the triangle arrays each time, and reference counting them
+# cost more than the setup).
+SETUP_CHUNK = 4096
+
+
+@njit
+def _fill_range(f0, f1, clip_pos, faces, width, height, counts, clipped, offsets,
+                clip_offsets, tris, clip_bary):
     # clip_bary is tris.clip_bary passed on its own: written through the tuple inside prange,
     # the values were lost.
-    for f in prange(faces.shape[0]):
+    for f in range(f0, f1):
         if counts[f] == 0:
             continue
         o = offsets[f]
-        X = np.empty(3, np.int32)
-        Y = np.empty(3, np.int32)
-        Z = np.empty(3)
-        IW = np.empty(3)
         if not clipped[f]:
-            for i in range(3):
-                X[i], Y[i], Z[i], IW[i] = _project(clip_pos, faces[f, i], width, height)
-            _write(tris, o, X, Y, Z, IW, f, -1, width, height)
+            _write(tris, o, _project(clip_pos, faces[f, 0], width, height),
+                   _project(clip_pos, faces[f, 1], width, height),
+                   _project(clip_pos, faces[f, 2], width, height), f, -1, width, height)
             continue
         c = np.empty((3, 4))
         for i in range(3):
@@ -196,9 +206,19 @@ def _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets
         for k in range(n - 2):  # fan: the clipped polygon is convex
             ref = clip_offsets[f] + k
             for i, src in enumerate((0, k + 1, k + 2)):
-                X[i], Y[i], Z[i], IW[i] = _project(poly, src, width, height)
                 clip_bary[ref, i, :] = bary[src, :]
-            _write(tris, o + k, X, Y, Z, IW, f, ref, width, height)
+            _write(tris, o + k, _project(poly, 0, width, height),
+                   _project(poly, k + 1, width, height), _project(poly, k + 2, width, height),
+                   f, ref, width, height)
+
+
+@njit_parallel
+def _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
+          clip_bary):
+    n = faces.shape[0]
+    for chunk in prange((n + SETUP_CHUNK - 1) // SETUP_CHUNK):
+        _fill_range(chunk * SETUP_CHUNK, min((chunk + 1) * SETUP_CHUNK, n), clip_pos, faces,
+                    width, height, counts, clipped, offsets, clip_offsets, tris, clip_bary)
 
 
 def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
@@ -337,16 +357,26 @@ def edge_setup(tris, t):
 
 @njit_inline
 def _span_limits(v, step, lo, hi):
-    """Narrow [lo, hi] (pixel offsets k from the span start) to the k with v + k * step >= 0."""
+    """Narrow [lo, hi] (pixel offsets k from the span start) to the k with v + k * step >= 0,
+    v and step exact integers. The bound comes from a float division (|v| < 2^53, so exact
+    inputs; integer division cost more than the rest of a short span) and is then corrected
+    by the exact integer test, so the result is exact."""
     if step == 0:
-        return (lo, hi) if v >= 0 else (1, 0)
+        return (lo, hi) if v >= 0 else (np.int64(1), np.int64(0))
+    k = np.int64(np.floor(-v / np.float64(step)))
     if step > 0:
-        if v < 0:
-            lo = max(lo, (-v + step - 1) // step)
-        return lo, hi
-    if v < 0:
-        return 1, 0
-    return lo, min(hi, v // (-step))
+        # Smallest k with v + k * step >= 0.
+        while v + k * step < 0:
+            k += 1
+        while v + (k - 1) * step >= 0:
+            k -= 1
+        return max(lo, k), hi
+    # Largest k with v + k * step >= 0.
+    while v + k * step < 0:
+        k -= 1
+    while v + (k + 1) * step >= 0:
+        k += 1
+    return lo, min(hi, k)
 
 
 @njit_inline
@@ -375,12 +405,13 @@ def raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf):
             continue
         z_row = zc + zy * py
         row = (py - ty0) * TILE - tx0
+        # Branch-free depth test (selects, so the loop can vectorise).
         for px in range(px0 + lo, px0 + hi + 1):
             z = z_row + zx * px
             i = row + px
-            if z < zbuf[i]:
-                zbuf[i] = z
-                tbuf[i] = t
+            closer = z < zbuf[i]
+            zbuf[i] = z if closer else zbuf[i]
+            tbuf[i] = t if closer else tbuf[i]
 
 
 @njit_inline

@@ -227,20 +227,39 @@ def oriented_face_normals(positions, normals, faces, out):
         out[f, 2] = sign * nz
 
 
+VERTEX_CHUNK = 4096
+
+
 def _make_shade_vertices(terms):
     # `terms` is a constant of the closure: Numba folds the unused terms out of the loop, and
     # caches each specialisation on disk like any other kernel.
     @njit
-    def shade(positions, normals, vertex_material, materials, lights, ambient, eye,
-              flip_normals, out):
-        s = -1.0 if flip_normals else 1.0
-        for i in range(positions.shape[0]):
-            r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],
-                                  s * normals[i, 0], s * normals[i, 1], s * normals[i, 2],
-                                  vertex_material[i], materials, lights, ambient, eye, terms)
+    def shade_range(v0, v1, positions, normals, vertex_material, albedo, ka, kd, ks, shininess,
+                    specular_color, exact, light_kind, light_vector, light_radiance, ambient,
+                    eye, sign, out):
+        for i in range(v0, v1):
+            r, g, b = blinn_phong_arrays(positions[i, 0], positions[i, 1], positions[i, 2],
+                                         sign * normals[i, 0], sign * normals[i, 1],
+                                         sign * normals[i, 2], vertex_material[i], albedo, ka,
+                                         kd, ks, shininess, specular_color, exact, light_kind,
+                                         light_vector, light_radiance, ambient, eye, terms)
             out[i, 0] = r
             out[i, 1] = g
             out[i, 2] = b
+
+    # In parallel over chunks of vertices, the Materials and Lights fields passed one by one
+    # (see blinn_phong_arrays): a call per vertex with the tuples cost more than the lighting.
+    @njit_parallel
+    def shade(positions, normals, vertex_material, materials, lights, ambient, eye,
+              flip_normals, out):
+        sign = -1.0 if flip_normals else 1.0
+        exact = np.full(materials.ks.shape[0], -np.inf)
+        n = positions.shape[0]
+        for chunk in prange((n + VERTEX_CHUNK - 1) // VERTEX_CHUNK):
+            shade_range(chunk * VERTEX_CHUNK, min((chunk + 1) * VERTEX_CHUNK, n), positions,
+                        normals, vertex_material, materials.albedo, materials.ka, materials.kd,
+                        materials.ks, materials.shininess, materials.specular_color, exact,
+                        lights.kind, lights.vector, lights.radiance, ambient, eye, sign, out)
     return shade
 
 
