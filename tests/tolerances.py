@@ -117,3 +117,9 @@ PEER_GL_PSNR_DB = 80.0
 # 0 on every test and benchmark scene; 0.2% (as WATERTIGHT_COVERAGE_DIFF) bounds the silhouette
 # effect. Off silhouettes no pixel may differ at all.
 PEER_GL_COVERAGE_DIFF = 0.002
+
+# Tile renderer against numpy references built from the visibility buffer (test_tiles.py):
+# the buffer stores barycentrics as float32 (relative rounding 6e-8) and the image is float32;
+# with colours below ~4 that bounds the difference near 1e-6, so 1e-5 leaves room without
+# hiding a wrong vertex, side or light (those move pixels by > 1e-2).
+TILE_COLOUR_ATOL = 1e-5

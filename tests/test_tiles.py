@@ -1,0 +1,205 @@
+"""The tile renderer against plain-numpy references built from its visibility buffer:
+Gouraud colours equal interpolating the vertex colours, Phong colours equal float64 numpy
+Blinn-Phong at the interpolated point and normal (random meshes, near-plane clipping, point and
+directional lights, two-sided materials); binning against brute force; guarded divisions."""
+from dataclasses import replace
+
+import numba
+import numpy as np
+import pytest
+
+from renderer import camera as cam
+from renderer import pixels, raster
+from renderer.pipeline import WorldMesh, scene_arrays
+from renderer.plan import plan_effects
+from renderer.scene import Camera, Light, Material, Scene, SceneObject
+from renderer.shading import SPECULAR_FLOOR, shade_vertices
+from tests.render_helpers import render
+from tests.tolerances import TILE_COLOUR_ATOL
+
+
+def _blob(rng, n_faces=600):
+    """A closed, lumpy sphere with perturbed (not geometric) vertex normals, two objects."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    v = sphere.vertices * (1.0 + 0.15 * rng.standard_normal((len(sphere.vertices), 1)))
+    n = sphere.vertex_normals + 0.3 * rng.standard_normal(sphere.vertices.shape)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    faces = sphere.faces.astype(np.int32)
+    half = len(faces) // 2
+    vm = np.zeros(len(v), np.int32)
+    vm[faces[half:].ravel()] = 1
+    fm = np.zeros(len(faces), np.int32)
+    fm[half:] = 1
+    return WorldMesh(v.astype(np.float64), n, faces, vm, fm)
+
+
+def _scene(eye, two_sided, shading):
+    lights = (Light(type="directional", vector=(-0.4, -0.6, -0.7), color=(1.0, 0.9, 0.8),
+                    intensity=0.8),
+              Light(type="point", vector=(2.0, 1.5, 2.5), color=(0.6, 0.7, 1.0), intensity=0.9))
+    materials = (Material(color=(0.8, 0.3, 0.2), ks=0.5, shininess=40.0),
+                 Material(color=(0.2, 0.6, 0.9), ks=0.7, shininess=300.0, two_sided=two_sided,
+                          specular_color=(1.0, 0.8, 0.6)))
+    scene = Scene(source="<test>", lights=lights,
+                  objects=tuple(SceneObject("<blob>", material=m) for m in materials),
+                  width=160, height=120,
+                  camera=Camera(tuple(eye), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.05, 20.0))
+    return replace(scene, render=replace(scene.render, shading=shading))
+
+
+def _front_faces(world, scene):
+    """(F,) bool: the face is counter-clockwise on screen (front-facing), for faces with all
+    corners in front of the eye (others: None)."""
+    c = scene.camera
+    m = (cam.clip_from_view(c.fov_y, scene.width / scene.height, c.near, c.far)
+         @ cam.view_from_world(c.eye, c.target, c.up))
+    clip = world.positions @ m[:, :3].T + m[:, 3]
+    w = clip[:, 3]
+    ndc = clip[:, :2] / np.where(w > 0, w, 1.0)[:, None]
+    a, b, cc = (ndc[world.faces[:, i]] for i in range(3))
+    area = (b[:, 0] - a[:, 0]) * (cc[:, 1] - a[:, 1]) - (cc[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    return area > 0, (w[world.faces] > 0).all(axis=1)
+
+
+def _pixel_inputs(result, world, scene):
+    vis = result.extras["vis"]
+    ys, xs = np.nonzero(vis.face >= 0)
+    f = vis.face[ys, xs]
+    b = np.stack([1.0 - vis.b1[ys, xs] - vis.b2[ys, xs], vis.b1[ys, xs], vis.b2[ys, xs]],
+                 axis=1).astype(np.float64)
+    front, in_front = _front_faces(world, scene)
+    keep = in_front[f]  # orientation is known for faces not cut by the near plane
+    two_sided = np.array([o.material.two_sided for o in scene.objects])
+    back = ~front[f] & two_sided[world.face_material[f]]
+    return ys[keep], xs[keep], f[keep], b[keep], back[keep]
+
+
+@pytest.mark.parametrize("eye,two_sided", [((0.5, 0.8, 3.0), False), ((0.3, 0.2, 1.05), True)])
+def test_gouraud_equals_interpolated_vertex_colours(rng, eye, two_sided):
+    world = _blob(rng)
+    scene = _scene(eye, two_sided, "gouraud")
+    result = render(scene, world=world)
+    ys, xs, f, b, back = _pixel_inputs(result, world, scene)
+    assert len(ys) > 2000
+    plan = plan_effects(scene)
+    materials, lights, ambient = scene_arrays(scene, plan.active_lights)
+    eye_v = np.asarray(scene.camera.eye, np.float64)
+    colours = []
+    for flip in (False, True):
+        out = np.empty((len(world.positions), 3))
+        shade_vertices(world.positions, world.normals, world.vertex_material, materials, lights,
+                       ambient, eye_v, plan.terms, flip, out)
+        colours.append(out)
+    corners = world.faces[f]
+    ref = np.where(back[:, None], np.einsum("nk,nkc->nc", b, colours[1][corners]),
+                   np.einsum("nk,nkc->nc", b, colours[0][corners]))
+    np.testing.assert_allclose(result.image[ys, xs], ref, atol=TILE_COLOUR_ATOL, rtol=0)
+    if two_sided:
+        assert back.any()  # the close camera sees inside faces of the two-sided object
+
+
+def _numpy_blinn_phong(p, n, m, materials, lights, ambient, eye):
+    """(N, 3) float64 Blinn-Phong per pixel (any light kinds, per-pixel materials)."""
+    albedo = materials.albedo[m]
+    out = (materials.ka[m] * 1.0)[:, None] * ambient[None, :] * albedo
+    v = eye[None, :] - p
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for kind, vec, rad in zip(lights.kind, lights.vector, lights.radiance):
+        if kind == 0:
+            l = np.broadcast_to(vec, p.shape)
+        else:
+            l = vec[None, :] - p
+            l = l / np.linalg.norm(l, axis=1, keepdims=True)
+        ndl = np.einsum("ij,ij->i", n, l)
+        lit = ndl > 0
+        h = l + v
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        ndh = np.clip(np.einsum("ij,ij->i", n, h), 0.0, 1.0)
+        spec = materials.ks[m] * ndh ** materials.shininess[m]
+        term = ((materials.kd[m] * np.minimum(ndl, 1.0))[:, None] * albedo
+                + spec[:, None] * materials.specular_color[m])
+        out += np.where(lit[:, None], rad[None, :] * term, 0.0)
+    return out
+
+
+@pytest.mark.parametrize("eye,two_sided", [((0.5, 0.8, 3.0), False), ((0.3, 0.2, 1.05), True)])
+def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided):
+    world = _blob(rng)
+    scene = _scene(eye, two_sided, "phong")
+    result = render(scene, world=world)
+    ys, xs, f, b, back = _pixel_inputs(result, world, scene)
+    assert len(ys) > 2000
+    corners = world.faces[f]
+    p = np.einsum("nk,nkc->nc", b, world.positions[corners])
+    n = np.einsum("nk,nkc->nc", b, world.normals[corners])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    n[back] *= -1.0
+    plan = plan_effects(scene)
+    materials, lights, ambient = scene_arrays(scene, plan.active_lights)
+    ref = _numpy_blinn_phong(p, n, world.face_material[f], materials, lights, ambient,
+                             np.asarray(scene.camera.eye, np.float64))
+    # The renderer skips specular powers below SPECULAR_FLOOR per light (shading.py).
+    atol = TILE_COLOUR_ATOL + len(lights.kind) * SPECULAR_FLOOR
+    np.testing.assert_allclose(result.image[ys, xs], ref, atol=atol, rtol=0)
+    assert ref.max() > 0.5  # highlights are in view, so the specular path was exercised
+
+
+def test_same_image_for_one_and_two_threads(rng):
+    world = _blob(rng)
+    images = []
+    for threads in (1, 2):
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        images.append(render(_scene((0.3, 0.2, 1.05), True, "phong"), world=world).image)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    np.testing.assert_array_equal(images[0], images[1])
+
+
+def test_binning_matches_brute_force(rng):
+    width, height = 200, 150
+    tri_px = rng.uniform(-40, 240, size=(500, 3, 2))
+    tri_px[::4] = tri_px[::4, :1] + rng.uniform(-3, 3, size=(125, 3, 2))
+    clip = np.ones((500, 3, 4))
+    clip[..., 0] = tri_px[..., 0] / width * 2 - 1
+    clip[..., 1] = 1 - tri_px[..., 1] / height * 2
+    clip[..., 2] = 0.0
+    tris = raster.soup_setup(clip, width, height)
+    offsets, indices = raster.bin_triangles(tris, width, height)
+    tiles_x = -(-width // raster.TILE)
+    n_tiles = tiles_x * -(-height // raster.TILE)
+    assert len(offsets) == n_tiles + 1
+    for tile in range(n_tiles):
+        x0, y0 = (tile % tiles_x) * raster.TILE, (tile // tiles_x) * raster.TILE
+        b = tris.bbox
+        expect = np.flatnonzero((b[:, 0] <= b[:, 2]) & (b[:, 1] <= b[:, 3])
+                                & (b[:, 0] < x0 + raster.TILE) & (b[:, 2] >= x0)
+                                & (b[:, 1] < y0 + raster.TILE) & (b[:, 3] >= y0))
+        np.testing.assert_array_equal(indices[offsets[tile]:offsets[tile + 1]], expect)
+
+
+def test_phong_inputs_guard_zero_normals_and_the_eye():
+    # A triangle whose normal planes are zero falls back to its face normal; a pixel at the
+    # eye gets V = 0, not NaN.
+    w_plane = np.zeros((1, 3, 3))
+    w_plane[0, 2, 0] = 2.0  # W = 2 everywhere
+    planes = np.zeros((1, 7, 3))
+    planes[0, 0:3, 0] = 2.0 * np.array([1.0, 2.0, 3.0])  # position (1, 2, 3) after / W
+    planes[0, 6, :] = (0.0, 0.0, -1.0)
+    xy = np.zeros((2, 1), np.int32)
+    tri = np.zeros(1, np.int32)
+    view = np.empty((6, 1))
+    nrm = np.empty((3, 1))
+    pixels.phong_inputs(1, xy, tri, w_plane, planes, np.array([1.0, 2.0, 3.0]), view, nrm)
+    np.testing.assert_array_equal(view[:3, 0], (1.0, 2.0, 3.0))
+    np.testing.assert_array_equal(view[3:, 0], (0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(nrm[:, 0], (0.0, 0.0, -1.0))
+
+
+def test_point_light_on_the_surface_stays_finite(rng):
+    world = _blob(rng)
+    scene = _scene((0.5, 0.8, 3.0), False, "phong")
+    on_surface = tuple(float(c) for c in world.positions[0])
+    scene = replace(scene, lights=(Light(type="point", vector=on_surface, intensity=1.0),))
+    image = render(scene, world=world).image
+    assert np.isfinite(image).all() and image.max() > 0
