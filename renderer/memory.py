@@ -3,11 +3,12 @@ import os
 
 from .errors import UserError
 
-# Bytes per pixel: visibility buffer (id, two barycentrics, depth: 4 x 4 B), the float32 RGB
-# image (12 B), and the 8-bit encode's temporaries (about 3 x 12 B at the end).
+# Bytes per pixel: the float32 RGB image (12 B), the visibility buffer when an output needs it
+# (face, two barycentrics, depth: 4 x 4 B), and the 8-bit encode's temporaries (up to 3 x 12 B).
 BYTES_PER_PIXEL = 64
-# Bytes per raster triangle: clip coordinates (96 B), corner barycentrics (72 B), setup (about
-# 170 B), binning (about 8 B per tile touched, counted as 16 B).
+# Bytes per raster triangle: setup (fixed-point corners 24 B, depth and perspective planes
+# 96 B, box, flags, face, clip reference 25 B), setup's per-face counts and offsets (25 B),
+# attribute planes (Phong 168 B, Gouraud 72 B), binning (4 B per tile touched, counted as 16 B).
 BYTES_PER_TRIANGLE = 360
 # Bytes per vertex: position, normal, colour front and back (4 x 24 B), clip coordinates (32 B).
 BYTES_PER_VERTEX = 128
