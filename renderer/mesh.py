@@ -367,14 +367,17 @@ def _smooth_normals(positions, faces, fn, merged, merged_count):
             sin = np.linalg.norm(_cross(b, c), axis=1)
             # Well defined for degenerate corners (0 weight).
             np.arctan2(sin, cos, out=angle[corner, rows])
-    # Sum fn * angle per merged position, corner 0 of every face first, then corner 1, then
-    # corner 2: bincount adds in that order, the order np.add.at over the corners took, so the
-    # sums keep their bits.
-    target = merged[faces.T.reshape(-1)]
-    acc = np.empty((merged_count, 3))
-    for k in range(3):
-        acc[:, k] = np.bincount(target, (fn[:, k] * angle).reshape(-1), merged_count)
-    return acc[merged]
+    # Sum fn * angle per merged position: corner 0 of every face in face order, then corner 1,
+    # then corner 2, one component at a time. np.add.at adds in exactly that order whether it is
+    # given a slice or all of it, so the sums keep their bits, without full-size index and weight
+    # arrays (720 MB for a 10M-face mesh).
+    acc = np.zeros((3, merged_count))
+    for corner in range(3):
+        for rows in _chunks(len(faces)):
+            target = merged[faces[rows, corner]]
+            for k in range(3):
+                np.add.at(acc[k], target, fn[rows, k] * angle[corner, rows])
+    return acc.T[merged]
 
 
 def unique_rows(rows):
@@ -485,7 +488,10 @@ def load_mesh(path):
         normals = normals[used] if had_file_normals else None
     del used
 
-    fn = _unit(cross, area2)  # face_normals(positions, faces), from the same cross product
+    # face_normals(positions, faces), from the same cross product, in place (every face left
+    # has area2 > 0).
+    fn = cross
+    fn /= area2[:, None]
     del cross, area2
     unique, merged = unique_rows(positions)
     if not had_file_normals:
@@ -541,20 +547,21 @@ def edge_defects(faces):
     disagree on the winding)."""
     n = np.int64(faces.max()) + 1
     # One int64 key per edge (n^2 < 2^63 for any mesh that fits in memory): a 1-D sort, far
-    # cheaper than np.unique over rows. Filled a slice at a time and sorted in place, so the
-    # only full-size arrays are the two key arrays.
-    directed = np.empty(3 * len(faces), np.int64)
-    undirected = np.empty_like(directed)
-    for corner in range(3):
-        for rows in _chunks(len(faces)):
-            a = faces[rows, corner].astype(np.int64)
-            b = faces[rows, (corner + 1) % 3].astype(np.int64)
-            at = slice(corner * len(faces) + rows.start, corner * len(faces) + rows.stop)
-            directed[at] = a * n + b
-            undirected[at] = np.minimum(a, b) * n + np.maximum(a, b)
-    directed.sort()
-    undirected.sort()
-    return _max_run_over(undirected, 2), _max_run_over(directed, 1)
+    # cheaper than np.unique over rows. Filled a slice at a time into one buffer (directed
+    # edges, then undirected) and sorted in place: the only full-size array.
+    keys = np.empty(3 * len(faces), np.int64)
+    counts = []
+    for directed, limit in ((True, 1), (False, 2)):
+        for corner in range(3):
+            for rows in _chunks(len(faces)):
+                a = faces[rows, corner].astype(np.int64)
+                b = faces[rows, (corner + 1) % 3].astype(np.int64)
+                at = slice(corner * len(faces) + rows.start, corner * len(faces) + rows.stop)
+                keys[at] = a * n + b if directed else np.minimum(a, b) * n + np.maximum(a, b)
+        keys.sort()
+        counts.append(_max_run_over(keys, limit))
+    inconsistent, non_manifold = counts
+    return non_manifold, inconsistent
 
 
 def _max_run_over(sorted_keys, limit):
