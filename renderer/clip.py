@@ -93,6 +93,18 @@ def clip_polygon(c, poly, bary, scratch_p, scratch_b):
     return n
 
 
+@njit_parallel
+def _to_clip(m, positions, out):
+    for v in prange(positions.shape[0]):
+        x, y, z = positions[v, 0], positions[v, 1], positions[v, 2]
+        for r in range(4):
+            out[v, r] = m[r, 0] * x + m[r, 1] * y + m[r, 2] * z + m[r, 3]
+
+
 def to_clip(clip_from_world, positions):
-    """(V, 4) float64 homogeneous clip coordinates of (V, 3) world positions."""
-    return positions @ clip_from_world[:, :3].T + clip_from_world[:, 3]
+    """(V, 4) float64 homogeneous clip coordinates of (V, 3) world positions (a kernel: numpy's
+    matmul with an inner size of 3 took 96 ms for 655k vertices here, this 2 ms)."""
+    out = np.empty((len(positions), 4))
+    _to_clip(np.ascontiguousarray(clip_from_world, np.float64),
+             np.ascontiguousarray(positions, np.float64), out)
+    return out

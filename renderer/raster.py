@@ -28,6 +28,8 @@ TILE = 32
 # keeps each tile's list in triangle order.
 BIN_CHUNK = 16384
 FLAG_FRONT = 1  # counter-clockwise in NDC (front-facing)
+# Boxes up to this many pixels are tested pixel by pixel in setup (see _keeps).
+SMALL_BOX_PIXELS = 4
 
 
 class Triangles(NamedTuple):
@@ -101,12 +103,25 @@ def _area2(x0, y0, x1, y1, x2, y2):
 
 @njit_inline
 def _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
-    """Whether a projected triangle can cover a pixel centre (and survives back-face culling)."""
+    """Whether a projected triangle can cover a pixel centre (and survives back-face culling).
+    A small box's pixel centres are tested exactly (the rasterizer's own test), so the many
+    sub-pixel triangles of a dense mesh that cover none never reach setup and binning."""
     area = _area2(x0, y0, x1, y1, x2, y2)
     if area == 0 or (cull_back and area > 0):
         return False
     bx0, by0, bx1, by1 = _pixel_box(x0, y0, x1, y1, x2, y2, width, height)
-    return bx0 <= bx1 and by0 <= by1
+    if bx0 > bx1 or by0 > by1:
+        return False
+    if (bx1 - bx0 + 1) * (by1 - by0 + 1) > SMALL_BOX_PIXELS:
+        return True
+    e, sx, sy, bias, _ = edge_terms(x0, y0, x1, y1, x2, y2)
+    for py in range(by0, by1 + 1):
+        for px in range(bx0, bx1 + 1):
+            if (e[0] + bias[0] + sx[0] * px + sy[0] * py >= 0
+                    and e[1] + bias[1] + sx[1] * px + sy[1] * py >= 0
+                    and e[2] + bias[2] + sx[2] * px + sy[2] * py >= 0):
+                return True
+    return False
 
 
 @njit_inline
@@ -150,10 +165,15 @@ def _write(tris, o, c0, c1, c2, face, clip_ref, width, height):
             tris.w_plane[o, 2, k] += q
 
 
-@njit_parallel
-def _count(clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
-    """counts[f]: raster triangles face f becomes; clipped[f]: it crosses a clip plane."""
-    for f in prange(faces.shape[0]):
+# Faces per call in the setup passes: the per-face helpers are inlined into one call per
+# chunk (a call per face passed the triangle arrays each time, and reference counting them
+# cost more than the setup).
+SETUP_CHUNK = 4096
+
+
+@njit
+def _count_range(f0, f1, clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
+    for f in range(f0, f1):
         i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
         counts[f] = 0
         clipped[f] = False
@@ -177,10 +197,13 @@ def _count(clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
             counts[f] = 1
 
 
-# Faces per call in the setup passes: the per-face helpers are inlined into one call per
-# chunk (a call per face passed the triangle arrays each time, and reference counting them
-# cost more than the setup).
-SETUP_CHUNK = 4096
+@njit_parallel
+def _count(clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
+    """counts[f]: raster triangles face f becomes; clipped[f]: it crosses a clip plane."""
+    n = faces.shape[0]
+    for chunk in prange((n + SETUP_CHUNK - 1) // SETUP_CHUNK):
+        _count_range(chunk * SETUP_CHUNK, min((chunk + 1) * SETUP_CHUNK, n), clip_pos, outcode,
+                     faces, width, height, cull_back, counts, clipped)
 
 
 @njit

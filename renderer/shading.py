@@ -8,8 +8,6 @@ directional lights have no falloff, point lights have no distance attenuation.
 """
 from typing import NamedTuple
 
-import functools
-
 import numpy as np
 
 from numba import prange
@@ -20,8 +18,8 @@ LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1
 
 # Which terms blinn_phong evaluates (a bit mask): the effect plan (plan.py) picks one per scene
-# and the kernels are compiled for it as a constant (numba.literally), so a term a scene does
-# not call for is not in the machine code at all; hybrid lights the specular term alone.
+# and the kernels evaluate only those terms (the per-pixel passes for the others do not run);
+# hybrid lights the specular term alone per pixel.
 TERMS_AMBIENT = 1
 TERMS_DIFFUSE = 2
 TERMS_SPECULAR = 4
@@ -230,49 +228,43 @@ def oriented_face_normals(positions, normals, faces, out):
 VERTEX_CHUNK = 4096
 
 
-def _make_shade_vertices(terms):
-    # `terms` is a constant of the closure: Numba folds the unused terms out of the loop, and
-    # caches each specialisation on disk like any other kernel.
-    @njit
-    def shade_range(v0, v1, positions, normals, vertex_material, albedo, ka, kd, ks, shininess,
-                    specular_color, exact, light_kind, light_vector, light_radiance, ambient,
-                    eye, sign, out):
-        for i in range(v0, v1):
-            r, g, b = blinn_phong_arrays(positions[i, 0], positions[i, 1], positions[i, 2],
-                                         sign * normals[i, 0], sign * normals[i, 1],
-                                         sign * normals[i, 2], vertex_material[i], albedo, ka,
-                                         kd, ks, shininess, specular_color, exact, light_kind,
-                                         light_vector, light_radiance, ambient, eye, terms)
-            out[i, 0] = r
-            out[i, 1] = g
-            out[i, 2] = b
+@njit
+def _shade_range(v0, v1, positions, normals, vertex_material, albedo, ka, kd, ks, shininess,
+                 specular_color, exact, light_kind, light_vector, light_radiance, ambient, eye,
+                 terms, sign, out):
+    for i in range(v0, v1):
+        r, g, b = blinn_phong_arrays(positions[i, 0], positions[i, 1], positions[i, 2],
+                                     sign * normals[i, 0], sign * normals[i, 1],
+                                     sign * normals[i, 2], vertex_material[i], albedo, ka, kd, ks,
+                                     shininess, specular_color, exact, light_kind, light_vector,
+                                     light_radiance, ambient, eye, terms)
+        out[i, 0] = r
+        out[i, 1] = g
+        out[i, 2] = b
 
+
+@njit_parallel
+def _shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye, terms,
+                    flip_normals, out):
     # In parallel over chunks of vertices, the Materials and Lights fields passed one by one
     # (see blinn_phong_arrays): a call per vertex with the tuples cost more than the lighting.
-    @njit_parallel
-    def shade(positions, normals, vertex_material, materials, lights, ambient, eye,
-              flip_normals, out):
-        sign = -1.0 if flip_normals else 1.0
-        exact = np.full(materials.ks.shape[0], -np.inf)
-        n = positions.shape[0]
-        for chunk in prange((n + VERTEX_CHUNK - 1) // VERTEX_CHUNK):
-            shade_range(chunk * VERTEX_CHUNK, min((chunk + 1) * VERTEX_CHUNK, n), positions,
-                        normals, vertex_material, materials.albedo, materials.ka, materials.kd,
-                        materials.ks, materials.shininess, materials.specular_color, exact,
-                        lights.kind, lights.vector, lights.radiance, ambient, eye, sign, out)
-    return shade
-
-
-@functools.lru_cache(maxsize=None)
-def shade_vertices_kernel(terms):
-    """The vertex-lighting kernel specialised for one TERMS_* mask (built once per mask)."""
-    return _make_shade_vertices(int(terms))
+    # terms is a run-time value (closures specialised per mask were not found in numba's cache
+    # by a new process, so every run recompiled them); the terms a scene does not call for are
+    # still never evaluated.
+    sign = -1.0 if flip_normals else 1.0
+    exact = np.full(materials.ks.shape[0], -np.inf)
+    n = positions.shape[0]
+    for chunk in prange((n + VERTEX_CHUNK - 1) // VERTEX_CHUNK):
+        _shade_range(chunk * VERTEX_CHUNK, min((chunk + 1) * VERTEX_CHUNK, n), positions,
+                     normals, vertex_material, materials.albedo, materials.ka, materials.kd,
+                     materials.ks, materials.shininess, materials.specular_color, exact,
+                     lights.kind, lights.vector, lights.radiance, ambient, eye, terms, sign, out)
 
 
 def shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
                    terms, flip_normals, out):
     """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
     int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces).
-    terms: TERMS_* mask; each mask has its own compiled kernel, so unused terms cost nothing."""
-    shade_vertices_kernel(terms)(positions, normals, vertex_material, materials, lights, ambient,
-                                 eye, flip_normals, out)
+    terms: TERMS_* mask; the terms it leaves out are not evaluated."""
+    _shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
+                    int(terms), bool(flip_normals), out)

@@ -5,8 +5,6 @@ The tile's depth and triangle buffers (TILE x TILE) stay in the core's cache, no
 visibility buffer is written or read back unless an output asks for it (raster.rasterize), and
 hidden fragments are never shaded (deferred shading per tile).
 """
-import functools
-
 import numpy as np
 from numba import prange
 
@@ -25,106 +23,98 @@ TILES_PER_CALL = 8
 CHUNKS_PER_THREAD_GRAB = 1
 
 
-def _make_render_tiles(mode, terms):
-    # mode and terms are closure constants: the passes a specialisation does not use are not in
-    # its machine code.
+@njit
+def render_chunk(chunk, mode, terms, tris, offsets, indices, tiles_x, width, height, surface,
+                 planes, mat, light, ambient, eye, background, out, tile_covered):
+    """Rasterize the chunk's tiles one by one into a tile z-buffer, listing the visible
+    pixels, then shade the list in passes (pixels.py): only the passes the mode and the
+    TERMS_* mask call for run. Returns the non-finite count."""
     with_ambient = (terms & TERMS_AMBIENT) != 0
     with_diffuse = (terms & TERMS_DIFFUSE) != 0
     with_specular = (terms & TERMS_SPECULAR) != 0
     per_pixel = mode == MODE_PHONG or (mode == MODE_HYBRID and with_specular)
-
-    @njit
-    def render_chunk(chunk, tris, offsets, indices, tiles_x, width, height, surface, planes,
-                     mat, light, ambient, eye, background, out, tile_covered):
-        """Rasterize the chunk's tiles one by one into a tile z-buffer, listing the visible
-        pixels, then shade the list in passes (pixels.py). Returns the non-finite count."""
-        size = TILES_PER_CALL * TILE * TILE
-        zbuf = np.empty(TILE * TILE)
-        tbuf = np.empty(TILE * TILE, np.int32)
-        xy = np.empty((2, size), np.int32)
-        tri = np.empty(size, np.int32)
-        n = 0
-        n_tiles = offsets.shape[0] - 1
-        for tile in range(chunk * TILES_PER_CALL, min((chunk + 1) * TILES_PER_CALL, n_tiles)):
-            tx0 = (tile % tiles_x) * TILE
-            ty0 = (tile // tiles_x) * TILE
-            tx1 = min(tx0 + TILE, width) - 1
-            ty1 = min(ty0 + TILE, height) - 1
-            for py in range(ty0, ty1 + 1):
-                for px in range(tx0, tx1 + 1):
-                    out[py, px, 0] = background[0]
-                    out[py, px, 1] = background[1]
-                    out[py, px, 2] = background[2]
-            tile_covered[tile] = 0
-            if offsets[tile] == offsets[tile + 1]:
-                continue
-            zbuf[:] = np.inf
-            tbuf[:] = -1
-            for k in range(offsets[tile], offsets[tile + 1]):
-                raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
-            start = n
-            for i in range(TILE * TILE):
-                if tbuf[i] >= 0:
-                    xy[0, n] = tx0 + i % TILE
-                    xy[1, n] = ty0 + i // TILE
-                    tri[n] = tbuf[i]
-                    n += 1
-            tile_covered[tile] = n - start
-        if n == 0:
-            return 0
-        rgb = np.empty((3, n))
-        fms = np.empty((3, n), np.int32)
-        if mode == MODE_GOURAUD:
-            # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
-            plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
-            return write_pixels(n, xy, rgb, out)
-        face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-        if mode == MODE_FLAT:
-            flat_colours(n, fms, surface.face_rgb, rgb)
-            return write_pixels(n, xy, rgb, out)
-        view = np.empty((6, n))
-        nrm = np.empty((3, n))
-        if mode == MODE_PHONG:
-            rgb[:] = 0.0
-            phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
-            if with_ambient:
-                add_ambient(n, fms, mat, ambient, rgb)
-        else:
-            # Hybrid (a benchmark baseline): through the face's barycentrics.
-            bary = np.empty((3, n))
-            barycentrics(n, xy, tri, tris.w_plane, bary)
-            compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
-            interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
-            hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
-            if per_pixel:
-                interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
-                interpolate_normals(n, fms, bary, surface.faces, surface.normals,
-                                    surface.face_normal, nrm)
-        if per_pixel and (with_diffuse or with_specular):
-            ndh = np.empty(n)
-            for j in range(light.shape[0]):
-                add_light(n, fms, nrm, view, mat, light, j, with_diffuse and mode == MODE_PHONG,
-                          with_specular, surface.face_flag, mode == MODE_HYBRID, rgb, ndh)
-                if with_specular:
-                    add_specular(n, fms, ndh, mat, light, j, rgb)
+    size = TILES_PER_CALL * TILE * TILE
+    zbuf = np.empty(TILE * TILE)
+    tbuf = np.empty(TILE * TILE, np.int32)
+    xy = np.empty((2, size), np.int32)
+    tri = np.empty(size, np.int32)
+    n = 0
+    n_tiles = offsets.shape[0] - 1
+    for tile in range(chunk * TILES_PER_CALL, min((chunk + 1) * TILES_PER_CALL, n_tiles)):
+        tx0 = (tile % tiles_x) * TILE
+        ty0 = (tile // tiles_x) * TILE
+        tx1 = min(tx0 + TILE, width) - 1
+        ty1 = min(ty0 + TILE, height) - 1
+        for py in range(ty0, ty1 + 1):
+            for px in range(tx0, tx1 + 1):
+                out[py, px, 0] = background[0]
+                out[py, px, 1] = background[1]
+                out[py, px, 2] = background[2]
+        tile_covered[tile] = 0
+        if offsets[tile] == offsets[tile + 1]:
+            continue
+        zbuf[:] = np.inf
+        tbuf[:] = -1
+        for k in range(offsets[tile], offsets[tile + 1]):
+            raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
+        start = n
+        for i in range(TILE * TILE):
+            if tbuf[i] >= 0:
+                xy[0, n] = tx0 + i % TILE
+                xy[1, n] = ty0 + i // TILE
+                tri[n] = tbuf[i]
+                n += 1
+        tile_covered[tile] = n - start
+    if n == 0:
+        return 0
+    rgb = np.empty((3, n))
+    fms = np.empty((3, n), np.int32)
+    if mode == MODE_GOURAUD:
+        # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
+        plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
         return write_pixels(n, xy, rgb, out)
+    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+    if mode == MODE_FLAT:
+        flat_colours(n, fms, surface.face_rgb, rgb)
+        return write_pixels(n, xy, rgb, out)
+    view = np.empty((6, n))
+    nrm = np.empty((3, n))
+    if mode == MODE_PHONG:
+        rgb[:] = 0.0
+        phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
+        if with_ambient:
+            add_ambient(n, fms, mat, ambient, rgb)
+    else:
+        # Hybrid (a benchmark baseline): through the face's barycentrics.
+        bary = np.empty((3, n))
+        barycentrics(n, xy, tri, tris.w_plane, bary)
+        compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
+        interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+        hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
+        if per_pixel:
+            interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
+            interpolate_normals(n, fms, bary, surface.faces, surface.normals,
+                                surface.face_normal, nrm)
+    if per_pixel and (with_diffuse or with_specular):
+        ndh = np.empty(n)
+        for j in range(light.shape[0]):
+            add_light(n, fms, nrm, view, mat, light, j, with_diffuse and mode == MODE_PHONG,
+                      with_specular, surface.face_flag, mode == MODE_HYBRID, rgb, ndh)
+            if with_specular:
+                add_specular(n, fms, ndh, mat, light, j, rgb)
+    return write_pixels(n, xy, rgb, out)
 
-    @njit_parallel
-    def render_tiles(tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-                     light, ambient, eye, background, out, tile_covered, chunk_bad):
-        # One call per chunk of tiles (see raster._visibility_tiles).
-        for chunk in prange(chunk_bad.shape[0]):
-            chunk_bad[chunk] = render_chunk(chunk, tris, offsets, indices, tiles_x, width,
-                                            height, surface, planes, mat, light, ambient,
-                                            eye, background, out, tile_covered)
+@njit_parallel
+def render_tiles(mode, terms, tris, offsets, indices, tiles_x, width, height, surface, planes,
+                 mat, light, ambient, eye, background, out, tile_covered, chunk_bad):
+    # One call per chunk of tiles (see raster._visibility_tiles). mode and terms are run-time
+    # values: they pick passes per chunk, never branch per pixel. (Closures specialised per
+    # mode were not found in numba's cache by a new process, so every run recompiled them.)
+    for chunk in prange(chunk_bad.shape[0]):
+        chunk_bad[chunk] = render_chunk(chunk, mode, terms, tris, offsets, indices, tiles_x, width,
+                                        height, surface, planes, mat, light, ambient,
+                                        eye, background, out, tile_covered)
 
-    return render_tiles
-
-
-@functools.lru_cache(maxsize=None)
-def render_tiles_kernel(mode, terms):
-    """The tile kernel for one MODE_* and TERMS_* mask (closure constants)."""
-    return _make_render_tiles(int(mode), int(terms))
 
 
 def _planes(mode, tris, surface, materials):
@@ -155,11 +145,11 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
     try:
-        render_tiles_kernel(mode, terms)(tris, offsets, indices, tiles_x, width, height, surface,
-                                   _planes(mode, tris, surface, materials), material_table(materials,
-                                                  specular_cutoffs(materials, lights)),
-                                   light_table(lights), ambient, eye,
-                                   np.asarray(background, np.float64), out, covered, bad)
+        render_tiles(int(mode), int(terms), tris, offsets, indices, tiles_x, width, height,
+                     surface, _planes(mode, tris, surface, materials),
+                     material_table(materials, specular_cutoffs(materials, lights)),
+                     light_table(lights), ambient, eye, np.asarray(background, np.float64), out,
+                     covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())

@@ -125,12 +125,9 @@ def test_explain_prints_the_plan(tmp_path):
     assert "- highlight_split: shading 'gouraud' does not split triangles" in r.output
 
 
-def test_few_specialisations():
-    from renderer import pixels, shading, tiles
-    # Each compiled specialisation is one effect set (and, per pixel, one shading mode); the
-    # suite's scenes need only a handful, each compiled for one signature only.
-    assert 1 <= tiles.render_tiles_kernel.cache_info().currsize <= 4 * 4
-    assert 1 <= shading.shade_vertices_kernel.cache_info().currsize <= 4
-    for mode in (pixels.MODE_FLAT, pixels.MODE_GOURAUD, pixels.MODE_PHONG, pixels.MODE_HYBRID):
-        for terms in (TERMS_AMBIENT_DIFFUSE, TERMS_ALL):
-            assert len(tiles.render_tiles_kernel(mode, terms).signatures) <= 1
+def test_kernels_compile_once():
+    from renderer import shading, tiles
+    # One machine-code version per kernel whatever the scene's effects: the mask is a run-time
+    # value that picks passes (a specialisation per mask did not survive numba's disk cache).
+    assert len(tiles.render_tiles.signatures) == 1
+    assert len(shading._shade_vertices.signatures) == 1
