@@ -81,7 +81,12 @@ def colour_planes(tris, faces, face_material, two_sided, vertex_rgb):
     """(T, 3, 3) float64: planes of the perspective-correct interpolation of vertex_rgb
     (S, V, 3) (Gouraud's colours; side [1] for the back of two-sided faces)."""
     out = np.empty((len(tris.face), 3, 3))
-    _colour_planes(tris, faces, face_material, two_sided, vertex_rgb, out)
+    if len(tris.face) <= CHUNK:
+        # One chunk: no parallel launch (waking the worker threads costs more than this).
+        _colour_planes_range(0, len(tris.face), tris, faces, face_material, two_sided,
+                             vertex_rgb, out)
+    else:
+        _colour_planes(tris, faces, face_material, two_sided, vertex_rgb, out)
     return out
 
 
@@ -124,5 +129,11 @@ def phong_planes(tris, faces, face_material, two_sided, positions, normals, face
     """(T, PHONG_ROWS, 3) float64: position and (signed for the back of two-sided faces)
     normal planes, and the fallback face normal, per raster triangle."""
     out = np.empty((len(tris.face), PHONG_ROWS, 3))
-    _phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal, out)
+    if len(tris.face) <= CHUNK:
+        # One chunk: no parallel launch (waking the worker threads costs more than this).
+        _phong_planes_range(0, len(tris.face), tris, faces, face_material, two_sided, positions,
+                            normals, face_normal, out)
+    else:
+        _phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal,
+                      out)
     return out

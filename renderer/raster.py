@@ -253,7 +253,14 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
     vertex_outcodes(clip_pos, outcode)
     counts = np.empty(len(faces), np.int64)
     clipped = np.empty(len(faces), np.bool_)
-    _count(clip_pos, outcode, faces, width, height, bool(cull_backfaces), counts, clipped)
+    # One chunk of faces: the serial range functions, no parallel launch (waking the worker
+    # threads costs more than that much work).
+    small = len(faces) <= SETUP_CHUNK
+    if small:
+        _count_range(0, len(faces), clip_pos, outcode, faces, width, height,
+                     bool(cull_backfaces), counts, clipped)
+    else:
+        _count(clip_pos, outcode, faces, width, height, bool(cull_backfaces), counts, clipped)
     offsets = np.zeros(len(faces), np.int64)
     clip_offsets = np.zeros(len(faces), np.int64)
     if len(faces):
@@ -265,8 +272,12 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
                      np.empty((total, 3)), np.empty((total, 3, 3)), np.empty((total, 4), np.int32),
                      np.empty(total, np.uint8), np.empty(total, np.int32),
                      np.empty(total, np.int32), np.empty((n_clip, 3, 3)))
-    _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
-          tris.clip_bary)
+    if small:
+        _fill_range(0, len(faces), clip_pos, faces, width, height, counts, clipped, offsets,
+                    clip_offsets, tris, tris.clip_bary)
+    else:
+        _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
+              tris.clip_bary)
     if cull_backfaces and n_clip:
         # Clipped pieces were counted before their orientation was known.
         keep = (tris.flags & FLAG_FRONT) != 0

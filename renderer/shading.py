@@ -266,5 +266,13 @@ def shade_vertices(positions, normals, vertex_material, materials, lights, ambie
     """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
     int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces).
     terms: TERMS_* mask; the terms it leaves out are not evaluated."""
-    _shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
-                    int(terms), bool(flip_normals), out)
+    if len(positions) <= VERTEX_CHUNK:
+        # One chunk: no parallel launch (waking the worker threads costs more than this).
+        _shade_range(0, len(positions), positions, normals, vertex_material, materials.albedo,
+                     materials.ka, materials.kd, materials.ks, materials.shininess,
+                     materials.specular_color, np.full(len(materials.ks), -np.inf), lights.kind,
+                     lights.vector, lights.radiance, ambient, eye, int(terms),
+                     -1.0 if flip_normals else 1.0, out)
+    else:
+        _shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
+                        int(terms), bool(flip_normals), out)
