@@ -20,7 +20,8 @@ Method of measurement
   four configurations ours-gouraud, GL-gouraud, ours-phong, GL-phong each render once untimed
   (warm; these renders give the correctness images), then `repeats` rounds interleaved
   A B C D A B C D ..., with the garbage collector off.
-- Ours: `renderer.pipeline.render(scene, world=preloaded_world)`; the time is the renderer's
+- Ours: `renderer.pipeline.render(scene, world=preloaded_world, out=frame)` (a frame buffer
+  reused across frames, as GL's framebuffer is); the time is the renderer's
   own stats["timings_ms"]["total"] - ["load"] (perf_counter inside render; load is ~0 with a
   preloaded world). Wall time around render() is recorded too (ours_wall_ms).
 - llvmpipe: clear + draw + ctx.finish() (perf_counter), RGBA32F colour + depth24 (see
@@ -220,7 +221,10 @@ def run_case(case, repeats, peer, world, color_format):
     # RGBA32F, whatever format is timed: an 8-bit image would measure its own quantization).
     for c in configs:
         image, covered, c["stats"] = peer_gl.render_ours_with_coverage(c["scene"], world)
-        render(c["scene"], world=world)   # warm the configuration that is timed
+        # Our frame buffer is reused across frames, as the GL framebuffer is (a new image per
+        # frame adds its page faults: about 4 ms at 1920x1080, 16 ms at 3840x2160 here).
+        c["frame"] = np.empty((c["scene"].height, c["scene"].width, 3), np.float32)
+        render(c["scene"], world=world, out=c["frame"])   # warm the configuration that is timed
         frame = peer.render_inputs(c["shading"], c["inputs"], read=True, color_format="rgba32f")
         if color_format != "rgba32f":
             peer.render_inputs(c["shading"], c["inputs"], color_format=color_format)  # warm
@@ -235,7 +239,7 @@ def run_case(case, repeats, peer, world, color_format):
         for _ in range(repeats):
             for c in configs:
                 t = time.perf_counter()
-                result = render(c["scene"], world=world)
+                result = render(c["scene"], world=world, out=c["frame"])
                 c["wall"].append((time.perf_counter() - t) * 1e3)
                 timings = result.stats["timings_ms"]
                 c["ours"].append(timings["total"] - timings["load"])
