@@ -62,12 +62,15 @@ def vertex_outcodes(clip_pos, out):
 @njit
 def clip_polygon(c, poly, bary, scratch_p, scratch_b):
     """Sutherland-Hodgman in homogeneous coordinates. c: (3, 4) corners. Fills poly (MAX_POLY, 4)
-    and bary (MAX_POLY, 3); returns the corner count (< 3 means nothing is left)."""
+    and bary (MAX_POLY, 3); returns the corner count (< 3 means nothing is left). (Element
+    loops, not slice expressions: those compile numpy's broadcasting error paths, seconds of a
+    cold start.)"""
     n = 3
     for i in range(3):
-        poly[i, :] = c[i, :]
-        bary[i, :] = 0.0
-        bary[i, i] = 1.0
+        for k in range(4):
+            poly[i, k] = c[i, k]
+        for k in range(3):
+            bary[i, k] = 1.0 if k == i else 0.0
     for plane in range(6):
         m = 0
         for i in range(n):
@@ -75,19 +78,25 @@ def clip_polygon(c, poly, bary, scratch_p, scratch_b):
             di = _plane_distance(poly[i, 0], poly[i, 1], poly[i, 2], poly[i, 3], plane)
             dj = _plane_distance(poly[j, 0], poly[j, 1], poly[j, 2], poly[j, 3], plane)
             if di >= 0.0:
-                scratch_p[m, :] = poly[i, :]
-                scratch_b[m, :] = bary[i, :]
+                for k in range(4):
+                    scratch_p[m, k] = poly[i, k]
+                for k in range(3):
+                    scratch_b[m, k] = bary[i, k]
                 m += 1
             if (di >= 0.0) != (dj >= 0.0):
                 # di and dj have opposite signs, so di - dj is nonzero: the division is safe.
                 t = di / (di - dj)
-                scratch_p[m, :] = poly[i, :] + t * (poly[j, :] - poly[i, :])
-                scratch_b[m, :] = bary[i, :] + t * (bary[j, :] - bary[i, :])
+                for k in range(4):
+                    scratch_p[m, k] = poly[i, k] + t * (poly[j, k] - poly[i, k])
+                for k in range(3):
+                    scratch_b[m, k] = bary[i, k] + t * (bary[j, k] - bary[i, k])
                 m += 1
         n = m
         for i in range(n):
-            poly[i, :] = scratch_p[i, :]
-            bary[i, :] = scratch_b[i, :]
+            for k in range(4):
+                poly[i, k] = scratch_p[i, k]
+            for k in range(3):
+                bary[i, k] = scratch_b[i, k]
         if n < 3:
             return 0
     return n

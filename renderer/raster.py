@@ -82,7 +82,7 @@ def _project(clip_pos, v, width, height):
             clip_pos[v, 2] * iw, iw)
 
 
-@njit_inline
+@njit
 def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
     """Inclusive pixel box of the pixel centres the corners' box holds (x0 > x1 if none): pixel
     i has its centre at i * S + S/2."""
@@ -94,14 +94,14 @@ def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
     return bx0, by0, bx1, by1
 
 
-@njit_inline
+@njit
 def _area2(x0, y0, x1, y1, x2, y2):
     # Twice the signed area with y down: negative for counter-clockwise in NDC (front-facing).
     return ((np.int64(x1) - x0) * (np.int64(y2) - y0)
             - (np.int64(x2) - x0) * (np.int64(y1) - y0))
 
 
-@njit_inline
+@njit
 def _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
     """Whether a projected triangle can cover a pixel centre (and survives back-face culling).
     A small box's pixel centres are tested exactly (the rasterizer's own test), so the many
@@ -183,7 +183,8 @@ def _count_range(f0, f1, clip_pos, outcode, faces, width, height, cull_back, cou
             clipped[f] = True
             c = np.empty((3, 4))
             for i in range(3):
-                c[i, :] = clip_pos[faces[f, i], :]
+                for k in range(4):
+                    c[i, k] = clip_pos[faces[f, i], k]
             poly = np.empty((MAX_POLY, 4))
             bary = np.empty((MAX_POLY, 3))
             n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
@@ -222,14 +223,16 @@ def _fill_range(f0, f1, clip_pos, faces, width, height, counts, clipped, offsets
             continue
         c = np.empty((3, 4))
         for i in range(3):
-            c[i, :] = clip_pos[faces[f, i], :]
+            for k in range(4):
+                c[i, k] = clip_pos[faces[f, i], k]
         poly = np.empty((MAX_POLY, 4))
         bary = np.empty((MAX_POLY, 3))
         n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
         for k in range(n - 2):  # fan: the clipped polygon is convex
             ref = clip_offsets[f] + k
             for i, src in enumerate((0, k + 1, k + 2)):
-                clip_bary[ref, i, :] = bary[src, :]
+                for j in range(3):
+                    clip_bary[ref, i, j] = bary[src, j]
             _write(tris, o + k, _project(poly, 0, width, height),
                    _project(poly, k + 1, width, height), _project(poly, k + 2, width, height),
                    f, ref, width, height)
@@ -349,14 +352,14 @@ def bin_triangles(tris, width, height):
     return offsets, indices
 
 
-@njit_inline
+@njit
 def _is_top_left(dx, dy):
     # For an edge of a clockwise (on screen, y down) triangle: a top edge is horizontal and runs
     # in +x, a left edge runs upwards (dy < 0).
     return (dy == 0 and dx > 0) or dy < 0
 
 
-@njit_inline
+@njit
 def edge_terms(x0, y0, x1, y1, x2, y2):
     """Per edge i (opposite corner i) of the triangle with fixed-point corners (int64): the
     edge function at pixel (0, 0)'s centre oriented so that inside is e_i >= 0, its step per
@@ -389,7 +392,7 @@ def edge_setup(tris, t):
                       np.int64(tris.fx[t, 2]), np.int64(tris.fy[t, 2]))
 
 
-@njit_inline
+@njit
 def _span_limits(v, step, lo, hi):
     """Narrow [lo, hi] (pixel offsets k from the span start) to the k with v + k * step >= 0,
     v and step exact integers. The bound comes from a float division (|v| < 2^53, so exact

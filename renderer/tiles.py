@@ -24,20 +24,13 @@ CHUNKS_PER_THREAD_GRAB = 1
 
 
 @njit
-def render_chunk(chunk, mode, terms, tris, offsets, indices, tiles_x, width, height, surface,
-                 planes, mat, light, ambient, eye, background, out, tile_covered):
-    """Rasterize the chunk's tiles one by one into a tile z-buffer, listing the visible
-    pixels, then shade the list in passes (pixels.py): only the passes the mode and the
-    TERMS_* mask call for run. Returns the non-finite count."""
-    with_ambient = (terms & TERMS_AMBIENT) != 0
-    with_diffuse = (terms & TERMS_DIFFUSE) != 0
-    with_specular = (terms & TERMS_SPECULAR) != 0
-    per_pixel = mode == MODE_PHONG or (mode == MODE_HYBRID and with_specular)
-    size = TILES_PER_CALL * TILE * TILE
+def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                 tile_covered, xy, tri):
+    """Rasterize the chunk's tiles one by one into a tile z-buffer (writing the background of
+    the tile first) and list the visible pixels: xy (2, >= n) and raster triangle tri (n).
+    Returns n."""
     zbuf = np.empty(TILE * TILE)
     tbuf = np.empty(TILE * TILE, np.int32)
-    xy = np.empty((2, size), np.int32)
-    tri = np.empty(size, np.int32)
     n = 0
     n_tiles = offsets.shape[0] - 1
     for tile in range(chunk * TILES_PER_CALL, min((chunk + 1) * TILES_PER_CALL, n_tiles)):
@@ -53,8 +46,9 @@ def render_chunk(chunk, mode, terms, tris, offsets, indices, tiles_x, width, hei
         tile_covered[tile] = 0
         if offsets[tile] == offsets[tile + 1]:
             continue
-        zbuf[:] = np.inf
-        tbuf[:] = -1
+        for i in range(TILE * TILE):
+            zbuf[i] = np.inf
+            tbuf[i] = -1
         for k in range(offsets[tile], offsets[tile + 1]):
             raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
         start = n
@@ -65,56 +59,117 @@ def render_chunk(chunk, mode, terms, tris, offsets, indices, tiles_x, width, hei
                 tri[n] = tbuf[i]
                 n += 1
         tile_covered[tile] = n - start
-    if n == 0:
-        return 0
-    rgb = np.empty((3, n))
-    fms = np.empty((3, n), np.int32)
-    if mode == MODE_GOURAUD:
-        # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
-        plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
-        return write_pixels(n, xy, rgb, out)
-    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    if mode == MODE_FLAT:
-        flat_colours(n, fms, surface.face_rgb, rgb)
-        return write_pixels(n, xy, rgb, out)
-    view = np.empty((6, n))
-    nrm = np.empty((3, n))
-    if mode == MODE_PHONG:
-        rgb[:] = 0.0
-        phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
-        if with_ambient:
-            add_ambient(n, fms, mat, ambient, rgb)
-    else:
-        # Hybrid (a benchmark baseline): through the face's barycentrics.
-        bary = np.empty((3, n))
-        barycentrics(n, xy, tri, tris.w_plane, bary)
-        compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
-        interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
-        hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
-        if per_pixel:
-            interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
-            interpolate_normals(n, fms, bary, surface.faces, surface.normals,
-                                surface.face_normal, nrm)
-    if per_pixel and (with_diffuse or with_specular):
-        ndh = np.empty(n)
-        for j in range(light.shape[0]):
-            add_light(n, fms, nrm, view, mat, light, j, with_diffuse and mode == MODE_PHONG,
-                      with_specular, surface.face_flag, mode == MODE_HYBRID, rgb, ndh)
-            if with_specular:
-                add_specular(n, fms, ndh, mat, light, j, rgb)
-    return write_pixels(n, xy, rgb, out)
+    return n
+
+
+# One parallel kernel per shading mode (the passes in between are the mode's; terms picks
+# among them at run time): a first run compiles only its mode's kernel. Module-level
+# functions, not closures: a closure capturing compiled functions was not found in numba's
+# cache by a new process, so every run recompiled it.
+CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
+
 
 @njit_parallel
-def render_tiles(mode, terms, tris, offsets, indices, tiles_x, width, height, surface, planes,
-                 mat, light, ambient, eye, background, out, tile_covered, chunk_bad):
-    # One call per chunk of tiles (see raster._visibility_tiles). mode and terms are run-time
-    # values: they pick passes per chunk, never branch per pixel. (Closures specialised per
-    # mode were not found in numba's cache by a new process, so every run recompiled them.)
+def _tiles_gouraud(tris, offsets, indices, tiles_x, width, height, planes, background, out,
+                   tile_covered, chunk_bad):
     for chunk in prange(chunk_bad.shape[0]):
-        chunk_bad[chunk] = render_chunk(chunk, mode, terms, tris, offsets, indices, tiles_x, width,
-                                        height, surface, planes, mat, light, ambient,
-                                        eye, background, out, tile_covered)
+        xy = np.empty((2, CHUNK_PIXELS), np.int32)
+        tri = np.empty(CHUNK_PIXELS, np.int32)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                         tile_covered, xy, tri)
+        if n:
+            # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
+            rgb = np.empty((3, n))
+            plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
+            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+        else:
+            chunk_bad[chunk] = 0
 
+
+@njit_parallel
+def _tiles_flat(tris, offsets, indices, tiles_x, width, height, surface, mat, background, out,
+                tile_covered, chunk_bad):
+    for chunk in prange(chunk_bad.shape[0]):
+        xy = np.empty((2, CHUNK_PIXELS), np.int32)
+        tri = np.empty(CHUNK_PIXELS, np.int32)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                         tile_covered, xy, tri)
+        if n:
+            fms = np.empty((3, n), np.int32)
+            rgb = np.empty((3, n))
+            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+            flat_colours(n, fms, surface.face_rgb, rgb)
+            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+        else:
+            chunk_bad[chunk] = 0
+
+
+@njit
+def _light_pixels(n, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb):
+    """Per-pixel lighting of rgb: every light's diffuse (Phong) and specular terms, as the
+    TERMS_* mask says; hybrid: the specular term only, on flagged faces only."""
+    with_diffuse = (terms & TERMS_DIFFUSE) != 0 and not hybrid
+    with_specular = (terms & TERMS_SPECULAR) != 0
+    if not (with_diffuse or with_specular):
+        return
+    ndh = np.empty(n)
+    for j in range(light.shape[0]):
+        add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, face_flag,
+                  hybrid, rgb, ndh)
+        if with_specular:
+            add_specular(n, fms, ndh, mat, light, j, rgb)
+
+
+@njit_parallel
+def _tiles_phong(terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
+                 light, ambient, eye, background, out, tile_covered, chunk_bad):
+    for chunk in prange(chunk_bad.shape[0]):
+        xy = np.empty((2, CHUNK_PIXELS), np.int32)
+        tri = np.empty(CHUNK_PIXELS, np.int32)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                         tile_covered, xy, tri)
+        chunk_bad[chunk] = 0
+        if n:
+            fms = np.empty((3, n), np.int32)
+            rgb = np.zeros((3, n))
+            view = np.empty((6, n))
+            nrm = np.empty((3, n))
+            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+            phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
+            if (terms & TERMS_AMBIENT) != 0:
+                add_ambient(n, fms, mat, ambient, rgb)
+            _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb)
+            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+
+
+@njit_parallel
+def _tiles_hybrid(terms, tris, offsets, indices, tiles_x, width, height, surface, mat, light,
+                  eye, background, out, tile_covered, chunk_bad):
+    # Hybrid (a benchmark baseline): through the face's barycentrics.
+    for chunk in prange(chunk_bad.shape[0]):
+        xy = np.empty((2, CHUNK_PIXELS), np.int32)
+        tri = np.empty(CHUNK_PIXELS, np.int32)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                         tile_covered, xy, tri)
+        chunk_bad[chunk] = 0
+        if n:
+            fms = np.empty((3, n), np.int32)
+            rgb = np.empty((3, n))
+            bary = np.empty((3, n))
+            view = np.empty((6, n))
+            nrm = np.empty((3, n))
+            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+            barycentrics(n, xy, tri, tris.w_plane, bary)
+            compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
+            interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+            hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
+            if (terms & TERMS_SPECULAR) != 0:
+                interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
+                interpolate_normals(n, fms, bary, surface.faces, surface.normals,
+                                    surface.face_normal, nrm)
+                _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag,
+                              rgb)
+            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
 def _planes(mode, tris, surface, materials):
@@ -145,11 +200,19 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
     try:
-        render_tiles(int(mode), int(terms), tris, offsets, indices, tiles_x, width, height,
-                     surface, _planes(mode, tris, surface, materials),
-                     material_table(materials, specular_cutoffs(materials, lights)),
-                     light_table(lights), ambient, eye, np.asarray(background, np.float64), out,
-                     covered, bad)
+        mat = material_table(materials, specular_cutoffs(materials, lights))
+        light = light_table(lights)
+        bg = np.asarray(background, np.float64)
+        common = (tris, offsets, indices, tiles_x, width, height)
+        if mode == MODE_GOURAUD:
+            _tiles_gouraud(*common, _planes(mode, tris, surface, materials), bg, out, covered, bad)
+        elif mode == MODE_FLAT:
+            _tiles_flat(*common, surface, mat, bg, out, covered, bad)
+        elif mode == MODE_PHONG:
+            _tiles_phong(int(terms), *common, surface, _planes(mode, tris, surface, materials),
+                         mat, light, ambient, eye, bg, out, covered, bad)
+        else:
+            _tiles_hybrid(int(terms), *common, surface, mat, light, eye, bg, out, covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())

@@ -129,5 +129,7 @@ def test_kernels_compile_once():
     from renderer import shading, tiles
     # One machine-code version per kernel whatever the scene's effects: the mask is a run-time
     # value that picks passes (a specialisation per mask did not survive numba's disk cache).
-    assert len(tiles.render_tiles.signatures) == 1
+    for kernel in (tiles._tiles_gouraud, tiles._tiles_phong, tiles._tiles_flat,
+                   tiles._tiles_hybrid):
+        assert len(kernel.signatures) <= 1
     assert len(shading._shade_vertices.signatures) == 1
