@@ -9,7 +9,7 @@ vertices (as GPUs set up attribute planes).
 import numpy as np
 from numba import prange
 
-from .jit import njit, njit_inline, njit_parallel
+from .jit import njit, njit_parallel
 
 # Rows of the Phong plane array (T, PHONG_ROWS, 3): position planes, normal planes (divided by
 # W they would be the interpolated normal; its direction needs no division), and the face
@@ -20,120 +20,92 @@ PHONG_FALLBACK = 6
 PHONG_ROWS = 7
 
 
-@njit_inline
-def _side(tris, t, face_material, two_sided):
-    # 1: the back of a two-sided face (lit with -N), 0 otherwise.
-    m = face_material[tris.face[t]]
-    return 1 if ((tris.flags[t] & 1) == 0 and two_sided[m]) else 0
-
-
-@njit_inline
-def _corner_value(tris, t, corner, faces, values, side, c):
-    """Attribute c of values (S, V, C) at raster corner `corner` of triangle t (a clipped
-    piece's corner blends its source face's corners)."""
-    f = tris.face[t]
-    ref = tris.clip_ref[t]
-    if ref < 0:
-        return values[side, faces[f, corner], c]
-    cb = tris.clip_bary
-    return (cb[ref, corner, 0] * values[side, faces[f, 0], c]
-            + cb[ref, corner, 1] * values[side, faces[f, 1], c]
-            + cb[ref, corner, 2] * values[side, faces[f, 2], c])
-
-
-@njit_inline
-def _plane(tris, t, a0, a1, a2, out, row):
-    w = tris.w_plane
-    for k in range(3):
-        out[row, k] = a0 * w[t, 2, k] + (a1 - a0) * w[t, 0, k] + (a2 - a0) * w[t, 1, k]
-
-
-@njit_inline
-def _colour_planes_one(tris, t, faces, face_material, two_sided, vertex_rgb, out):
-    side = _side(tris, t, face_material, two_sided)
-    for c in range(3):
-        _plane(tris, t, _corner_value(tris, t, 0, faces, vertex_rgb, side, c),
-               _corner_value(tris, t, 1, faces, vertex_rgb, side, c),
-               _corner_value(tris, t, 2, faces, vertex_rgb, side, c), out[t], c)
-
-
-# Triangles per call: the per-triangle helpers are inlined into one call per chunk (a call
-# per triangle passed the triangle arrays each time, and reference counting them cost more
-# than the work).
-CHUNK = 4096
+@njit
+def _corner(v0, v1, v2, c0, c1, c2):
+    # A corner's value from its source face's three: barycentric weights c (a clipped piece's
+    # corner), or the corner itself (weights one-hot).
+    return c0 * v0 + c1 * v1 + c2 * v2
 
 
 @njit
-def _colour_planes_range(t0, t1, tris, faces, face_material, two_sided, vertex_rgb, out):
+def _planes_range(t0, t1, face, flags, clip_ref, clip_bary, w_plane, faces, face_material,
+                  two_sided, values, sign_back, fallback, out, row0):
+    """For triangles t0..t1: rows row0.. of out[t] get the planes of the C attributes in
+    values (S, V, C) (side 1 for the back of a two-sided face; sign_back multiplies the
+    attribute there: -1 for normals), and, if fallback has rows, row row0 + C the face's
+    fallback vector (sign applied). Arrays come one by one: inlined helpers taking the
+    Triangles tuple cost reference counting per triangle (measured 2-3x)."""
+    n_attr = values.shape[2]
     for t in range(t0, t1):
-        _colour_planes_one(tris, t, faces, face_material, two_sided, vertex_rgb, out)
+        f = face[t]
+        m = face_material[f]
+        side = 1 if ((flags[t] & 1) == 0 and two_sided[m]) else 0
+        vside = side if values.shape[0] > 1 else 0
+        sign = sign_back if side == 1 else 1.0
+        ref = clip_ref[t]
+        i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        for c in range(n_attr):
+            a_0 = values[vside, i0, c]
+            a_1 = values[vside, i1, c]
+            a_2 = values[vside, i2, c]
+            if ref >= 0:
+                a0 = _corner(a_0, a_1, a_2, clip_bary[ref, 0, 0], clip_bary[ref, 0, 1],
+                             clip_bary[ref, 0, 2])
+                a1 = _corner(a_0, a_1, a_2, clip_bary[ref, 1, 0], clip_bary[ref, 1, 1],
+                             clip_bary[ref, 1, 2])
+                a2 = _corner(a_0, a_1, a_2, clip_bary[ref, 2, 0], clip_bary[ref, 2, 1],
+                             clip_bary[ref, 2, 2])
+            else:
+                a0, a1, a2 = a_0, a_1, a_2
+            a0 *= sign
+            a1 *= sign
+            a2 *= sign
+            for k in range(3):
+                out[t, row0 + c, k] = (a0 * w_plane[t, 2, k] + (a1 - a0) * w_plane[t, 0, k]
+                                       + (a2 - a0) * w_plane[t, 1, k])
+        if fallback.shape[0]:
+            for k in range(3):
+                out[t, row0 + n_attr, k] = sign * fallback[f, k]
+
+
+# Triangles per call of _planes_range in the parallel kernel.
+CHUNK = 4096
 
 
 @njit_parallel
-def _colour_planes(tris, faces, face_material, two_sided, vertex_rgb, out):
-    n = tris.face.shape[0]
+def _planes_parallel(face, flags, clip_ref, clip_bary, w_plane, faces, face_material, two_sided,
+                     values, sign_back, fallback, out, row0):
+    n = face.shape[0]
     for chunk in prange((n + CHUNK - 1) // CHUNK):
-        _colour_planes_range(chunk * CHUNK, min((chunk + 1) * CHUNK, n), tris, faces,
-                             face_material, two_sided, vertex_rgb, out)
+        _planes_range(chunk * CHUNK, min((chunk + 1) * CHUNK, n), face, flags, clip_ref,
+                      clip_bary, w_plane, faces, face_material, two_sided, values, sign_back,
+                      fallback, out, row0)
+
+
+def _planes(tris, faces, face_material, two_sided, values, sign_back, fallback, out, row0):
+    args = (tris.face, tris.flags, tris.clip_ref, tris.clip_bary, tris.w_plane, faces,
+            face_material, two_sided, values, sign_back, fallback, out, row0)
+    if len(tris.face) <= CHUNK:
+        # One chunk: no parallel launch (waking the worker threads costs more than this).
+        _planes_range(0, len(tris.face), *args)
+    else:
+        _planes_parallel(*args)
 
 
 def colour_planes(tris, faces, face_material, two_sided, vertex_rgb):
     """(T, 3, 3) float64: planes of the perspective-correct interpolation of vertex_rgb
     (S, V, 3) (Gouraud's colours; side [1] for the back of two-sided faces)."""
     out = np.empty((len(tris.face), 3, 3))
-    if len(tris.face) <= CHUNK:
-        # One chunk: no parallel launch (waking the worker threads costs more than this).
-        _colour_planes_range(0, len(tris.face), tris, faces, face_material, two_sided,
-                             vertex_rgb, out)
-    else:
-        _colour_planes(tris, faces, face_material, two_sided, vertex_rgb, out)
+    _planes(tris, faces, face_material, two_sided, vertex_rgb, 1.0, np.zeros((0, 3)), out, 0)
     return out
-
-
-@njit_inline
-def _phong_planes_one(tris, t, faces, face_material, two_sided, positions, normals,
-                      face_normal, out):
-    side = _side(tris, t, face_material, two_sided)
-    # positions and normals are (V, 3): viewed as one side of (S, V, 3).
-    p = positions.reshape((1,) + positions.shape)
-    n = normals.reshape((1,) + normals.shape)
-    sign = -1.0 if side == 1 else 1.0
-    o = out[t]
-    for c in range(3):
-        _plane(tris, t, _corner_value(tris, t, 0, faces, p, 0, c),
-               _corner_value(tris, t, 1, faces, p, 0, c),
-               _corner_value(tris, t, 2, faces, p, 0, c), o, PHONG_POSITION + c)
-        _plane(tris, t, sign * _corner_value(tris, t, 0, faces, n, 0, c),
-               sign * _corner_value(tris, t, 1, faces, n, 0, c),
-               sign * _corner_value(tris, t, 2, faces, n, 0, c), o, PHONG_NORMAL + c)
-        o[PHONG_FALLBACK, c] = sign * face_normal[tris.face[t], c]
-
-
-@njit
-def _phong_planes_range(t0, t1, tris, faces, face_material, two_sided, positions, normals,
-                        face_normal, out):
-    for t in range(t0, t1):
-        _phong_planes_one(tris, t, faces, face_material, two_sided, positions, normals,
-                          face_normal, out)
-
-
-@njit_parallel
-def _phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal, out):
-    n = tris.face.shape[0]
-    for chunk in prange((n + CHUNK - 1) // CHUNK):
-        _phong_planes_range(chunk * CHUNK, min((chunk + 1) * CHUNK, n), tris, faces,
-                            face_material, two_sided, positions, normals, face_normal, out)
 
 
 def phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal):
     """(T, PHONG_ROWS, 3) float64: position and (signed for the back of two-sided faces)
     normal planes, and the fallback face normal, per raster triangle."""
     out = np.empty((len(tris.face), PHONG_ROWS, 3))
-    if len(tris.face) <= CHUNK:
-        # One chunk: no parallel launch (waking the worker threads costs more than this).
-        _phong_planes_range(0, len(tris.face), tris, faces, face_material, two_sided, positions,
-                            normals, face_normal, out)
-    else:
-        _phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal,
-                      out)
+    _planes(tris, faces, face_material, two_sided, positions[None], 1.0, np.zeros((0, 3)), out,
+            PHONG_POSITION)
+    _planes(tris, faces, face_material, two_sided, normals[None], -1.0, face_normal, out,
+            PHONG_NORMAL)
     return out

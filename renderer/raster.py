@@ -82,6 +82,27 @@ def _project(clip_pos, v, width, height):
             clip_pos[v, 2] * iw, iw)
 
 
+@njit_parallel
+def _project_vertices(clip_pos, outcode, width, height, proj):
+    """proj (V, 4): _project of each vertex inside the clip volume (no clip outcode bit), NaN
+    for the others (only clipped or culled faces use those)."""
+    for v in prange(clip_pos.shape[0]):
+        if outcode[v] & OUT_CLIP:
+            for k in range(4):
+                proj[v, k] = np.nan
+        else:
+            x, y, z, iw = _project(clip_pos, v, width, height)
+            proj[v, 0] = x
+            proj[v, 1] = y
+            proj[v, 2] = z
+            proj[v, 3] = iw
+
+
+@njit_inline
+def _vertex(proj, v):
+    return proj[v, 0], proj[v, 1], proj[v, 2], proj[v, 3]
+
+
 @njit
 def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
     """Inclusive pixel box of the pixel centres the corners' box holds (x0 > x1 if none): pixel
@@ -125,26 +146,28 @@ def _keeps(x0, y0, x1, y1, x2, y2, width, height, cull_back):
 
 
 @njit_inline
-def _write(tris, o, c0, c1, c2, face, clip_ref, width, height):
-    """Raster triangle o from projected corners c_i = (x, y, z, 1/w) (_project)."""
+def _write(fx, fy, z_plane, w_plane, bbox, flags, face_out, clip_ref_out, o, c0, c1, c2, face,
+           clip_ref, width, height):
+    """Raster triangle o (the Triangles fields passed one by one: through the tuple, each
+    access cost reference counting) from projected corners c_i = (x, y, z, 1/w) (_project)."""
     X = (np.int64(c0[0]), np.int64(c1[0]), np.int64(c2[0]))
     Y = (np.int64(c0[1]), np.int64(c1[1]), np.int64(c2[1]))
     Z = (c0[2], c1[2], c2[2])
     IW = (c0[3], c1[3], c2[3])
     for i in range(3):
-        tris.fx[o, i] = X[i]
-        tris.fy[o, i] = Y[i]
+        fx[o, i] = X[i]
+        fy[o, i] = Y[i]
     area2 = _area2(X[0], Y[0], X[1], Y[1], X[2], Y[2])
-    tris.flags[o] = FLAG_FRONT if area2 < 0 else 0
+    flags[o] = FLAG_FRONT if area2 < 0 else 0
     bx0, by0, bx1, by1 = _pixel_box(X[0], Y[0], X[1], Y[1], X[2], Y[2], width, height)
     if area2 == 0:
         bx0, bx1 = 1, 0
-    tris.bbox[o, 0] = bx0
-    tris.bbox[o, 1] = by0
-    tris.bbox[o, 2] = bx1
-    tris.bbox[o, 3] = by1
-    tris.face[o] = face
-    tris.clip_ref[o] = clip_ref
+    bbox[o, 0] = bx0
+    bbox[o, 1] = by0
+    bbox[o, 2] = bx1
+    bbox[o, 3] = by1
+    face_out[o] = face
+    clip_ref_out[o] = clip_ref
     # Planes over pixel indices (px, py), from the same snapped corners coverage uses:
     # l_i = e_i / area are the screen-space barycentrics; depth is affine in them, and
     # q_i = l_i / w_i and their sum W give the perspective-correct b_i = q_i / W.
@@ -153,16 +176,16 @@ def _write(tris, o, c0, c1, c2, face, clip_ref, width, height):
     # A zero-area piece is never rasterized; area 1 keeps its planes finite.
     inv_area = 1.0 / max(area, 1)
     for k in range(3):
-        tris.z_plane[o, k] = 0.0
-        tris.w_plane[o, 2, k] = 0.0
+        z_plane[o, k] = 0.0
+        w_plane[o, 2, k] = 0.0
     for i in range(3):
         terms = (e[i] * inv_area, sx[i] * inv_area, sy[i] * inv_area)
         for k in range(3):
-            tris.z_plane[o, k] += Z[i] * terms[k]
+            z_plane[o, k] += Z[i] * terms[k]
             q = IW[i] * terms[k]
             if i > 0:
-                tris.w_plane[o, i - 1, k] = q
-            tris.w_plane[o, 2, k] += q
+                w_plane[o, i - 1, k] = q
+            w_plane[o, 2, k] += q
 
 
 # Faces per call in the setup passes: the per-face helpers are inlined into one call per
@@ -172,7 +195,8 @@ SETUP_CHUNK = 4096
 
 
 @njit
-def _count_range(f0, f1, clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
+def _count_range(f0, f1, clip_pos, proj, outcode, faces, width, height, cull_back, counts,
+                 clipped):
     for f in range(f0, f1):
         i0, i1, i2 = faces[f, 0], faces[f, 1], faces[f, 2]
         counts[f] = 0
@@ -190,36 +214,39 @@ def _count_range(f0, f1, clip_pos, outcode, faces, width, height, cull_back, cou
             n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
             counts[f] = max(n - 2, 0)
             continue
-        x0, y0, _, _ = _project(clip_pos, i0, width, height)
-        x1, y1, _, _ = _project(clip_pos, i1, width, height)
-        x2, y2, _, _ = _project(clip_pos, i2, width, height)
+        x0, y0 = proj[i0, 0], proj[i0, 1]
+        x1, y1 = proj[i1, 0], proj[i1, 1]
+        x2, y2 = proj[i2, 0], proj[i2, 1]
         if _keeps(np.int64(x0), np.int64(y0), np.int64(x1), np.int64(y1), np.int64(x2),
                   np.int64(y2), width, height, cull_back):
             counts[f] = 1
 
 
 @njit_parallel
-def _count(clip_pos, outcode, faces, width, height, cull_back, counts, clipped):
+def _count(clip_pos, proj, outcode, faces, width, height, cull_back, counts, clipped):
     """counts[f]: raster triangles face f becomes; clipped[f]: it crosses a clip plane."""
     n = faces.shape[0]
     for chunk in prange((n + SETUP_CHUNK - 1) // SETUP_CHUNK):
-        _count_range(chunk * SETUP_CHUNK, min((chunk + 1) * SETUP_CHUNK, n), clip_pos, outcode,
-                     faces, width, height, cull_back, counts, clipped)
+        _count_range(chunk * SETUP_CHUNK, min((chunk + 1) * SETUP_CHUNK, n), clip_pos, proj,
+                     outcode, faces, width, height, cull_back, counts, clipped)
 
 
 @njit
-def _fill_range(f0, f1, clip_pos, faces, width, height, counts, clipped, offsets,
+def _fill_range(f0, f1, clip_pos, proj, faces, width, height, counts, clipped, offsets,
                 clip_offsets, tris, clip_bary):
     # clip_bary is tris.clip_bary passed on its own: written through the tuple inside prange,
     # the values were lost.
+    fx, fy, z_plane, w_plane = tris.fx, tris.fy, tris.z_plane, tris.w_plane
+    bbox, flags, face_out, clip_ref_out = tris.bbox, tris.flags, tris.face, tris.clip_ref
     for f in range(f0, f1):
         if counts[f] == 0:
             continue
         o = offsets[f]
         if not clipped[f]:
-            _write(tris, o, _project(clip_pos, faces[f, 0], width, height),
-                   _project(clip_pos, faces[f, 1], width, height),
-                   _project(clip_pos, faces[f, 2], width, height), f, -1, width, height)
+            _write(fx, fy, z_plane, w_plane, bbox, flags, face_out, clip_ref_out, o,
+                   _vertex(proj, faces[f, 0]),
+                   _vertex(proj, faces[f, 1]),
+                   _vertex(proj, faces[f, 2]), f, -1, width, height)
             continue
         c = np.empty((3, 4))
         for i in range(3):
@@ -233,17 +260,17 @@ def _fill_range(f0, f1, clip_pos, faces, width, height, counts, clipped, offsets
             for i, src in enumerate((0, k + 1, k + 2)):
                 for j in range(3):
                     clip_bary[ref, i, j] = bary[src, j]
-            _write(tris, o + k, _project(poly, 0, width, height),
-                   _project(poly, k + 1, width, height), _project(poly, k + 2, width, height),
-                   f, ref, width, height)
+            _write(fx, fy, z_plane, w_plane, bbox, flags, face_out, clip_ref_out, o + k,
+                   _project(poly, 0, width, height), _project(poly, k + 1, width, height),
+                   _project(poly, k + 2, width, height), f, ref, width, height)
 
 
 @njit_parallel
-def _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
+def _fill(clip_pos, proj, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
           clip_bary):
     n = faces.shape[0]
     for chunk in prange((n + SETUP_CHUNK - 1) // SETUP_CHUNK):
-        _fill_range(chunk * SETUP_CHUNK, min((chunk + 1) * SETUP_CHUNK, n), clip_pos, faces,
+        _fill_range(chunk * SETUP_CHUNK, min((chunk + 1) * SETUP_CHUNK, n), clip_pos, proj, faces,
                     width, height, counts, clipped, offsets, clip_offsets, tris, clip_bary)
 
 
@@ -259,11 +286,15 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
     # One chunk of faces: the serial range functions, no parallel launch (waking the worker
     # threads costs more than that much work).
     small = len(faces) <= SETUP_CHUNK
+    # Every vertex inside the clip volume projected once (faces share them).
+    proj = np.empty((len(clip_pos), 4))
+    _project_vertices(clip_pos, outcode, width, height, proj)
     if small:
-        _count_range(0, len(faces), clip_pos, outcode, faces, width, height,
+        _count_range(0, len(faces), clip_pos, proj, outcode, faces, width, height,
                      bool(cull_backfaces), counts, clipped)
     else:
-        _count(clip_pos, outcode, faces, width, height, bool(cull_backfaces), counts, clipped)
+        _count(clip_pos, proj, outcode, faces, width, height, bool(cull_backfaces), counts,
+               clipped)
     offsets = np.zeros(len(faces), np.int64)
     clip_offsets = np.zeros(len(faces), np.int64)
     if len(faces):
@@ -276,10 +307,10 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
                      np.empty(total, np.uint8), np.empty(total, np.int32),
                      np.empty(total, np.int32), np.empty((n_clip, 3, 3)))
     if small:
-        _fill_range(0, len(faces), clip_pos, faces, width, height, counts, clipped, offsets,
+        _fill_range(0, len(faces), clip_pos, proj, faces, width, height, counts, clipped, offsets,
                     clip_offsets, tris, tris.clip_bary)
     else:
-        _fill(clip_pos, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
+        _fill(clip_pos, proj, faces, width, height, counts, clipped, offsets, clip_offsets, tris,
               tris.clip_bary)
     if cull_backfaces and n_clip:
         # Clipped pieces were counted before their orientation was known.
