@@ -76,8 +76,21 @@ def _pixel_inputs(result, world, scene):
     return ys[keep], xs[keep], f[keep], b[keep], back[keep]
 
 
+@pytest.fixture(params=["planes", "vertices"])
+def pixel_path(request, monkeypatch):
+    """Both ways pixels get their attributes: per-triangle planes, or (dense meshes) the face's
+    vertices through the pixel's barycentrics."""
+    from renderer import tiles
+
+    if request.param == "vertices":
+        monkeypatch.setattr(tiles, "PIXELS_PER_TRIANGLE_FOR_PLANES", 10 ** 9)
+    else:
+        monkeypatch.setattr(tiles, "PIXELS_PER_TRIANGLE_FOR_PLANES", 0)
+    return request.param
+
+
 @pytest.mark.parametrize("eye,two_sided", [((0.5, 0.8, 3.0), False), ((0.3, 0.2, 1.05), True)])
-def test_gouraud_equals_interpolated_vertex_colours(rng, eye, two_sided):
+def test_gouraud_equals_interpolated_vertex_colours(rng, eye, two_sided, pixel_path):
     world = _blob(rng)
     scene = _scene(eye, two_sided, "gouraud")
     result = render(scene, world=world)
@@ -125,7 +138,7 @@ def _numpy_blinn_phong(p, n, m, materials, lights, ambient, eye):
 
 
 @pytest.mark.parametrize("eye,two_sided", [((0.5, 0.8, 3.0), False), ((0.3, 0.2, 1.05), True)])
-def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided):
+def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided, pixel_path):
     world = _blob(rng)
     scene = _scene(eye, two_sided, "phong")
     result = render(scene, world=world)
