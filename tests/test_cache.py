@@ -26,3 +26,46 @@ def test_second_run_loads_every_kernel_from_the_cache(tmp_path):
         saved = [line for line in second.stdout.splitlines() if "data saved" in line]
         assert saved == [], f"{shading}: recompiled on a second run: {saved[:3]}"
         assert any("data loaded" in line for line in second.stdout.splitlines())
+
+
+WARM_UP_CHECK = """
+import sys
+from numba.core import event
+from renderer import pipeline
+from renderer.scene import load_scene, with_overrides
+
+seen = []
+
+
+class Listener(event.Listener):
+    def on_start(self, e):
+        pass
+
+    def on_end(self, e):
+        seen.append(e.data["dispatcher"].py_func.__qualname__)
+
+
+event.register("numba:compile", Listener())
+world = pipeline._grid_world(80)  # 12,800 faces, 6,561 vertices: the parallel variants
+for shading in sys.argv[2:]:
+    for width, height in ((320, 240), (32, 24)):  # per-triangle planes, then the dense path
+        scene = with_overrides(load_scene(sys.argv[1]), shading=shading, width=width,
+                               height=height)
+        pipeline.warm_up(scene)
+        seen.clear()
+        w = pipeline.with_edge_table(world) if shading in pipeline.EDGE_TABLE_MODES else world
+        pipeline.render(scene, world=w)
+        if seen:
+            print(shading, width, sorted(set(seen)))
+"""
+
+
+def test_warm_up_reaches_every_kernel_a_render_uses():
+    # Anything compiled (or first loaded from the cache) inside render() after warm_up() is
+    # counted in the render's time: the small-input and large-input kernel variants, and the
+    # split kernels, must all be reached by the warm-up.
+    result = subprocess.run([sys.executable, "-c", WARM_UP_CHECK,
+                             os.path.join(SCENES, "lowpoly_sphere.toml"), "gouraud", "phong",
+                             "adaptive", "flat"], capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == ""
