@@ -38,25 +38,24 @@ def _plane_distance(x, y, z, w, plane):
     return GUARD * w + y
 
 
-@njit_parallel
-def vertex_outcodes(clip_pos, out):
-    """out (V,) uint16: bit p set where vertex v is outside plane p (a NaN coordinate counts as
-    outside every plane, so a face with such a corner is clipped or culled, never projected)."""
-    for v in prange(clip_pos.shape[0]):
-        x, y, z, w = clip_pos[v, 0], clip_pos[v, 1], clip_pos[v, 2], clip_pos[v, 3]
-        code = 0
-        for plane in range(6):
-            if not (_plane_distance(x, y, z, w, plane) >= 0.0):
-                code |= 1 << plane
-        if not (x <= w):
-            code |= 1 << 6
-        if not (x >= -w):
-            code |= 1 << 7
-        if not (y <= w):
-            code |= 1 << 8
-        if not (y >= -w):
-            code |= 1 << 9
-        out[v] = code
+@njit
+def outcode(clip_pos, v):
+    """Bit p set where vertex v is outside plane p (a NaN coordinate counts as outside every
+    plane, so a face with such a corner is clipped or culled, never projected)."""
+    x, y, z, w = clip_pos[v, 0], clip_pos[v, 1], clip_pos[v, 2], clip_pos[v, 3]
+    code = 0
+    for plane in range(6):
+        if not (_plane_distance(x, y, z, w, plane) >= 0.0):
+            code |= 1 << plane
+    if not (x <= w):
+        code |= 1 << 6
+    if not (x >= -w):
+        code |= 1 << 7
+    if not (y <= w):
+        code |= 1 << 8
+    if not (y >= -w):
+        code |= 1 << 9
+    return code
 
 
 @njit

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from .clip import MAX_POLY, OUT_CLIP, clip_polygon, vertex_outcodes
+from .clip import MAX_POLY, OUT_CLIP, clip_polygon, outcode as vertex_outcode
 from .jit import njit, njit_inline, njit_parallel
 
 SUBPIXEL_BITS = 8
@@ -83,10 +83,12 @@ def _project(clip_pos, v, width, height):
 
 
 @njit_parallel
-def _project_vertices(clip_pos, outcode, width, height, proj):
-    """proj (V, 4): _project of each vertex inside the clip volume (no clip outcode bit), NaN
-    for the others (only clipped or culled faces use those)."""
+def _project_vertices(clip_pos, width, height, outcode, proj):
+    """outcode (V,) uint16 (clip.outcode), and proj (V, 4): _project of each vertex inside the
+    clip volume (no clip outcode bit), NaN for the others (only clipped or culled faces use
+    those). One pass: each parallel kernel also costs a second or more of cold compile."""
     for v in prange(clip_pos.shape[0]):
+        outcode[v] = vertex_outcode(clip_pos, v)
         if outcode[v] & OUT_CLIP:
             for k in range(4):
                 proj[v, k] = np.nan
@@ -280,15 +282,14 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
     clip_pos = np.ascontiguousarray(clip_pos, np.float64)
     faces = np.ascontiguousarray(faces, np.int32)
     outcode = np.empty(len(clip_pos), np.uint16)
-    vertex_outcodes(clip_pos, outcode)
     counts = np.empty(len(faces), np.int64)
     clipped = np.empty(len(faces), np.bool_)
     # One chunk of faces: the serial range functions, no parallel launch (waking the worker
     # threads costs more than that much work).
     small = len(faces) <= SETUP_CHUNK
-    # Every vertex inside the clip volume projected once (faces share them).
+    # Every vertex classified, and projected once if inside the clip volume (faces share them).
     proj = np.empty((len(clip_pos), 4))
-    _project_vertices(clip_pos, outcode, width, height, proj)
+    _project_vertices(clip_pos, width, height, outcode, proj)
     if small:
         _count_range(0, len(faces), clip_pos, proj, outcode, faces, width, height,
                      bool(cull_backfaces), counts, clipped)

@@ -69,7 +69,7 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
 CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
 # Attribute planes pay off when a triangle covers this many pixels of the frame on average
 # (building them costs about as much per triangle as vertex look-ups cost per 5 pixels); for
-# denser meshes the pixels read their face's vertices instead (_tiles_by_vertices).
+# denser meshes the pixels read their face's vertices instead (_tiles_*_by_vertices).
 PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 
 
@@ -146,12 +146,37 @@ def _tiles_phong(terms, tris, offsets, indices, tiles_x, width, height, surface,
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
+@njit
+def _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary):
+    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+    barycentrics(n, xy, tri, tris.w_plane, bary)
+    compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
+
+
+# Gouraud and Phong through each pixel's barycentrics and its face's vertices: for dense
+# meshes, where most triangles cover a pixel or two and per-triangle planes would cost more
+# than they save. Two kernels, so a Gouraud run never compiles the Phong passes.
 @njit_parallel
-def _tiles_by_vertices(phong, terms, tris, offsets, indices, tiles_x, width, height, surface,
-                       mat, light, ambient, eye, background, out, tile_covered, chunk_bad):
-    """Gouraud or Phong through each pixel's barycentrics and its face's vertices: for dense
-    meshes, where most triangles cover a pixel or two and per-triangle planes would cost more
-    than they save."""
+def _tiles_gouraud_by_vertices(tris, offsets, indices, tiles_x, width, height, surface, mat,
+                               background, out, tile_covered, chunk_bad):
+    for chunk in prange(chunk_bad.shape[0]):
+        xy = np.empty((2, CHUNK_PIXELS), np.int32)
+        tri = np.empty(CHUNK_PIXELS, np.int32)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                         tile_covered, xy, tri)
+        chunk_bad[chunk] = 0
+        if n:
+            fms = np.empty((3, n), np.int32)
+            rgb = np.empty((3, n))
+            bary = np.empty((3, n))
+            _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary)
+            interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+
+
+@njit_parallel
+def _tiles_phong_by_vertices(terms, tris, offsets, indices, tiles_x, width, height, surface, mat,
+                             light, ambient, eye, background, out, tile_covered, chunk_bad):
     for chunk in prange(chunk_bad.shape[0]):
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
@@ -162,21 +187,15 @@ def _tiles_by_vertices(phong, terms, tris, offsets, indices, tiles_x, width, hei
             fms = np.empty((3, n), np.int32)
             rgb = np.zeros((3, n))
             bary = np.empty((3, n))
-            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-            barycentrics(n, xy, tri, tris.w_plane, bary)
-            compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
-            if phong:
-                view = np.empty((6, n))
-                nrm = np.empty((3, n))
-                interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
-                interpolate_normals(n, fms, bary, surface.faces, surface.normals,
-                                    surface.face_normal, nrm)
-                if (terms & TERMS_AMBIENT) != 0:
-                    add_ambient(n, fms, mat, ambient, rgb)
-                _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag,
-                              rgb)
-            else:
-                interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+            view = np.empty((6, n))
+            nrm = np.empty((3, n))
+            _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary)
+            interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
+            interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
+                                nrm)
+            if (terms & TERMS_AMBIENT) != 0:
+                add_ambient(n, fms, mat, ambient, rgb)
+            _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
@@ -243,9 +262,11 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         bg = np.asarray(background, np.float64)
         common = (tris, offsets, indices, tiles_x, width, height)
         dense = len(tris.face) * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
-        if dense and mode in (MODE_GOURAUD, MODE_PHONG):
-            _tiles_by_vertices(mode == MODE_PHONG, int(terms), *common, surface, mat, light,
-                               ambient, eye, bg, out, covered, bad)
+        if dense and mode == MODE_GOURAUD:
+            _tiles_gouraud_by_vertices(*common, surface, mat, bg, out, covered, bad)
+        elif dense and mode == MODE_PHONG:
+            _tiles_phong_by_vertices(int(terms), *common, surface, mat, light, ambient, eye, bg,
+                                     out, covered, bad)
         elif mode == MODE_GOURAUD:
             _tiles_gouraud(*common, _planes(mode, tris, surface, materials), bg, out, covered, bad)
         elif mode == MODE_FLAT:
