@@ -10,7 +10,7 @@ from numba import prange
 
 from .jit import njit, njit_parallel
 from .attributes import colour_planes, phong_planes
-from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambient, add_light,
+from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_PHONG, add_ambient, add_light,
                      add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
                      hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
                      light_table, material_table, phong_inputs, plane_colours, write_pixels)

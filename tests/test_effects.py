@@ -10,7 +10,7 @@ from renderer.image_io import read_image
 from tests.render_helpers import render
 from renderer.plan import plan_effects
 from renderer.scene import load_scene, with_overrides
-from renderer.shading import TERMS_AMBIENT_DIFFUSE, TERMS_ALL
+from renderer.shading import TERMS_AMBIENT_DIFFUSE
 from tests.conftest import SCENES
 from tests.render_helpers import quad_scene
 from tests.tolerances import ANALYTIC_ATOL

@@ -1,7 +1,6 @@
 """Rasterizer: coverage against the integer twin, the fill rule, clipping, determinism."""
 import numba
 import numpy as np
-import pytest
 from hypothesis import given, settings, strategies as st
 
 from renderer import raster
