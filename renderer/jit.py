@@ -16,7 +16,8 @@ FASTMATH = {"nsz", "arcp", "contract", "afn"}
 
 njit = numba.njit(cache=True, fastmath=FASTMATH, nogil=True)
 njit_parallel = numba.njit(cache=True, fastmath=FASTMATH, nogil=True, parallel=True)
-# For small helpers called per pixel with tuples of arrays: inlined at Numba's IR level, so no
-# call passes the arrays (a call increments and decrements each array's reference count, and
-# on several threads those shared counters cost more than the work).
+# For small helpers taking arrays, called per face or per pixel: inlined at Numba's IR level, so
+# no call passes the arrays (a call increments and decrements each array's reference count, and
+# on several threads those shared counters cost more than the work). Reading an array field of
+# a tuple in a hot loop is counted the same way, so callers bind such fields once, outside.
 njit_inline = numba.njit(cache=True, fastmath=FASTMATH, nogil=True, inline="always")

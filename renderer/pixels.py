@@ -121,39 +121,41 @@ def flat_colours(n, fms, face_rgb, rgb):
 
 
 @njit
-def interpolate_colours(n, fms, bary, faces, vertex_rgb, rgb):
-    """rgb (3, >= n): vertex colours interpolated (Gouraud)."""
+def interpolate(n, fms, bary, faces, values, face_mask, out, row0):
+    """out rows row0..row0+2 (of (>= row0 + 3, >= n)): the per-vertex values (S, V, 3)
+    interpolated at each pixel, from the side fms[2] (side 0 where values has one side); only
+    on faces where face_mask (F,) is set, or everywhere if face_mask is empty."""
+    masked = face_mask.shape[0] > 0
+    one_side = values.shape[0] == 1
     for k in range(n):
-        f, side = fms[0, k], fms[2, k]
+        f = fms[0, k]
+        if masked and not face_mask[f]:
+            continue
+        side = 0 if one_side else fms[2, k]
         v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
         for c in range(3):
-            rgb[c, k] = (bary[0, k] * vertex_rgb[side, v0, c] + bary[1, k] * vertex_rgb[side, v1, c]
-                         + bary[2, k] * vertex_rgb[side, v2, c])
+            out[row0 + c, k] = (bary[0, k] * values[side, v0, c] + bary[1, k] * values[side, v1, c]
+                                + bary[2, k] * values[side, v2, c])
+
+
+@njit
+def interpolate_colours(n, fms, bary, faces, vertex_rgb, rgb):
+    """rgb (3, >= n): vertex colours interpolated (Gouraud)."""
+    interpolate(n, fms, bary, faces, vertex_rgb, np.zeros(0, np.bool_), rgb, 0)
 
 
 @njit
 def hybrid_base(n, fms, bary, faces, face_flag, base_rgb, rgb):
     """On faces flagged for per-pixel specular, hybrid's ambient + diffuse replaces rgb."""
-    for k in range(n):
-        f, side = fms[0, k], fms[2, k]
-        if not face_flag[f]:
-            continue
-        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        for c in range(3):
-            rgb[c, k] = (bary[0, k] * base_rgb[side, v0, c] + bary[1, k] * base_rgb[side, v1, c]
-                         + bary[2, k] * base_rgb[side, v2, c])
+    interpolate(n, fms, bary, faces, base_rgb, face_flag, rgb, 0)
 
 
 @njit
 def interpolate_points(n, fms, bary, faces, positions, eye, view):
     """view (6, >= n): rows 0-2 the interpolated position p, rows 3-5 V = unit(eye - p) (0 at
     the eye itself)."""
-    for k in range(n):
-        f = fms[0, k]
-        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        for c in range(3):
-            view[c, k] = (bary[0, k] * positions[v0, c] + bary[1, k] * positions[v1, c]
-                          + bary[2, k] * positions[v2, c])
+    interpolate(n, fms, bary, faces, positions.reshape((1,) + positions.shape),
+                np.zeros(0, np.bool_), view, 0)
     for k in range(n):
         vx = eye[0] - view[0, k]
         vy = eye[1] - view[1, k]
@@ -168,12 +170,8 @@ def interpolate_points(n, fms, bary, faces, positions, eye, view):
 def interpolate_normals(n, fms, bary, faces, normals, face_normal, nrm):
     """nrm (3, >= n): interpolated and renormalised normals; a zero-length (or non-finite)
     blend falls back to the face normal; -N on the back of two-sided faces."""
-    for k in range(n):
-        f = fms[0, k]
-        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
-        for c in range(3):
-            nrm[c, k] = (bary[0, k] * normals[v0, c] + bary[1, k] * normals[v1, c]
-                         + bary[2, k] * normals[v2, c])
+    interpolate(n, fms, bary, faces, normals.reshape((1,) + normals.shape),
+                np.zeros(0, np.bool_), nrm, 0)
     for k in range(n):
         nx, ny, nz = nrm[0, k], nrm[1, k], nrm[2, k]
         d = np.sqrt(nx * nx + ny * ny + nz * nz)

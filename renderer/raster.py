@@ -329,29 +329,20 @@ def soup_setup(clip_xyzw, width, height, cull_backfaces=False):
 
 
 @njit_parallel
-def _bin_count(bbox, tiles_x, n_tiles, counts):
-    n_chunks = counts.shape[0]
-    for c in prange(n_chunks):
-        for t in range(c * BIN_CHUNK, min((c + 1) * BIN_CHUNK, bbox.shape[0])):
-            if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
-                continue
-            for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
-                for tx in range(bbox[t, 0] // TILE, bbox[t, 2] // TILE + 1):
-                    counts[c, ty * tiles_x + tx] += 1
-
-
-@njit_parallel
-def _bin_fill(bbox, tiles_x, cursor, indices):
-    n_chunks = cursor.shape[0]
-    for c in prange(n_chunks):
+def _bin_walk(bbox, tiles_x, slots, indices, fill):
+    """Walk every chunk's triangles over the tiles their boxes touch, incrementing
+    slots[chunk, tile]: with fill=False slots are the counts (from zero); with fill=True they
+    are the write cursors (_bin_offsets) and each triangle is also written to indices."""
+    for c in prange(slots.shape[0]):
         for t in range(c * BIN_CHUNK, min((c + 1) * BIN_CHUNK, bbox.shape[0])):
             if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
                 continue
             for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
                 for tx in range(bbox[t, 0] // TILE, bbox[t, 2] // TILE + 1):
                     k = ty * tiles_x + tx
-                    indices[cursor[c, k]] = t
-                    cursor[c, k] += 1
+                    if fill:
+                        indices[slots[c, k]] = t
+                    slots[c, k] += 1
 
 
 @njit
@@ -375,12 +366,12 @@ def bin_triangles(tris, width, height):
     n_tiles = tiles_x * ((height + TILE - 1) // TILE)
     n_chunks = max(1, -(-len(tris.face) // BIN_CHUNK))
     counts = np.zeros((n_chunks, n_tiles), np.int64)
-    _bin_count(tris.bbox, tiles_x, n_tiles, counts)
+    _bin_walk(tris.bbox, tiles_x, counts, np.empty(0, np.int32), False)
     offsets = np.empty(n_tiles + 1, np.int64)
     cursor = np.empty_like(counts)
     _bin_offsets(counts, offsets, cursor)
     indices = np.empty(offsets[-1], np.int32)
-    _bin_fill(tris.bbox, tiles_x, cursor, indices)
+    _bin_walk(tris.bbox, tiles_x, cursor, indices, True)
     return offsets, indices
 
 

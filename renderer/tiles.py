@@ -124,6 +124,14 @@ def _light_pixels(n, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb):
             add_specular(n, fms, ndh, mat, light, j, rgb)
 
 
+@njit
+def _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, face_flag, rgb):
+    """Phong's per-pixel lighting added to rgb: ambient, then every light's terms."""
+    if (terms & TERMS_AMBIENT) != 0:
+        add_ambient(n, fms, mat, ambient, rgb)
+    _light_pixels(n, terms, False, fms, nrm, view, mat, light, face_flag, rgb)
+
+
 @njit_parallel
 def _tiles_phong(terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
                  light, ambient, eye, background, out, tile_covered, chunk_bad):
@@ -140,9 +148,8 @@ def _tiles_phong(terms, tris, offsets, indices, tiles_x, width, height, surface,
             nrm = np.empty((3, n))
             face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
             phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
-            if (terms & TERMS_AMBIENT) != 0:
-                add_ambient(n, fms, mat, ambient, rgb)
-            _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb)
+            _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag,
+                            rgb)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
@@ -193,9 +200,8 @@ def _tiles_phong_by_vertices(terms, tris, offsets, indices, tiles_x, width, heig
             interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
             interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
                                 nrm)
-            if (terms & TERMS_AMBIENT) != 0:
-                add_ambient(n, fms, mat, ambient, rgb)
-            _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb)
+            _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag,
+                            rgb)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
@@ -215,9 +221,7 @@ def _tiles_hybrid(terms, tris, offsets, indices, tiles_x, width, height, surface
             bary = np.empty((3, n))
             view = np.empty((6, n))
             nrm = np.empty((3, n))
-            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-            barycentrics(n, xy, tri, tris.w_plane, bary)
-            compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
+            _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary)
             interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
             hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
             if (terms & TERMS_SPECULAR) != 0:

@@ -125,11 +125,17 @@ def test_explain_prints_the_plan(tmp_path):
     assert "- highlight_split: shading 'gouraud' does not split triangles" in r.output
 
 
-def test_kernels_compile_once():
-    from renderer import shading, tiles
+def test_kernels_compile_once(tmp_path):
+    from renderer import pipeline, shading, tiles
     # One machine-code version per kernel whatever the scene's effects: the mask is a run-time
     # value that picks passes (a specialisation per mask did not survive numba's disk cache).
+    # Warm up (which renders a grid large enough for the parallel paths) every mode with two
+    # different masks, then each kernel must have exactly one signature.
+    matte = quad_scene(str(tmp_path / "matte"), material="ks = 0.0")
+    shiny = quad_scene(str(tmp_path / "shiny"), material="ks = 0.8")
+    for path in (matte, shiny):
+        for mode in ("flat", "gouraud", "phong", "hybrid"):
+            pipeline.warm_up(with_overrides(load_scene(path), shading=mode))
     for kernel in (tiles._tiles_gouraud, tiles._tiles_phong, tiles._tiles_flat,
-                   tiles._tiles_hybrid):
-        assert len(kernel.signatures) <= 1
-    assert len(shading._shade_vertices.signatures) == 1
+                   tiles._tiles_hybrid, shading._shade_vertices):
+        assert len(kernel.signatures) == 1
