@@ -143,7 +143,8 @@ def _array_bytes(value):
 def run_worker(mesh, shading, width, height, out_json):
     t_start, rss_start = time.perf_counter(), _rss()
     sys.path.insert(0, PROJECT)
-    from renderer import api, pipeline
+    from gouraud import api
+    from gouraud import pipeline
 
     sampler = Sampler()
     records = [dict(stage="python+imports", ms=round((time.perf_counter() - t_start) * 1e3, 1),

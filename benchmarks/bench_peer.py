@@ -12,7 +12,7 @@ Method of measurement
 ---------------------
 - One worker process per thread count T: llvmpipe reads LP_NUM_THREADS when its screen is
   created, so each worker gets LP_NUM_THREADS=T in its environment before its GL context
-  exists, and calls numba.set_num_threads(T) (renderer.api.set_threads) for ours. llvmpipe's T
+  exists, and calls numba.set_num_threads(T) (gouraud.api.set_threads) for ours. llvmpipe's T
   threads rasterize and shade fragments; its vertex processing and binning run on the calling
   thread. The workers run one after the other, never at the same time.
 - In a worker: kernels compiled first (pipeline.warm_up per shading, timed apart), meshes
@@ -20,7 +20,7 @@ Method of measurement
   four configurations ours-gouraud, GL-gouraud, ours-phong, GL-phong each render once untimed
   (warm; these renders give the correctness images), then `repeats` rounds interleaved
   A B C D A B C D ..., with the garbage collector off.
-- Ours: `renderer.pipeline.render(scene, world=preloaded_world, out=frame)` (a frame buffer
+- Ours: `gouraud.pipeline.render(scene, world=preloaded_world, out=frame)` (a frame buffer
   reused across frames, as GL's framebuffer is); the time is the renderer's
   own stats["timings_ms"]["total"] - ["load"] (perf_counter inside render; load is ~0 with a
   preloaded world). Wall time around render() is recorded too (ours_wall_ms).
@@ -66,9 +66,9 @@ for _path in (PROJECT, HERE, os.path.join(PROJECT, "scenes")):
 import peer_gl  # noqa: E402
 from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
 from generate_meshes import torus  # noqa: E402
-from renderer import camera as cam  # noqa: E402
-from renderer.pipeline import WorldMesh, render, warm_up  # noqa: E402
-from renderer.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
+from gouraud.geometry import camera as cam  # noqa: E402
+from gouraud.pipeline import WorldMesh, render, warm_up  # noqa: E402
+from gouraud.io.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
                             SceneObject)
 
 DEFAULT_OUT = os.path.join(HERE, "results")
@@ -273,7 +273,7 @@ def run_case(case, repeats, peer, world, color_format):
 
 def worker(config_name, threads, out_path, color_format):
     """Run every case of the config for one thread count; write JSONL records to out_path."""
-    from renderer.api import set_threads
+    from gouraud.api import set_threads
 
     if os.environ.get("LP_NUM_THREADS") != str(threads):
         raise SystemExit("worker: LP_NUM_THREADS must be set before the GL context is created")

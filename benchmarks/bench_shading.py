@@ -14,7 +14,7 @@ Method of measurement
 - Each case renders its methods interleaved, A B C A B C ..., `repeats` rounds, so slow drift of
   the machine (clock, cache, other load) hits every method alike. Times are the renderer's own
   per-stage timings (perf_counter inside `render`); reported as median, quartiles and min/max.
-- "uniform" is Gouraud on the mesh subdivided 1-to-4 k times (renderer.subdivide), k chosen so the
+- "uniform" is Gouraud on the mesh subdivided 1-to-4 k times (gouraud.geometry.subdivide), k chosen so the
   triangle count is closest to what the default adaptive split produced in the same case. The
   subdivision is view-independent preprocessing: its time is reported as preprocess_ms and is NOT
   in the uniform method's render times.
@@ -24,7 +24,7 @@ Method of measurement
   2 threads and 0.4 ms with 1, and 0.4 ms with 2 threads under OMP_WAIT_POLICY=passive. So the
   benchmark sets OMP_WAIT_POLICY=passive unless --omp-wait-policy (or the environment) says
   otherwise; the header records the policy and the threading layer used.
-- Errors are against a Phong render of the same scene (renderer.metrics.image_errors; highlight
+- Errors are against a Phong render of the same scene (gouraud.metrics.image_errors; highlight
   mask: Phong's specular term > metrics.HIGHLIGHT_LEVEL). FLIP costs ~3 s per 1920x1080 image, so
   it is computed only up to --flip-max-pixels pixels (quick: 250,000; full: every case) and is
   null above that. Every ratio (speed-up, target checks) compares medians from the same case of
@@ -51,11 +51,11 @@ PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if PROJECT not in sys.path:
     sys.path.insert(0, PROJECT)
 
-from renderer import metrics  # noqa: E402
-from renderer.compare import without_specular  # noqa: E402
-from renderer.pipeline import load_world, render, warm_up, with_edge_table  # noqa: E402
-from renderer.scene import SHADING_MODES, load_scene, scene_for_mesh, with_overrides  # noqa: E402
-from renderer.subdivide import uniform_subdivide  # noqa: E402
+from gouraud import metrics  # noqa: E402
+from gouraud.compare import without_specular  # noqa: E402
+from gouraud.pipeline import load_world, render, warm_up, with_edge_table  # noqa: E402
+from gouraud.io.scene import SHADING_MODES, load_scene, scene_for_mesh, with_overrides  # noqa: E402
+from gouraud.geometry.subdivide import uniform_subdivide  # noqa: E402
 
 SCENES = os.path.join(PROJECT, "scenes")
 SHARED_MESHES = os.path.normpath(os.path.join(PROJECT, "..", "shared", "meshes"))

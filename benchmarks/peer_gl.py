@@ -183,8 +183,8 @@ class PeerInputs(NamedTuple):
 
 def peer_inputs(scene, world):
     """PeerInputs for a validated Scene and its WorldMesh (pipeline.render's camera and arrays)."""
-    from renderer import camera as cam
-    from renderer.pipeline import frame_camera, scene_arrays
+    from gouraud.geometry import camera as cam
+    from gouraud.pipeline import frame_camera, scene_arrays
 
     camera = frame_camera(scene, world)
     clip_from_world = (cam.clip_from_view(camera.fov_y, scene.width / scene.height, camera.near,
@@ -257,7 +257,7 @@ class GLPeer:
         self.n_faces = len(faces)
 
     def upload_world(self, world):
-        """upload() a renderer.pipeline.WorldMesh."""
+        """upload() a gouraud.pipeline.WorldMesh."""
         self.upload(world.positions, world.normals, world.faces, world.vertex_material)
 
     def _framebuffer(self, width, height, color_format):
@@ -357,8 +357,8 @@ def render_ours_with_coverage(scene, world):
     from the documented depth output (window depth, 1 = empty), not from pipeline internals, so
     it survives changes to the visibility buffer; asking for it may add work, so time renders
     without it."""
-    from renderer.pipeline import render
-    from renderer.scene import with_overrides
+    from gouraud.pipeline import render
+    from gouraud.io.scene import with_overrides
 
     outputs = tuple(dict.fromkeys(tuple(scene.render.outputs) + ("color", "depth")))
     result = render(with_overrides(scene, outputs=outputs), world=world)
@@ -392,9 +392,9 @@ def coverage_mismatch_off_silhouette(covered_a, covered_b):
 
 
 def masked_psnr(a, b, mask, peak=1.0):
-    """PSNR in dB (peak 1 = display white, as renderer.metrics.psnr) of (H, W, 3) images over
+    """PSNR in dB (peak 1 = display white, as gouraud.metrics.psnr) of (H, W, 3) images over
     the mask's pixels; inf for identical pixels, nan for an empty mask."""
-    from renderer.metrics import rmse
+    from gouraud.metrics import rmse
 
     e = rmse(a, b, mask)
     if not np.isfinite(e):

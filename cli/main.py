@@ -70,8 +70,8 @@ def main():
 def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
            stats_json, debug_splits, depth_path, normals_path, error_map, explain, verbose):
     """Render INPUT (a scene TOML or a mesh file) to an image."""
-    from renderer import api
-    from renderer.errors import UserError
+    from gouraud import api
+    from gouraud.errors import UserError
 
     try:
         scene = api.load_input(input_path)
@@ -139,8 +139,8 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
             verbose):
     """Render INPUT with several methods; write images, error maps against phong, a contact
     sheet and a table of time and error per method."""
-    from renderer import api
-    from renderer.errors import UserError
+    from gouraud import api
+    from gouraud.errors import UserError
 
     try:
         scene = api.load_input(input_path)

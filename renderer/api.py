@@ -7,12 +7,12 @@ import numpy as np
 
 from . import __version__
 from .errors import UserError
-from .atomic_write import write_json  # noqa: F401  (re-exported for the CLI)
-from .image_io import check_writable, warm_up_encoder, write_image
-from .mesh import PLAIN_FORMATS, mesh_extensions
+from .io.atomic import write_json  # noqa: F401  (re-exported for the CLI)
+from .io.image import check_writable, warm_up_encoder, write_image
+from .io.mesh_file import PLAIN_FORMATS, mesh_extensions
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)
 from .pipeline import warm_up as warm_up_pipeline
-from .scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
+from .io.scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
 
 # The mesh formats an unknown-extension error names first (trimesh reads more).
 COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}

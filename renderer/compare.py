@@ -23,12 +23,12 @@ import statistics
 import numpy as np
 
 from . import metrics
-from .atomic_write import write_json
+from .io.atomic import write_json
 from .errors import UserError
-from .image_io import draw_labels, write_image
+from .io.image import draw_labels, write_image
 from .pipeline import load_world, render, warm_up, with_edge_table
 from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
-from .scene import SHADING_MODES, with_overrides
+from .io.scene import SHADING_MODES, with_overrides
 
 DEFAULT_METHODS = ("gouraud", "paper", "adaptive", "phong")
 

@@ -3,7 +3,7 @@ triangle was split, as the paper's Fig. 4 draws the cases, with piece outlines) 
 heat map against the Phong reference."""
 import numpy as np
 
-from .image_io import srgb_decode
+from .io.image import srgb_decode
 from .metrics import luminance
 
 # Heat-map scale: an error luminance of 0.25 (a quarter of display white, linear) or more is

@@ -138,7 +138,7 @@ def flip(image, reference):
     package computes it locally (no download)."""
     import flip_evaluator
 
-    from .image_io import srgb_encode
+    from .io.image import srgb_encode
 
     image, reference = _check(image, reference)
     test = np.ascontiguousarray(srgb_encode(image), np.float32)

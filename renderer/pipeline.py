@@ -2,43 +2,25 @@
 (paper / adaptive), light vertices, project and clip, rasterize, shade pixels."""
 import time
 from contextlib import contextmanager
-from typing import NamedTuple
+
 
 import numpy as np
 
-from . import camera as cam
-from .clip import to_clip
+from .geometry import camera as cam
+from .kernels.clip import to_clip
 from .memory import check_fits
-from .mesh import load_mesh
-from .pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, Surface
-from .raster import bin_triangles, rasterize, setup_triangles
-from .scene import auto_camera
+from .io.mesh_file import load_mesh
+from .kernels.pixels import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, Surface
+from .kernels.raster import bin_triangles, rasterize, setup_triangles
+from .geometry.camera import auto_camera
 from .plan import plan_effects
-from .shading import (TERMS_AMBIENT, TERMS_AMBIENT_DIFFUSE, TERMS_DIFFUSE, TERMS_SPECULAR,
+from .kernels.lighting import (TERMS_AMBIENT, TERMS_AMBIENT_DIFFUSE, TERMS_DIFFUSE, TERMS_SPECULAR,
                       make_lights, make_materials, oriented_face_normals, shade_vertices)
-from .tiles import render_image
+from .kernels.tiles import render_image
+from .types import Lighting, RenderResult, WorldMesh
 
 PIXEL_MODE = {"flat": MODE_FLAT, "gouraud": MODE_GOURAUD, "paper": MODE_GOURAUD,
               "adaptive": MODE_GOURAUD, "phong": MODE_PHONG, "hybrid": MODE_HYBRID}
-
-
-class WorldMesh(NamedTuple):
-    """All scene objects in one indexed mesh, world space."""
-    positions: np.ndarray        # (V, 3) float64
-    normals: np.ndarray          # (V, 3) float64, unit
-    faces: np.ndarray            # (F, 3) int32
-    vertex_material: np.ndarray  # (V,) int32
-    face_material: np.ndarray    # (F,) int32
-    # highlight.mesh_edges(faces, V): the edge table the adaptive split starts from. It depends
-    # only on the mesh, not the view, so load_world builds it once for the modes that use it.
-    edges: tuple | None = None
-
-
-class RenderResult(NamedTuple):
-    image: np.ndarray   # (H, W, 3) float32 linear RGB
-    stats: dict
-    warnings: list
-    extras: dict        # e.g. "depth", "split": arrays behind optional outputs
 
 
 def _unit_rows(v):
@@ -187,15 +169,6 @@ def _light_corners(points, normals, material, materials, lights, ambient, eye, t
     return out
 
 
-class Lighting(NamedTuple):
-    """What the pixel stage interpolates; arrays a mode does not read are empty."""
-    face_rgb: np.ndarray     # (S, F, 3) float64: flat (S: sides, see _light_corners)
-    vertex_rgb: np.ndarray   # (S, V, 3) float64: gouraud, paper, adaptive, hybrid
-    base_rgb: np.ndarray     # (S, V, 3) float64: hybrid's ambient + diffuse
-    face_normal: np.ndarray  # (F, 3) float64: flat, and per-pixel lighting's fallback
-    face_flag: np.ndarray    # (F,) bool: hybrid's highlight faces
-
-
 @contextmanager
 def _stage(timings, name):
     t = time.perf_counter()
@@ -255,7 +228,7 @@ def _extra_outputs(scene, image, vis, world, source_world, split):
         extras["normals"] = pixel_normals(vis, world)
     if "error" in outputs:
         from .debug_view import error_map
-        from .scene import with_overrides
+        from .io.scene import with_overrides
 
         # The Phong reference is rendered only here, when the error map is asked for.
         reference = render(with_overrides(scene, shading="phong", outputs=("color",)),
@@ -370,7 +343,7 @@ def warm_up(scene):
     in ms."""
     from dataclasses import replace
 
-    from .scene import Camera
+    from .types import Camera
 
     t = time.perf_counter()
     small = WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .shading import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR
+from .kernels.lighting import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR
 
 SPLIT_MODES = ("paper", "adaptive")
 PER_PIXEL_MODES = ("phong", "hybrid")
@@ -117,7 +117,7 @@ def plan_effects(scene):
     outputs = tuple(settings.outputs)
     for kind in outputs:
         effects.append(f"output[{kind}]")
-    from .scene import OUTPUT_KINDS
+    from .io.scene import OUTPUT_KINDS
     for kind in OUTPUT_KINDS:
         if kind not in outputs:
             skipped.append((f"output[{kind}]", "not requested"))

@@ -1,7 +1,7 @@
 """Slow, plain-numpy twins of the kernels: the references tests compare them with."""
 import numpy as np
 
-SUB = 256  # must match renderer.raster.SUBPIXEL; tests assert that
+SUB = 256  # must match gouraud.kernels.raster.SUBPIXEL; tests assert that
 
 
 def blinn_phong(p, n, albedo, ka, kd, ks, shininess, spec_color, light_dirs, light_rad, ambient,

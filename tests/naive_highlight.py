@@ -1,11 +1,11 @@
-"""Slow, plain-numpy float64 twins of renderer.highlight (dense sampling), used by the tests.
+"""Slow, plain-numpy float64 twins of gouraud.highlight (dense sampling), used by the tests.
 
 Conventions as in renderer/highlight.py: S(c) = ks * max_rgb(radiance * specular_color) *
 max(0, c)^n, 0 where N.L <= 0; H = unit(L + V), local viewer; edge k of a face runs v_k -> v_k+1.
 """
 import numpy as np
 
-from renderer.shading import LIGHT_DIRECTIONAL
+from gouraud.kernels.lighting import LIGHT_DIRECTIONAL
 
 
 def unit(v):

@@ -52,8 +52,8 @@ def quad_scene(folder, material="", lights=None, extra=""):
 
 
 def render(scene, world=None):
-    """renderer.pipeline.render, also returning the visibility buffer (extras["vis"]) that
+    """gouraud.pipeline.render, also returning the visibility buffer (extras["vis"]) that
     coverage checks read."""
-    from renderer.pipeline import render as pipeline_render
+    from gouraud.pipeline import render as pipeline_render
 
     return pipeline_render(scene, world=world, keep_visibility=True)

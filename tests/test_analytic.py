@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from tests.render_helpers import render
-from renderer.scene import load_scene, with_overrides
+from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import shared_mesh
 from tests.render_helpers import quad_scene
 from tests.tolerances import ANALYTIC_ATOL, FLAT_NORMALS_ATOL
@@ -65,7 +65,7 @@ ks = 0.0
 
 @pytest.mark.parametrize("mode", MODES)
 def test_no_nan_or_inf_on_real_meshes(mode):
-    from renderer.scene import scene_for_mesh
+    from gouraud.io.scene import scene_for_mesh
 
     for name in ("bunny.ply", "suzanne.obj", "cylinder.obj"):
         scene = with_overrides(scene_for_mesh(shared_mesh(name)), width=96, height=72,

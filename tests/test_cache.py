@@ -31,8 +31,8 @@ def test_second_run_loads_every_kernel_from_the_cache(tmp_path):
 WARM_UP_CHECK = """
 import sys
 from numba.core import event
-from renderer import pipeline
-from renderer.scene import load_scene, with_overrides
+from gouraud import pipeline
+from gouraud.io.scene import load_scene, with_overrides
 
 seen = []
 

@@ -6,7 +6,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from gouraud_cli.main import main
-from renderer.image_io import read_image, srgb_encode
+from gouraud.io.image import read_image, srgb_encode
 from tests.conftest import SCENES
 from tests.render_helpers import quad_scene
 

@@ -1,4 +1,4 @@
-"""renderer.compare on the shipped low-poly sphere at 64x48: files, rows, Phong exactly 0."""
+"""gouraud.compare on the shipped low-poly sphere at 64x48: files, rows, Phong exactly 0."""
 import json
 import math
 import os
@@ -6,11 +6,11 @@ import os
 import numpy as np
 import pytest
 
-from renderer import debug_view
-from renderer import compare as cmp
-from renderer.errors import UserError
-from renderer.image_io import read_image, srgb_encode
-from renderer.scene import load_scene, with_overrides
+from gouraud import debug_view
+from gouraud import compare as cmp
+from gouraud.errors import UserError
+from gouraud.io.image import read_image, srgb_encode
+from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import SCENES
 
 ROW_KEYS = {"method", "time_ms", "triangles_rasterized", "rmse", "max_abs", "highlight_rmse",

@@ -6,11 +6,11 @@ import numpy as np
 from click.testing import CliRunner
 
 from gouraud_cli.main import main
-from renderer.image_io import read_image
+from gouraud.io.image import read_image
 from tests.render_helpers import render
-from renderer.plan import plan_effects
-from renderer.scene import load_scene, with_overrides
-from renderer.shading import TERMS_AMBIENT_DIFFUSE
+from gouraud.plan import plan_effects
+from gouraud.io.scene import load_scene, with_overrides
+from gouraud.kernels.lighting import TERMS_AMBIENT_DIFFUSE
 from tests.conftest import SCENES
 from tests.render_helpers import quad_scene
 from tests.tolerances import ANALYTIC_ATOL
@@ -126,7 +126,9 @@ def test_explain_prints_the_plan(tmp_path):
 
 
 def test_kernels_compile_once(tmp_path):
-    from renderer import pipeline, shading, tiles
+    from gouraud import pipeline
+    from gouraud.kernels import lighting as shading
+    from gouraud.kernels import tiles
     # One machine-code version per kernel whatever the scene's effects: the mask is a run-time
     # value that picks passes (a specialisation per mask did not survive numba's disk cache).
     # Warm up (which renders a grid large enough for the parallel paths) every mode with two

@@ -11,8 +11,8 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from gouraud_cli.main import main
-from renderer.errors import UserError
-from renderer.memory import check_fits
+from gouraud.errors import UserError
+from gouraud.memory import check_fits
 from tests.conftest import SCENES, SHARED_MESHES, shared_mesh
 from tests.render_helpers import quad_scene, write
 
@@ -135,7 +135,7 @@ def test_memory_estimate_refuses_with_the_figure():
 def test_failed_write_keeps_the_old_image(tmp_path, monkeypatch):
     import OpenImageIO as oiio
 
-    from renderer import image_io
+    from gouraud.io import image as image_io
 
     out = tmp_path / "keep.png"
     out.write_bytes(b"old image")
@@ -233,7 +233,7 @@ def test_fuzz_scene_parser(tmp_path, entries):
     if r.exit_code == 1:
         assert r.output.startswith("error: "), r.output
     else:
-        from renderer.image_io import read_image
+        from gouraud.io.image import read_image
         assert np.isfinite(read_image(str(out))).all()
 
 
@@ -273,16 +273,16 @@ def test_fuzz_mesh_loading(tmp_path, seed, ext, random_bytes):
     assert r.exit_code in (0, 1), r.output
     assert "Traceback" not in r.output and "internal error" not in r.output, r.output
     if r.exit_code == 0:
-        from renderer.image_io import read_image
+        from gouraud.io.image import read_image
         assert np.isfinite(read_image(str(out))).all()
 
 
 def test_a_mesh_with_millions_of_triangles_renders(tmp_path):
     # 2 x 710^2 = 1,008,200 triangles, built in memory (writing and parsing an OBJ of that size
     # would only test trimesh).
-    from renderer.pipeline import WorldMesh
+    from gouraud.pipeline import WorldMesh
     from tests.render_helpers import render
-    from renderer.scene import Camera, Light, Scene, SceneObject
+    from gouraud.io.scene import Camera, Light, Scene, SceneObject
 
     n = 710
     ys, xs = np.mgrid[0:n + 1, 0:n + 1]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from renderer import highlight as hl
-from renderer.shading import make_lights, make_materials
+from gouraud.highlight import split as hl
+from gouraud.kernels.lighting import make_lights, make_materials
 from tests import naive_highlight as naive
 from tests.conftest import shared_mesh
 from tests.tolerances import (HL_ADAPTIVE_MAX_ERROR, HL_AREA_RTOL, HL_BARYCENTRIC_ATOL,
@@ -873,8 +873,8 @@ def test_split_matches_whole_mesh_passes(seed, n_faces, q, max_depth, spread):
 @pytest.mark.parametrize("name", ["suzanne.obj", "teapot.obj", "bunny.ply"])
 @pytest.mark.parametrize("variant", ["default", "two_lights_two_sided"])
 def test_split_matches_whole_mesh_passes_on_shared_meshes(name, variant):
-    from renderer.pipeline import frame_camera, load_world, scene_arrays
-    from renderer.scene import scene_for_mesh
+    from gouraud.pipeline import frame_camera, load_world, scene_arrays
+    from gouraud.io.scene import scene_for_mesh
 
     scene = scene_for_mesh(shared_mesh(name))
     world = load_world(scene, [])

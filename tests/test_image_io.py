@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from renderer import image_io
-from renderer.image_io import read_image, to_8bit, to_8bit_reference, write_image
+from gouraud.io import image as image_io
+from gouraud.io.image import read_image, to_8bit, to_8bit_reference, write_image
 
 
 def _thresholds():

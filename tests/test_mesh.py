@@ -4,8 +4,9 @@ import os
 import numpy as np
 import pytest
 
-from renderer.errors import UserError
-from renderer.mesh import load_mesh, smooth_normals
+from gouraud.errors import UserError
+from gouraud.geometry.mesh import smooth_normals
+from gouraud.io.mesh_file import load_mesh
 from tests.conftest import shared_mesh
 from tests.render_helpers import write
 
@@ -174,7 +175,7 @@ def _grid(n=6, rng=None):
 
 def _same_parts(path):
     """Assert the plain reader accepted the file and gives trimesh's arrays, bit for bit."""
-    from renderer.mesh import _parts_trimesh, _read_plain
+    from gouraud.io.mesh_file import _parts_trimesh, _read_plain
 
     plain = _read_plain(path)
     assert plain is not None, path
@@ -193,7 +194,7 @@ def _same_parts(path):
                                         ("suzanne.obj", False), ("cylinder.obj", False),
                                         ("cube_compressed.obj", False)])
 def test_plain_reader_on_shared_meshes(name, plain):
-    from renderer.mesh import _read_plain
+    from gouraud.io.mesh_file import _read_plain
 
     path = shared_mesh(name)
     if plain:
@@ -246,7 +247,7 @@ def test_plain_obj_matches_trimesh(tmp_path, rng):
     TETRA_OBJ + "# caf\u00e9\n",                                          # not ASCII
 ])
 def test_obj_outside_the_plain_form_goes_to_trimesh(tmp_path, text):
-    from renderer.mesh import _read_plain
+    from gouraud.io.mesh_file import _read_plain
 
     path = tmp_path / "m.obj"
     path.write_bytes(text.encode())
@@ -254,7 +255,7 @@ def test_obj_outside_the_plain_form_goes_to_trimesh(tmp_path, text):
 
 
 def test_ply_outside_the_plain_form_goes_to_trimesh(tmp_path):
-    from renderer.mesh import _read_plain
+    from gouraud.io.mesh_file import _read_plain
 
     pos, faces = _grid()
     good = _ply_bytes(pos, faces)
@@ -284,7 +285,7 @@ def test_plain_files_load_without_importing_trimesh(tmp_path):
     obj = write(str(tmp_path / "t.obj"), TETRA_OBJ)
     ply = tmp_path / "g.ply"
     ply.write_bytes(_ply_bytes(*_grid()))
-    code = ("import sys; from renderer import api; from renderer.mesh import load_mesh; "
+    code = ("import sys; from gouraud import api; from gouraud.io.mesh_file import load_mesh; "
             f"api.load_input({obj!r}); load_mesh({obj!r}); load_mesh({str(ply)!r}); "
             "print('trimesh' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -300,7 +301,7 @@ def test_signed_zeros_merge_and_load_as_positive(tmp_path):
 
 
 def test_unique_rows_matches_numpy(rng):
-    from renderer.mesh import unique_rows
+    from gouraud.geometry.mesh import unique_rows
 
     rows = rng.integers(0, 3, (500, 4)).astype(np.float64) * 0.5  # many repeats
     unique, inverse = unique_rows(rows)
@@ -317,7 +318,7 @@ def _weld_reference(positions, normals, faces):
 
 @pytest.mark.parametrize("creases", [False, True])
 def test_weld_matches_np_unique_over_position_and_normal(rng, creases):
-    from renderer.mesh import weld
+    from gouraud.geometry.mesh import weld
 
     pos = rng.integers(0, 4, (300, 3)).astype(np.float64)  # many shared positions
     _, group = np.unique(pos, axis=0, return_inverse=True)
@@ -331,7 +332,7 @@ def test_weld_matches_np_unique_over_position_and_normal(rng, creases):
 
 def test_smooth_normals_keep_the_bits_of_the_per_corner_sum(rng):
     # The np.add.at formulation the bincount one replaced, corner by corner.
-    from renderer.mesh import face_normals
+    from gouraud.geometry.mesh import face_normals
 
     pos, faces = _grid(12, rng)
     pos = np.concatenate([pos, pos[:20]])  # duplicated positions merge
@@ -351,7 +352,7 @@ def test_smooth_normals_keep_the_bits_of_the_per_corner_sum(rng):
 
 def test_slices_do_not_change_the_result(tmp_path, monkeypatch, rng):
     # Work done a slice of faces at a time (for memory) gives the bits of one slice.
-    from renderer import mesh as mesh_module
+    from gouraud.geometry import mesh as mesh_module
 
     pos, faces = _grid(20, rng)
     faces = np.concatenate([faces, faces[:9], faces[:5, ::-1]])  # duplicates and fins
@@ -368,7 +369,7 @@ def test_slices_do_not_change_the_result(tmp_path, monkeypatch, rng):
 def test_edge_defect_counts_against_counting_every_edge(rng):
     from collections import Counter
 
-    from renderer.mesh import edge_defects
+    from gouraud.geometry.mesh import edge_defects
 
     faces = rng.integers(0, 12, (200, 3))
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])

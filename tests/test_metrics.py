@@ -1,11 +1,11 @@
-"""renderer.metrics against values computed by hand on tiny images, and the guarded cases."""
+"""gouraud.metrics against values computed by hand on tiny images, and the guarded cases."""
 import json
 import math
 
 import numpy as np
 import pytest
 
-from renderer import metrics
+from gouraud import metrics
 
 # Hand-computed values are exact decimals; float64 arithmetic on them rounds at ~1e-16.
 HAND_ATOL = 1e-12

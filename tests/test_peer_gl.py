@@ -56,7 +56,7 @@ def _bowl(bench_peer):
 
 
 def _scenes(bench_peer):
-    from renderer.scene import Light, Material
+    from gouraud.io.scene import Light, Material
 
     sphere = (bench_peer.icosphere(4),
               bench_peer.make_scene("sphere", 320, 240,
@@ -85,7 +85,7 @@ def _with_material(scene, **changes):
 
 def _ours_and_gl(peer, world, scene, shading, gl_scene=None):
     """(our image, our coverage, GLFrame); the GL side may draw a different scene."""
-    from renderer.scene import with_overrides
+    from gouraud.io.scene import with_overrides
 
     image, covered, _ = peer_gl.render_ours_with_coverage(with_overrides(scene, shading=shading),
                                                           world)

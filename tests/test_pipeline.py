@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from tests.render_helpers import render
-from renderer.scene import load_scene, with_overrides
+from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import SCENES
 
 
@@ -43,7 +43,7 @@ def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_
     assert 0 < h.stats["highlight_faces"] < 120
     piece = g.extras["vis"].face
     covered = g.extras["vis"].triangle >= 0
-    from renderer.pipeline import _highlight_faces, scene_arrays, frame_camera
+    from gouraud.pipeline import _highlight_faces, scene_arrays, frame_camera
     world = g.extras["world"]
     materials, lights, _ = scene_arrays(scene)
     flags = _highlight_faces(world, materials, lights, np.asarray(frame_camera(scene, world).eye),

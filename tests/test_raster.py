@@ -3,8 +3,8 @@ import numba
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from renderer import raster
-from renderer.clip import MAX_POLY, clip_polygon
+from gouraud.kernels import raster
+from gouraud.kernels.clip import MAX_POLY, clip_polygon
 from tests import naive
 
 

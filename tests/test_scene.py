@@ -1,8 +1,8 @@
 """Scene files: values parsed, and every mistake named by file and key."""
 import pytest
 
-from renderer.errors import UserError
-from renderer.scene import load_scene, parse_scene_text, with_overrides
+from gouraud.errors import UserError
+from gouraud.io.scene import load_scene, parse_scene_text, with_overrides
 from tests.render_helpers import quad_scene, write
 
 

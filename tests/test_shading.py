@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from renderer.shading import TERMS_ALL, blinn_phong, make_lights, make_materials, shade_vertices, specular_power
+from gouraud.kernels.lighting import TERMS_ALL, blinn_phong, make_lights, make_materials, shade_vertices, specular_power
 from tests import naive
 from tests.tolerances import LIGHTING_ATOL, LIGHTING_RTOL
 
@@ -71,8 +71,8 @@ def test_no_lights_is_ambient_only():
 
 
 def test_oriented_face_normals_match_numpy(rng):
-    from renderer.mesh import face_normals
-    from renderer.shading import oriented_face_normals
+    from gouraud.geometry.mesh import face_normals
+    from gouraud.kernels.lighting import oriented_face_normals
 
     pos = rng.normal(size=(60, 3))
     faces = rng.integers(0, 60, size=(200, 3)).astype(np.int32)

@@ -4,9 +4,9 @@ import os
 import numpy as np
 import pytest
 
-from renderer.mesh import load_mesh
-from renderer.pipeline import WorldMesh
-from renderer.subdivide import subdivide_once, subdivision_levels, uniform_subdivide
+from gouraud.io.mesh_file import load_mesh
+from gouraud.pipeline import WorldMesh
+from gouraud.geometry.subdivide import subdivide_once, subdivision_levels, uniform_subdivide
 from tests.conftest import SCENES
 
 # Sum of piece areas vs parent area: cross products of coordinate differences of magnitude ~1,

@@ -8,12 +8,13 @@ import numba
 import numpy as np
 import pytest
 
-from renderer import camera as cam
-from renderer import pixels, raster
-from renderer.pipeline import WorldMesh, scene_arrays
-from renderer.plan import plan_effects
-from renderer.scene import Camera, Light, Material, Scene, SceneObject
-from renderer.shading import SPECULAR_FLOOR, shade_vertices
+from gouraud.geometry import camera as cam
+from gouraud.kernels import pixels
+from gouraud.kernels import raster
+from gouraud.pipeline import WorldMesh, scene_arrays
+from gouraud.plan import plan_effects
+from gouraud.io.scene import Camera, Light, Material, Scene, SceneObject
+from gouraud.kernels.lighting import SPECULAR_FLOOR, shade_vertices
 from tests.render_helpers import render
 from tests.tolerances import TILE_COLOUR_ATOL
 
@@ -80,7 +81,7 @@ def _pixel_inputs(result, world, scene):
 def pixel_path(request, monkeypatch):
     """Both ways pixels get their attributes: per-triangle planes, or (dense meshes) the face's
     vertices through the pixel's barycentrics."""
-    from renderer import tiles
+    from gouraud.kernels import tiles
 
     if request.param == "vertices":
         monkeypatch.setattr(tiles, "PIXELS_PER_TRIANGLE_FOR_PLANES", 10 ** 9)

@@ -43,7 +43,7 @@ def subdivide_once(world):
     where those are antiparallel. Materials: the edge's first vertex's; each piece keeps its
     parent's face material. Winding is kept: parent (a, b, c) with midpoints ab, bc, ca gives
     (a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)."""
-    from .pipeline import WorldMesh
+    from ..types import WorldMesh
 
     faces = np.asarray(world.faces, np.int64)
     n_vertices = len(world.positions)

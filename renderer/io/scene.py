@@ -4,11 +4,12 @@ Every error names the file and the key (dotted, e.g. `lights[1].direction`) and 
 """
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 
-from .errors import UserError
+from ..errors import UserError
+from ..types import Camera, Light, Material, RenderSettings, Scene, SceneObject  # noqa: F401
 
 # Upper bound of every colour component, intensity and ka/kd/ks. Images are float32 (max
 # 3.4e38): a product of a few such factors must stay far inside it, and no real scene needs a
@@ -22,67 +23,6 @@ MAX_COORD = 1e12
 
 SHADING_MODES = ("flat", "gouraud", "paper", "adaptive", "phong", "hybrid")
 OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits", "error")
-
-
-@dataclass(frozen=True)
-class Camera:
-    eye: tuple
-    target: tuple
-    up: tuple = (0.0, 1.0, 0.0)
-    fov_y: float = 40.0
-    near: float = 0.1
-    far: float = 100.0
-
-
-@dataclass(frozen=True)
-class Material:
-    color: tuple = (0.8, 0.8, 0.8)
-    ka: float = 1.0
-    kd: float = 0.7
-    ks: float = 0.35
-    shininess: float = 64.0
-    specular_color: tuple = (1.0, 1.0, 1.0)
-    two_sided: bool = False
-
-
-@dataclass(frozen=True)
-class Light:
-    type: str
-    vector: tuple          # direction the light travels (directional) or position (point)
-    color: tuple = (1.0, 1.0, 1.0)
-    intensity: float = 1.0
-
-
-@dataclass(frozen=True)
-class SceneObject:
-    mesh: str              # absolute path
-    translate: tuple = (0.0, 0.0, 0.0)
-    rotate_deg: tuple = (0.0, 0.0, 0.0)
-    scale: tuple = (1.0, 1.0, 1.0)
-    material: Material = Material()
-
-
-@dataclass(frozen=True)
-class RenderSettings:
-    shading: str = "gouraud"
-    q: float = 0.02
-    max_depth: int | None = None     # None: the adaptive method's measured default
-    threads: int | None = None       # None: all cores
-    cull_backfaces: bool = False
-    outputs: tuple = ("color",)
-
-
-@dataclass(frozen=True)
-class Scene:
-    source: str                      # the file the scene came from (for messages)
-    width: int = 800
-    height: int = 600
-    background: tuple = (0.0, 0.0, 0.0)
-    camera: Camera | None = None     # None: frame the objects automatically
-    ambient: tuple = (0.05, 0.05, 0.05)   # color * intensity
-    lights: tuple = ()
-    objects: tuple = ()
-    render: RenderSettings = field(default_factory=RenderSettings)
 
 
 # Default key light for auto-framed meshes: from the upper left, in front, towards the origin.
@@ -341,16 +281,3 @@ def with_overrides(scene, **overrides):
     if "outputs" in render:
         render["outputs"] = tuple(dict.fromkeys(("color",) + tuple(render["outputs"])))
     return replace(scene, **image, render=replace(scene.render, **render))
-
-
-def auto_camera(lo, hi, aspect, fov_y=40.0):
-    """Camera on +Z looking at the bounding-sphere centre of the box [lo, hi], far enough that the
-    sphere fits the narrower field of view."""
-    centre = (np.asarray(lo) + np.asarray(hi)) / 2.0
-    radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-12)
-    half = math.radians(fov_y) / 2.0
-    half_narrow = min(half, math.atan(math.tan(half) * aspect))
-    distance = radius / math.sin(half_narrow) * 1.05
-    eye = centre + np.array([0.0, 0.0, distance])
-    return Camera(tuple(eye), tuple(centre), (0.0, 1.0, 0.0), fov_y,
-                  near=max(distance - radius * 1.5, distance * 1e-3), far=distance + radius * 1.5)

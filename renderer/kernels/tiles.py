@@ -8,14 +8,14 @@ hidden fragments are never shaded (deferred shading per tile).
 import numpy as np
 from numba import prange
 
-from .jit import njit, njit_parallel
+from ..jit import njit, njit_parallel
 from .attributes import colour_planes, phong_planes
 from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_PHONG, add_ambient, add_light,
                      add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
                      hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
                      light_table, material_table, phong_inputs, plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
-from .shading import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR, specular_cutoffs
+from .lighting import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR, specular_cutoffs
 
 # Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
 # the arrays passed once per call), and chunks handed to a thread at a time.

@@ -9,7 +9,7 @@ vertices (as GPUs set up attribute planes).
 import numpy as np
 from numba import prange
 
-from .jit import njit, njit_parallel
+from ..jit import njit, njit_parallel
 
 # Rows of the Phong plane array (T, PHONG_ROWS, 3): position planes, normal planes (divided by
 # W they would be the interpolated normal; its direction needs no division), and the face

@@ -12,9 +12,9 @@ import numpy as np
 
 from numba import prange
 
-from .atomic_write import publish
-from .errors import UserError
-from .jit import njit_parallel
+from .atomic import publish
+from ..errors import UserError
+from ..jit import njit_parallel
 
 # PNG: one filter (Up, 0x20) at zlib level 3 instead of libpng's per-row filter search at
 # OpenImageIO's level 6. Measured on three 1920x1080 renders (bunny gouraud and phong, shapes

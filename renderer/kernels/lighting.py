@@ -12,7 +12,7 @@ import numpy as np
 
 from numba import prange
 
-from .jit import njit, njit_inline, njit_parallel
+from ..jit import njit, njit_inline, njit_parallel
 
 LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1

@@ -32,8 +32,8 @@ import numba
 import numpy as np
 from numba import prange
 
-from .jit import njit, njit_parallel
-from .shading import (LIGHT_DIRECTIONAL, Lights, Materials, face_unit_normal, light_direction,
+from ..jit import njit, njit_parallel
+from ..kernels.lighting import (LIGHT_DIRECTIONAL, Lights, Materials, face_unit_normal, light_direction,
                       specular_power, unit3)
 
 # Chosen by measurement: icospheres of 320 and 1280 faces, a directional and a point light,
@@ -1557,7 +1557,7 @@ def warm_up_splits():
     several passes), so every split kernel is compiled or loaded from the cache before a render
     is timed. (A scene's own one-triangle warm-up is dismissed by the pre-filters and left the
     decision kernels to compile inside the first timed render: 5.8 s for torus.toml.)"""
-    from .shading import make_lights, make_materials
+    from ..kernels.lighting import make_lights, make_materials
 
     # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
     # and seen from straight ahead: the highlight sits on the shared edges and inside.

@@ -9,7 +9,7 @@ attributes however clipping cut it.
 import numpy as np
 from numba import prange
 
-from .jit import njit, njit_parallel
+from ..jit import njit, njit_parallel
 
 # Guard band: triangles are clipped against |x|, |y| <= GUARD * w only, not the viewport, so the
 # common case (partly off-screen) needs no clipping; it also bounds pixel coordinates so the

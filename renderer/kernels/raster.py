@@ -19,7 +19,7 @@ import numpy as np
 from numba import prange
 
 from .clip import MAX_POLY, OUT_CLIP, clip_polygon, outcode as vertex_outcode
-from .jit import njit, njit_inline, njit_parallel
+from ..jit import njit, njit_inline, njit_parallel
 
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS

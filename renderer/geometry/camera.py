@@ -1,5 +1,9 @@
 """OpenGL look-at and perspective matrices (right-handed world, camera looks down -Z)."""
+import math
+
 import numpy as np
+
+from ..types import Camera
 
 
 def view_from_world(eye, target, up):
@@ -40,3 +44,16 @@ def world_from_object(translate=(0, 0, 0), rotate_deg=(0, 0, 0), scale=(1, 1, 1)
     m[:3, :3] = rot_z @ rot_y @ rot_x @ np.diag(np.broadcast_to(np.asarray(scale, np.float64), 3))
     m[:3, 3] = translate
     return m
+
+
+def auto_camera(lo, hi, aspect, fov_y=40.0):
+    """Camera on +Z looking at the bounding-sphere centre of the box [lo, hi], far enough that the
+    sphere fits the narrower field of view."""
+    centre = (np.asarray(lo) + np.asarray(hi)) / 2.0
+    radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-12)
+    half = math.radians(fov_y) / 2.0
+    half_narrow = min(half, math.atan(math.tan(half) * aspect))
+    distance = radius / math.sin(half_narrow) * 1.05
+    eye = centre + np.array([0.0, 0.0, distance])
+    return Camera(tuple(eye), tuple(centre), (0.0, 1.0, 0.0), fov_y,
+                  near=max(distance - radius * 1.5, distance * 1e-3), far=distance + radius * 1.5)

@@ -18,8 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .jit import njit
-from .shading import LIGHT_DIRECTIONAL, specular_power
+from ..jit import njit
+from .lighting import LIGHT_DIRECTIONAL, specular_power
 
 MODE_FLAT = 0
 MODE_GOURAUD = 1

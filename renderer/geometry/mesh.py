@@ -1,0 +1,287 @@
+"""Mesh repair: face and smooth normals, defect counts, normal repair and welding.
+
+Arrays: positions (V, 3) float64, normals (V, 3) float64 unit, faces (F, 3) int32.
+"""
+import numpy as np
+
+from ..errors import UserError
+from ..types import LoadReport, MeshData
+
+
+# Faces per slice where work goes a slice at a time: temporaries of 1.5 MB per (F, 3) float64
+# array instead of full-size ones (240 MB each for a 10M-face mesh). Measured on a 1M-face torus:
+# process peak 191 MB with 2^16, 239 MB with 2^18, 411 MB with 2^20, and no slower (the slices
+# stay in cache).
+CHUNK = 1 << 16
+
+
+def _chunks(count):
+    """Slices covering range(count) in steps of CHUNK."""
+    return [slice(i, min(i + CHUNK, count)) for i in range(0, count, CHUNK)] or [slice(0, 0)]
+
+
+def _cross(a, b):
+    """Row-wise a x b of (N, 3) arrays: np.cross's products and differences in its order (so
+    the same bits), without its copies and axis shuffles (2x faster)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a[:, 1] * b[:, 2], a[:, 2] * b[:, 1], out=out[:, 0])
+    np.subtract(a[:, 2] * b[:, 0], a[:, 0] * b[:, 2], out=out[:, 1])
+    np.subtract(a[:, 0] * b[:, 1], a[:, 1] * b[:, 0], out=out[:, 2])
+    return out
+
+
+def _face_cross(positions, faces):
+    """(F, 3) (p1 - p0) x (p2 - p0): twice the area times the unit normal."""
+    out = np.empty((len(faces), 3))
+    for rows in _chunks(len(faces)):
+        f = faces[rows]
+        p0 = positions[f[:, 0]]
+        out[rows] = _cross(positions[f[:, 1]] - p0, positions[f[:, 2]] - p0)
+    return out
+
+
+def _row_norms(v):
+    """(N,) np.linalg.norm(v, axis=1), a slice at a time (the same bits, no (N, 3) squares)."""
+    out = np.empty(len(v))
+    for rows in _chunks(len(v)):
+        out[rows] = np.linalg.norm(v[rows], axis=1)
+    return out
+
+
+def _unit(cross, length):
+    """cross / length row-wise, (0, 0, 0) where length is 0."""
+    length = length[:, None]
+    return np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+
+
+def face_normals(positions, faces):
+    """(F, 3) unit geometric normals; (0, 0, 0) for zero-area faces."""
+    cross = _face_cross(positions, faces)
+    return _unit(cross, np.linalg.norm(cross, axis=1))
+
+
+def smooth_normals(positions, faces):
+    """(V, 3) angle-weighted vertex normals over positions merged by exact equality, so seams
+    that split a vertex (UVs, patch borders) do not make shading discontinuous. Rows may be zero
+    where incident faces cancel; repair_normals fixes those."""
+    unique, merged = unique_rows(positions)
+    return _smooth_normals(positions, faces, face_normals(positions, faces), merged, len(unique))
+
+
+def _smooth_normals(positions, faces, fn, merged, merged_count):
+    """smooth_normals with the face normals fn (F, 3) and the merged positions (inverse (V,)
+    into merged_count unique positions) given."""
+    # Corner angles from the three edge vectors, a slice of faces at a time; p0 - p1 is exactly
+    # -(p1 - p0), so these are the values the per-corner differences gave.
+    angle = np.empty((3, len(faces)))
+    for rows in _chunks(len(faces)):
+        p0, p1, p2 = (positions[faces[rows, k]] for k in range(3))
+        e01, e02, e12 = p1 - p0, p2 - p0, p2 - p1
+        for corner, (b, c) in enumerate(((e01, e02), (e12, -e01), (-e02, -e12))):
+            cos = np.einsum("ij,ij->i", b, c)
+            sin = np.linalg.norm(_cross(b, c), axis=1)
+            # Well defined for degenerate corners (0 weight).
+            np.arctan2(sin, cos, out=angle[corner, rows])
+    # Sum fn * angle per merged position: corner 0 of every face in face order, then corner 1,
+    # then corner 2, one component at a time. np.add.at adds in exactly that order whether it is
+    # given a slice or all of it, so the sums keep their bits, without full-size index and weight
+    # arrays (720 MB for a 10M-face mesh).
+    acc = np.zeros((3, merged_count))
+    for corner in range(3):
+        for rows in _chunks(len(faces)):
+            target = merged[faces[rows, corner]]
+            for k in range(3):
+                np.add.at(acc[k], target, fn[rows, k] * angle[corner, rows])
+    return acc.T[merged]
+
+
+def unique_rows(rows):
+    """(unique rows in lexicographic order, inverse (N,) int64 with unique[inverse] == rows):
+    what np.unique(rows, axis=0, return_inverse=True) gives for rows with no NaN and no -0.0
+    (load_mesh makes every zero +0.0), from a stable lexsort of the columns; np.unique sorts a
+    structured view, 5-10x slower."""
+    order = np.lexsort(rows.T[::-1])
+    ranked = rows[order]
+    first = np.empty(len(rows), bool)
+    first[:1] = True
+    np.any(ranked[1:] != ranked[:-1], axis=1, out=first[1:])
+    unique = ranked[first]
+    del ranked
+    inverse = np.empty(len(rows), np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return unique, inverse
+
+
+def repair_normals(normals, positions, faces, fn=None):
+    """Unit normals; rows that are zero-length or non-finite take the normal of the first
+    non-degenerate face using the vertex, else +Z. fn: face_normals(positions, faces) if known.
+    Returns (normals, repaired count)."""
+    normals = np.array(normals, np.float64)
+    length = np.linalg.norm(normals, axis=1)
+    bad = ~np.isfinite(length) | (length < 1e-12)
+    normals[~bad] /= length[~bad, None]
+    if bad.any():
+        fn = face_normals(positions, faces) if fn is None else fn
+        fallback = np.zeros_like(normals)
+        fallback[:, 2] = 1.0
+        good_face = np.linalg.norm(fn, axis=1) > 0
+        # Reverse order so the first face using the vertex wins the assignment.
+        for corner in range(3):
+            idx = faces[good_face, corner][::-1]
+            fallback[idx] = fn[good_face][::-1]
+        normals[bad] = fallback[bad]
+    return normals, int(bad.sum())
+
+
+
+def _first_occurrences(faces, vertex_count):
+    """(F,) bool: False for a face whose corners, in the same cyclic order, an earlier face
+    already has."""
+    n = np.int64(max(vertex_count, 1))
+    if vertex_count < 2**20:
+        # One int64 key per face (n^3 < 2^60): one stable sort instead of lexsort's three.
+        key = np.empty(len(faces), np.int64)
+        for rows in _chunks(len(faces)):
+            c = _rotate_min_first(faces[rows]).astype(np.int64)
+            key[rows] = (c[:, 0] * n + c[:, 1]) * n + c[:, 2]
+        order = np.argsort(key, kind="stable")
+        ranked = key[order]
+        repeat = np.r_[False, ranked[1:] == ranked[:-1]]
+    else:
+        canonical = _rotate_min_first(faces).astype(np.int64)
+        order = np.lexsort((canonical[:, 2], canonical[:, 1], canonical[:, 0]))
+        ranked = canonical[order]
+        repeat = np.r_[False, (ranked[1:] == ranked[:-1]).all(axis=1)]
+    keep = np.ones(len(faces), bool)
+    keep[order[repeat]] = False  # a stable sort keeps the first occurrence of each face
+    return keep
+
+
+def _rotate_min_first(faces):
+    """Each face's corners rotated (winding kept) so the smallest index comes first."""
+    k = np.argmin(faces, axis=1)
+    idx = (k[:, None] + np.arange(3)[None, :]) % 3
+    return np.take_along_axis(faces, idx, axis=1)
+
+
+def edge_defects(faces):
+    """(non-manifold edge count, inconsistently wound edge count) over vertex indices: an
+    undirected edge used by more than two faces; a directed edge used twice (its two faces
+    disagree on the winding)."""
+    n = np.int64(faces.max()) + 1
+    # One int64 key per edge (n^2 < 2^63 for any mesh that fits in memory): a 1-D sort, far
+    # cheaper than np.unique over rows. Filled a slice at a time into one buffer (directed
+    # edges, then undirected) and sorted in place: the only full-size array.
+    keys = np.empty(3 * len(faces), np.int64)
+    counts = []
+    for directed, limit in ((True, 1), (False, 2)):
+        for corner in range(3):
+            for rows in _chunks(len(faces)):
+                a = faces[rows, corner].astype(np.int64)
+                b = faces[rows, (corner + 1) % 3].astype(np.int64)
+                at = slice(corner * len(faces) + rows.start, corner * len(faces) + rows.stop)
+                keys[at] = a * n + b if directed else np.minimum(a, b) * n + np.maximum(a, b)
+        keys.sort()
+        counts.append(_max_run_over(keys, limit))
+    inconsistent, non_manifold = counts
+    return non_manifold, inconsistent
+
+
+def _max_run_over(sorted_keys, limit):
+    """How many distinct keys occur more than `limit` times in a sorted array: a run longer than
+    limit has its first element equal to the one `limit` places on."""
+    if len(sorted_keys) <= limit:
+        return 0
+    long_run = sorted_keys[limit:] == sorted_keys[:-limit]
+    run_start = np.empty(len(long_run), bool)
+    run_start[0] = True
+    np.not_equal(sorted_keys[1:len(long_run)], sorted_keys[:len(long_run) - 1], out=run_start[1:])
+    return int(np.count_nonzero(long_run & run_start))
+
+
+def weld(positions, normals, faces):
+    """Merge vertices equal in both position and normal, so edges across UV or patch seams are
+    shared by index (the adaptive split relies on shared edges to stay crack-free). Vertices with
+    one position but different normals stay apart: those are creases the file asked for."""
+    unique, merged = unique_rows(positions)
+    return _weld(normals, faces, unique, merged)
+
+
+def _weld(normals, faces, unique_positions, merged):
+    """weld() given the merged positions (unique_positions[merged] == positions). The result is
+    sorted by (position, normal), as np.unique over the six columns sorts it."""
+    count = len(unique_positions)
+    # The first vertex of each merged position; if every vertex has its position's normal (no
+    # creases, the usual case), welding is the position merge itself.
+    first = np.empty(count, np.int64)
+    first[merged[::-1]] = np.arange(len(merged) - 1, -1, -1)
+    if (normals == normals[first][merged]).all():
+        return (unique_positions, np.ascontiguousarray(normals[first]),
+                merged[faces].astype(np.int32))
+    # Creases: sort by (merged position, normal); merged indices follow position order.
+    order = np.lexsort((normals[:, 2], normals[:, 1], normals[:, 0], merged))
+    ranked_m, ranked_n = merged[order], normals[order]
+    new = np.r_[True, (ranked_m[1:] != ranked_m[:-1])
+                | (ranked_n[1:] != ranked_n[:-1]).any(axis=1)]
+    inverse = np.empty(len(merged), np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return (np.ascontiguousarray(unique_positions[ranked_m[new]]),
+            np.ascontiguousarray(ranked_n[new]), inverse[faces].astype(np.int32))
+
+
+
+
+def clean_mesh(path, positions, normals, faces):
+    """(MeshData, LoadReport) of raw arrays read from `path`: zero-area and duplicate faces
+    dropped, unused vertices removed, normals made (or repaired) and equal vertices welded
+    (README "Mesh defects"). Raises UserError naming path when nothing is left."""
+    had_file_normals = normals is not None
+
+    # Drop faces that cover no area (repeated index or collinear corners): they raster nothing
+    # and have no normal.
+    cross = _face_cross(positions, faces)
+    area2 = _row_norms(cross)
+    keep = area2 > 0
+    dropped = len(faces) - int(keep.sum())
+    if len(faces) == dropped:
+        raise UserError(f"{path}: every triangle has zero area")
+    # Exact duplicates (same corners, same winding) draw the same pixels twice: drop them.
+    # A face repeated with the opposite winding is a two-sided "fin" and is kept.
+    if dropped:
+        faces, cross, area2 = faces[keep], cross[keep], area2[keep]
+    keep = _first_occurrences(faces, len(positions))
+    duplicates = len(faces) - int(keep.sum())
+    if duplicates:
+        faces, cross, area2 = faces[keep], cross[keep], area2[keep]
+    del keep
+    non_manifold, inconsistent = edge_defects(faces)
+    # Unreferenced vertices carry no shading and would only inflate the counts below.
+    used = np.zeros(len(positions), bool)
+    used[faces.reshape(-1)] = True
+    if not used.all():
+        faces = (np.cumsum(used, dtype=np.int64) - 1).astype(np.int32)[faces]
+        positions = positions[used]
+        normals = normals[used] if had_file_normals else None
+    del used
+
+    # face_normals(positions, faces), from the same cross product, in place (every face left
+    # has area2 > 0).
+    fn = cross
+    fn /= area2[:, None]
+    del cross, area2
+    unique, merged = unique_rows(positions)
+    if not had_file_normals:
+        normals = _smooth_normals(positions, faces, fn, merged, len(unique))
+    else:
+        # Zero-length or NaN file normals take the smooth normal where that one is usable.
+        bad = ~(np.linalg.norm(normals, axis=1) > 1e-12)
+        if bad.any():
+            normals[bad] = _smooth_normals(positions, faces, fn, merged, len(unique))[bad]
+    bad_before = int((~(np.linalg.norm(normals, axis=1) > 1e-12)).sum())
+    normals, repaired = repair_normals(normals, positions, faces, fn)
+    del fn
+    normals += 0.0
+    positions, normals, faces = _weld(normals, faces, unique, merged)
+    return (MeshData(positions, normals, faces),
+            LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
+                       non_manifold, inconsistent))

@@ -1,0 +1,130 @@
+"""The arrays that pass between stages, grouped at stage boundaries (Python side only: kernels
+take their fields one by one)."""
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+
+class MeshData(NamedTuple):
+    """One mesh file, object space; faces counter-clockwise seen from the front."""
+    positions: np.ndarray  # (V, 3) float64
+    normals: np.ndarray    # (V, 3) float64, unit
+    faces: np.ndarray      # (F, 3) int32
+
+
+class LoadReport(NamedTuple):
+    """What loading repaired or noticed, for the user's warning line (README "Mesh defects")."""
+    dropped_degenerate_faces: int
+    repaired_normals: int
+    had_file_normals: bool
+    dropped_duplicate_faces: int = 0
+    non_manifold_edges: int = 0
+    inconsistent_winding_edges: int = 0
+
+    def warning(self, path):
+        """One line listing what was repaired or noticed, or None."""
+        parts = []
+        if self.dropped_degenerate_faces:
+            parts.append(f"dropped {self.dropped_degenerate_faces} zero-area faces")
+        if self.dropped_duplicate_faces:
+            parts.append(f"dropped {self.dropped_duplicate_faces} duplicate faces")
+        if self.repaired_normals:
+            parts.append(f"repaired {self.repaired_normals} zero-length or non-finite normals")
+        if self.non_manifold_edges:
+            parts.append(f"{self.non_manifold_edges} non-manifold edges (rendered as they are)")
+        if self.inconsistent_winding_edges:
+            parts.append(f"{self.inconsistent_winding_edges} edges with inconsistent winding "
+                         "(rendered as they are; back-face culling may drop faces)")
+        return f"{path}: " + ", ".join(parts) if parts else None
+
+
+
+class WorldMesh(NamedTuple):
+    """All scene objects in one indexed mesh, world space."""
+    positions: np.ndarray        # (V, 3) float64
+    normals: np.ndarray          # (V, 3) float64, unit
+    faces: np.ndarray            # (F, 3) int32
+    vertex_material: np.ndarray  # (V,) int32
+    face_material: np.ndarray    # (F,) int32
+    # highlight.mesh_edges(faces, V): the edge table the adaptive split starts from. It depends
+    # only on the mesh, not the view, so load_world builds it once for the modes that use it.
+    edges: tuple | None = None
+
+
+class RenderResult(NamedTuple):
+    image: np.ndarray   # (H, W, 3) float32 linear RGB
+    stats: dict
+    warnings: list
+    extras: dict        # e.g. "depth", "split": arrays behind optional outputs
+
+
+class Lighting(NamedTuple):
+    """What the pixel stage interpolates; arrays a mode does not read are empty."""
+    face_rgb: np.ndarray     # (S, F, 3) float64: flat (S: sides, see _light_corners)
+    vertex_rgb: np.ndarray   # (S, V, 3) float64: gouraud, paper, adaptive, hybrid
+    base_rgb: np.ndarray     # (S, V, 3) float64: hybrid's ambient + diffuse
+    face_normal: np.ndarray  # (F, 3) float64: flat, and per-pixel lighting's fallback
+    face_flag: np.ndarray    # (F,) bool: hybrid's highlight faces
+
+
+# The scene description, as parsed and validated by io.scene.
+@dataclass(frozen=True)
+class Camera:
+    eye: tuple
+    target: tuple
+    up: tuple = (0.0, 1.0, 0.0)
+    fov_y: float = 40.0
+    near: float = 0.1
+    far: float = 100.0
+
+
+@dataclass(frozen=True)
+class Material:
+    color: tuple = (0.8, 0.8, 0.8)
+    ka: float = 1.0
+    kd: float = 0.7
+    ks: float = 0.35
+    shininess: float = 64.0
+    specular_color: tuple = (1.0, 1.0, 1.0)
+    two_sided: bool = False
+
+
+@dataclass(frozen=True)
+class Light:
+    type: str
+    vector: tuple          # direction the light travels (directional) or position (point)
+    color: tuple = (1.0, 1.0, 1.0)
+    intensity: float = 1.0
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    mesh: str              # absolute path
+    translate: tuple = (0.0, 0.0, 0.0)
+    rotate_deg: tuple = (0.0, 0.0, 0.0)
+    scale: tuple = (1.0, 1.0, 1.0)
+    material: Material = Material()
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    shading: str = "gouraud"
+    q: float = 0.02
+    max_depth: int | None = None     # None: the adaptive method's measured default
+    threads: int | None = None       # None: all cores
+    cull_backfaces: bool = False
+    outputs: tuple = ("color",)
+
+
+@dataclass(frozen=True)
+class Scene:
+    source: str                      # the file the scene came from (for messages)
+    width: int = 800
+    height: int = 600
+    background: tuple = (0.0, 0.0, 0.0)
+    camera: Camera | None = None     # None: frame the objects automatically
+    ambient: tuple = (0.05, 0.05, 0.05)   # color * intensity
+    lights: tuple = ()
+    objects: tuple = ()
+    render: RenderSettings = field(default_factory=RenderSettings)
