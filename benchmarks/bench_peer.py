@@ -67,7 +67,8 @@ import peer_gl  # noqa: E402
 from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
 from generate_meshes import torus  # noqa: E402
 from gouraud.geometry import camera as cam  # noqa: E402
-from gouraud.pipeline import WorldMesh, render, warm_up  # noqa: E402
+from gouraud.pipeline import render, warm_up  # noqa: E402
+from gouraud.types import WorldMesh  # noqa: E402
 from gouraud.io.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
                             SceneObject)
 

@@ -53,8 +53,10 @@ if PROJECT not in sys.path:
 
 from gouraud import metrics  # noqa: E402
 from gouraud.compare import without_specular  # noqa: E402
-from gouraud.pipeline import load_world, render, warm_up, with_edge_table  # noqa: E402
-from gouraud.io.scene import SHADING_MODES, load_scene, scene_for_mesh, with_overrides  # noqa: E402
+from gouraud.pipeline import load_world, render, warm_up  # noqa: E402
+from gouraud.io.scene import load_scene, scene_for_mesh, with_overrides  # noqa: E402
+from gouraud.modes import SHADING_MODES  # noqa: E402
+from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.geometry.subdivide import uniform_subdivide  # noqa: E402
 
 SCENES = os.path.join(PROJECT, "scenes")

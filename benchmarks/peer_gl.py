@@ -184,7 +184,7 @@ class PeerInputs(NamedTuple):
 def peer_inputs(scene, world):
     """PeerInputs for a validated Scene and its WorldMesh (pipeline.render's camera and arrays)."""
     from gouraud.geometry import camera as cam
-    from gouraud.pipeline import frame_camera, scene_arrays
+    from gouraud.world import frame_camera, scene_arrays
 
     camera = frame_camera(scene, world)
     clip_from_world = (cam.clip_from_view(camera.fov_y, scene.width / scene.height, camera.near,

@@ -5,8 +5,11 @@ import threading
 
 import click
 
+from gouraud.modes import DEFAULT_MODE, ROWS
+
 MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
-SHADINGS = ["flat", "gouraud", "paper", "adaptive", "phong", "hybrid"]
+SHADING_HELP = (f"Shading mode (default {DEFAULT_MODE}): "
+                + "; ".join(f"{m.name} ({m.help})" for m in ROWS) + ".")
 
 
 def _is_command_process():
@@ -46,7 +49,7 @@ def main():
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Image to write; the extension picks the format (.png, .jpg, .exr, .tif). "
                    "Default: INPUT's stem + .png in the current folder.")
-@click.option("--shading", type=click.Choice(SHADINGS), help="Shading mode (default gouraud).")
+@click.option("--shading", type=click.Choice([m.name for m in ROWS]), help=SHADING_HELP)
 @click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
 @click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
 @click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")

@@ -11,7 +11,7 @@ from .io.atomic import write_json  # noqa: F401  (re-exported for the CLI)
 from .io.image import check_writable, warm_up_encoder, write_image
 from .io.mesh_file import PLAIN_FORMATS, mesh_extensions
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)
-from .pipeline import warm_up as warm_up_pipeline
+from .warmup import warm_up as warm_up_pipeline
 from .io.scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
 
 # The mesh formats an unknown-extension error names first (trimesh reads more).

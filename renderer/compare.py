@@ -26,9 +26,12 @@ from . import metrics
 from .io.atomic import write_json
 from .errors import UserError
 from .io.image import draw_labels, write_image
-from .pipeline import load_world, render, warm_up, with_edge_table
 from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
-from .io.scene import SHADING_MODES, with_overrides
+from .io.scene import with_overrides
+from .modes import REFERENCE, SHADING_MODES
+from .pipeline import render, render_reference
+from .warmup import warm_up
+from .world import load_world, with_edge_table
 
 DEFAULT_METHODS = ("gouraud", "paper", "adaptive", "phong")
 
@@ -117,13 +120,12 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
     # adaptive scenes), so every method is timed on the same footing.
     world = with_edge_table(load_world(scene, warnings))
     say("compiling or loading kernels")
-    for m in dict.fromkeys(methods + ("phong",)):
+    for m in dict.fromkeys(methods + (REFERENCE,)):
         warm_up(with_overrides(scene, shading=m))
 
-    say("rendering the phong reference")
-    phong = with_overrides(scene, shading="phong")
-    reference = render(phong, world=world).image
-    reference_ks0 = render(without_specular(phong), world=world).image
+    say(f"rendering the {REFERENCE} reference")
+    reference = render_reference(scene, world)
+    reference_ks0 = render_reference(without_specular(scene), world)
 
     rows, columns = [], []
     for m in methods:

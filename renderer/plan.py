@@ -5,21 +5,27 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels.lighting import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR
+from .modes import LIGHT_FACE, LIGHT_PIXEL, LIGHT_VERTEX, MODES, SPLIT_NONE, Mode
 
-SPLIT_MODES = ("paper", "adaptive")
-PER_PIXEL_MODES = ("phong", "hybrid")
+# The lighting-frequency effect of each Mode.light_at, and what it lights (for `skipped`).
+LIGHTING_EFFECT = {LIGHT_FACE: "face_lighting", LIGHT_VERTEX: "vertex_lighting",
+                   LIGHT_PIXEL: "per_pixel_lighting"}
+LIT = {LIGHT_FACE: "faces", LIGHT_VERTEX: "vertices"}
 
 
 @dataclass(frozen=True)
 class EffectPlan:
     effects: tuple            # names of the effects that run, in pipeline order
     skipped: tuple            # (name, reason) for every effect that does not
+    mode: Mode                # the shading mode's row (modes.py)
     active_lights: tuple      # indices into scene.lights that contribute any light
-    terms: int                # shading.TERMS_* mask the lighting kernels are specialised for
+    terms: int                # lighting.TERMS_* mask the lighting kernels are specialised for
     split_objects: tuple      # object indices whose faces are classified and split
-    per_pixel_lighting: bool
+    per_pixel_lighting: bool  # some lighting per pixel: face normals are needed as fallback
+    classify_highlights: bool  # flag highlight faces (a Mode.highlight_faces mode, specular)
     two_sided: bool
     outputs: tuple            # image outputs written: "color" first
+    phong_reference: bool     # render the reference mode too (for the error map)
 
     def as_dict(self):
         return {"effects": list(self.effects),
@@ -41,6 +47,7 @@ def plan_effects(scene):
     """EffectPlan for a validated Scene and its [render] settings."""
     settings = scene.render
     shading = settings.shading
+    mode = MODES[shading]
     materials = [o.material for o in scene.objects]
     effects, skipped = [], []
 
@@ -82,7 +89,7 @@ def plan_effects(scene):
     # Highlight classification and splitting: only the split modes, only with specular, only
     # on objects whose material has specular.
     split_objects = ()
-    if shading not in SPLIT_MODES:
+    if mode.split == SPLIT_NONE:
         skipped.append(("highlight_split", f"shading '{shading}' does not split triangles"))
     elif not with_specular:
         skipped.append(("highlight_split", "the scene has no specular light"))
@@ -94,19 +101,16 @@ def plan_effects(scene):
                 skipped.append((f"highlight_split[object {i}]", "its material has ks = 0"))
 
     # Lighting frequency
-    if shading == "flat":
-        effects.append("face_lighting")
-    else:
-        effects.append("vertex_lighting" if shading != "phong" else "per_pixel_lighting")
-    if shading == "hybrid":
-        if with_specular:
-            effects.append("highlight_classification[hybrid]")
+    effects.append(LIGHTING_EFFECT[mode.light_at])
+    classify = mode.highlight_faces and with_specular
+    if mode.highlight_faces:
+        if classify:
+            effects.append(f"highlight_classification[{shading}]")
             effects.append("per_pixel_specular[flagged faces]")
         else:
             skipped.append(("per_pixel_specular", "the scene has no specular light"))
-    elif shading != "phong":
-        skipped.append(("per_pixel_lighting", f"shading '{shading}' lights "
-                        f"{'faces' if shading == 'flat' else 'vertices'}"))
+    elif mode.light_at != LIGHT_PIXEL:
+        skipped.append(("per_pixel_lighting", f"shading '{shading}' lights {LIT[mode.light_at]}"))
 
     two_sided = any(m.two_sided for m in materials)
     if two_sided:
@@ -121,10 +125,13 @@ def plan_effects(scene):
     for kind in OUTPUT_KINDS:
         if kind not in outputs:
             skipped.append((f"output[{kind}]", "not requested"))
-    if "error" in outputs:
+    reference = "error" in outputs
+    if reference:
         effects.append("phong_reference[error map]")
     else:
         skipped.append(("phong_reference", "no comparison or metric was requested "
                         "(the error output and `gouraud compare` render it)"))
-    return EffectPlan(tuple(effects), tuple(skipped), tuple(active), terms, split_objects,
-                      shading in PER_PIXEL_MODES, two_sided, outputs)
+    return EffectPlan(effects=tuple(effects), skipped=tuple(skipped), mode=mode,
+                      active_lights=tuple(active), terms=terms, split_objects=split_objects,
+                      per_pixel_lighting=mode.per_pixel_lighting, classify_highlights=classify,
+                      two_sided=two_sided, outputs=outputs, phong_reference=reference)

@@ -5,6 +5,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .modes import DEFAULT_MODE
+
 
 class MeshData(NamedTuple):
     """One mesh file, object space; faces counter-clockwise seen from the front."""
@@ -59,9 +61,16 @@ class RenderResult(NamedTuple):
     extras: dict        # e.g. "depth", "split": arrays behind optional outputs
 
 
+class SceneArrays(NamedTuple):
+    """The scene's materials and lights as the kernels take them (world.scene_arrays)."""
+    materials: tuple        # kernels.lighting.Materials, one row per object
+    lights: tuple           # kernels.lighting.Lights, the active lights only
+    ambient: np.ndarray     # (3,) float64, ambient colour * intensity
+
+
 class Lighting(NamedTuple):
     """What the pixel stage interpolates; arrays a mode does not read are empty."""
-    face_rgb: np.ndarray     # (S, F, 3) float64: flat (S: sides, see _light_corners)
+    face_rgb: np.ndarray     # (S, F, 3) float64: flat (S: sides, see surface.light_corners)
     vertex_rgb: np.ndarray   # (S, V, 3) float64: gouraud, paper, adaptive, hybrid
     base_rgb: np.ndarray     # (S, V, 3) float64: hybrid's ambient + diffuse
     face_normal: np.ndarray  # (F, 3) float64: flat, and per-pixel lighting's fallback
@@ -109,7 +118,7 @@ class SceneObject:
 
 @dataclass(frozen=True)
 class RenderSettings:
-    shading: str = "gouraud"
+    shading: str = DEFAULT_MODE
     q: float = 0.02
     max_depth: int | None = None     # None: the adaptive method's measured default
     threads: int | None = None       # None: all cores

@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from gouraud.pipeline import WorldMesh
+from gouraud.types import WorldMesh
 from tests.render_helpers import render
 from gouraud.io.scene import Camera, Light, Material, Scene, SceneObject, load_scene, scene_for_mesh, with_overrides
 from tests.conftest import SCENES, SHARED_MESHES, shared_mesh

@@ -33,6 +33,9 @@ import sys
 from numba.core import event
 from gouraud import pipeline
 from gouraud.io.scene import load_scene, with_overrides
+from gouraud.modes import MODES
+from gouraud.warmup import grid_world
+from gouraud.world import with_edge_table
 
 seen = []
 
@@ -46,14 +49,14 @@ class Listener(event.Listener):
 
 
 event.register("numba:compile", Listener())
-world = pipeline._grid_world(80)  # 12,800 faces, 6,561 vertices: the parallel variants
+world = grid_world(80)  # 12,800 faces, 6,561 vertices: the parallel variants
 for shading in sys.argv[2:]:
     for width, height in ((320, 240), (32, 24)):  # per-triangle planes, then the dense path
         scene = with_overrides(load_scene(sys.argv[1]), shading=shading, width=width,
                                height=height)
         pipeline.warm_up(scene)
         seen.clear()
-        w = pipeline.with_edge_table(world) if shading in pipeline.EDGE_TABLE_MODES else world
+        w = with_edge_table(world) if MODES[shading].edge_table else world
         pipeline.render(scene, world=w)
         if seen:
             print(shading, width, sorted(set(seen)))

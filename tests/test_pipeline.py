@@ -43,10 +43,11 @@ def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_
     assert 0 < h.stats["highlight_faces"] < 120
     piece = g.extras["vis"].face
     covered = g.extras["vis"].triangle >= 0
-    from gouraud.pipeline import _highlight_faces, scene_arrays, frame_camera
+    from gouraud.surface import highlight_faces
+    from gouraud.world import frame_camera, scene_arrays
     world = g.extras["world"]
     materials, lights, _ = scene_arrays(scene)
-    flags = _highlight_faces(world, materials, lights, np.asarray(frame_camera(scene, world).eye),
+    flags = highlight_faces(world, materials, lights, np.asarray(frame_camera(scene, world).eye),
                              scene.render)
     unflagged = covered & ~flags[piece]
     np.testing.assert_array_equal(h.image[unflagged], g.image[unflagged])

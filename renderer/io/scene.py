@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import UserError
+from ..modes import SHADING_MODES
 from ..types import Camera, Light, Material, RenderSettings, Scene, SceneObject  # noqa: F401
 
 # Upper bound of every colour component, intensity and ka/kd/ks. Images are float32 (max
@@ -21,7 +22,6 @@ MAX_FACTOR = 1e6
 # matrices cannot overflow.
 MAX_COORD = 1e12
 
-SHADING_MODES = ("flat", "gouraud", "paper", "adaptive", "phong", "hybrid")
 OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits", "error")
 
 

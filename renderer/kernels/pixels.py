@@ -19,12 +19,8 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import njit
+from ..modes import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG  # noqa: F401
 from .lighting import LIGHT_DIRECTIONAL, specular_power
-
-MODE_FLAT = 0
-MODE_GOURAUD = 1
-MODE_PHONG = 2
-MODE_HYBRID = 3
 
 # Columns of the material table (M, MAT_COLUMNS) and the light table (L, LIGHT_COLUMNS): the
 # Materials and Lights fields in one float64 array each.

@@ -1,0 +1,80 @@
+"""The scene as arrays: its objects placed in one world-space mesh, its materials and lights as
+the kernels take them, the camera that frames it and the projection to clip space."""
+import numpy as np
+
+from .geometry import camera as cam
+from .geometry.camera import auto_camera
+from .io.mesh_file import load_mesh
+from .kernels.clip import to_clip
+from .kernels.lighting import make_lights, make_materials
+from .modes import MODES
+from .types import SceneArrays, WorldMesh
+
+
+def _unit_rows(v):
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
+
+
+def load_world(scene, warnings):
+    """WorldMesh for the scene's objects; each distinct file is read once. Appends one line per
+    file that needed repairs to `warnings`."""
+    cache = {}
+    parts = []
+    for index, obj in enumerate(scene.objects):
+        if obj.mesh not in cache:
+            mesh, report = load_mesh(obj.mesh)
+            cache[obj.mesh] = mesh
+            if report.warning(obj.mesh):
+                warnings.append(report.warning(obj.mesh))
+        mesh = cache[obj.mesh]
+        world = cam.world_from_object(obj.translate, obj.rotate_deg, obj.scale)
+        positions = mesh.positions @ world[:3, :3].T + world[:3, 3]
+        # Normals transform by the inverse transpose; a mirroring scale flips the winding.
+        normals = _unit_rows(mesh.normals @ np.linalg.inv(world[:3, :3]))
+        faces = mesh.faces if np.linalg.det(world[:3, :3]) > 0 else mesh.faces[:, ::-1]
+        parts.append((positions, normals, faces, index))
+    offsets = np.cumsum([0] + [len(p[0]) for p in parts])
+    world = WorldMesh(
+        np.concatenate([p[0] for p in parts]),
+        np.concatenate([p[1] for p in parts]),
+        np.concatenate([p[2] + o for p, o in zip(parts, offsets)]).astype(np.int32),
+        np.concatenate([np.full(len(p[0]), p[3], np.int32) for p in parts]),
+        np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]))
+    if MODES[scene.render.shading].edge_table:
+        world = with_edge_table(world)
+    return world
+
+
+def with_edge_table(world):
+    """The world with its edge table (view-independent preprocessing, done at load)."""
+    from .highlight import mesh_edges
+
+    return world._replace(edges=mesh_edges(world.faces, len(world.positions)))
+
+
+def scene_arrays(scene, active_lights=None):
+    """SceneArrays (materials, lights, ambient (3,)) as the kernels take them; one material per
+    object; only the lights in active_lights (indices; None: all)."""
+    chosen = scene.lights if active_lights is None else [scene.lights[i] for i in active_lights]
+    materials = make_materials([dict(albedo=o.material.color, ka=o.material.ka,
+                                     kd=o.material.kd, ks=o.material.ks,
+                                     shininess=o.material.shininess,
+                                     specular_color=o.material.specular_color,
+                                     two_sided=o.material.two_sided) for o in scene.objects])
+    lights = make_lights([dict(kind=l.type, vector=l.vector,
+                               radiance=np.multiply(l.color, l.intensity)) for l in chosen])
+    return SceneArrays(materials, lights, np.asarray(scene.ambient, np.float64))
+
+
+def frame_camera(scene, world):
+    """The scene's Camera, or one framing the world's bounding box when the scene has none."""
+    return scene.camera or auto_camera(world.positions.min(axis=0), world.positions.max(axis=0),
+                                       scene.width / scene.height)
+
+
+def clip_positions(camera, aspect, positions):
+    """(V, 4) float64 clip-space positions of world positions (V, 3) seen by camera."""
+    clip_from_world = (cam.clip_from_view(camera.fov_y, aspect, camera.near, camera.far)
+                       @ cam.view_from_world(camera.eye, camera.target, camera.up))
+    return to_clip(clip_from_world, positions)
