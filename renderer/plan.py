@@ -22,10 +22,10 @@ class EffectPlan:
     terms: int                # lighting.TERMS_* mask the lighting kernels are specialised for
     split_objects: tuple      # object indices whose faces are classified and split
     per_pixel_lighting: bool  # some lighting per pixel: face normals are needed as fallback
-    classify_highlights: bool  # flag highlight faces (a Mode.highlight_faces mode, specular)
+    classify_highlights: bool  # flag highlight faces: Mode.highlight_faces, and specular light
     two_sided: bool
     outputs: tuple            # image outputs written: "color" first
-    phong_reference: bool     # render the reference mode too (for the error map)
+    phong_reference: bool     # also render the Phong reference (for the error map)
 
     def as_dict(self):
         return {"effects": list(self.effects),
