@@ -25,8 +25,7 @@ from gouraud.pipeline import load_world, render, warm_up  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.io.scene import (Camera, Light, Material, Scene, SceneObject,  # noqa: E402
                             load_scene, scene_for_mesh, with_overrides)
-
-SHARED = os.path.normpath(os.path.join(PROJECT, "..", "shared", "meshes"))
+from tests.real_meshes import mesh_path  # noqa: E402
 
 
 def with_ks(scene, ks_of):
@@ -58,8 +57,8 @@ def many_objects(n_side, width, height):
                                                        "effects.jsonl"), show_default=True)
 def main(repeats, width, height, out_path):
     configs = []  # (group, label, scene)
-    bunny = os.path.join(SHARED, "stanford-bunny.obj")
-    base = (scene_for_mesh(bunny) if os.path.isfile(bunny)
+    bunny = mesh_path("stanford-bunny.obj")  # GOURAUD_TEST_MESHES
+    base = (scene_for_mesh(bunny) if bunny
             else load_scene(os.path.join(PROJECT, "scenes", "shapes.toml")))
     base = with_overrides(base, width=width, height=height)
     for mode in ("gouraud", "adaptive", "phong"):

@@ -58,9 +58,10 @@ from gouraud.io.scene import load_scene, scene_for_mesh, with_overrides  # noqa:
 from gouraud.modes import SHADING_MODES  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.geometry.subdivide import uniform_subdivide  # noqa: E402
+from tests.real_meshes import mesh_path, meshes_dir  # noqa: E402
 
 SCENES = os.path.join(PROJECT, "scenes")
-SHARED_MESHES = os.path.normpath(os.path.join(PROJECT, "..", "shared", "meshes"))
+SHARED_MESHES = meshes_dir()  # GOURAUD_TEST_MESHES, default ../shared/meshes
 SHARED_MESH_FILES = ("cube_compressed.obj", "cylinder.obj", "suzanne.obj", "spot.obj",
                      "teapot.obj", "bunny.ply", "stanford-bunny.obj")
 DEFAULT_OUT = os.path.join(PROJECT, "benchmarks", "results")
@@ -130,8 +131,7 @@ def base_methods(*extra):
 
 
 def _shared(name):
-    path = os.path.join(SHARED_MESHES, name)
-    return path if os.path.isfile(path) else None
+    return mesh_path(name)
 
 
 def _scene_file(name):
@@ -542,7 +542,8 @@ def target_report(records):
         verdicts.append(ok)
         lines.append(f"   {g['mesh']:<18} {g['triangles_in']:>8} tris: adaptive {_total(a):8.1f} ms"
                      f" / gouraud {_total(g):7.1f} ms = {ratio:5.2f}x  {'PASS' if ok else 'FAIL'}")
-    lines.append(_overall(verdicts, "no shared mesh at 1920x1080 in this run (../shared absent?)"))
+    lines.append(_overall(verdicts, "no shared mesh at 1920x1080 in this run "
+                                    "(GOURAUD_TEST_MESHES absent?)"))
 
     lines.append(f"2. phong / adaptive >= {TARGET_PHONG_OVER_ADAPTIVE} at >= 1920x1080 on meshes "
                  f"< {TARGET_SMALL_MESH} triangles, with adaptive highlight RMSE <= "
@@ -778,7 +779,8 @@ def main(full, tiny, out_dir, repeats, flip_max_pixels, omp_wait_policy, sweeps,
                                      f"({', '.join(known)})", param_hint="--only")
         config["cases"] = [c for c in config["cases"] if c.sweep in sweeps]
     if not tiny and not os.path.isdir(SHARED_MESHES):
-        click.echo(f"note: {SHARED_MESHES} not found; shared meshes are left out", err=True)
+        click.echo(f"note: GOURAUD_TEST_MESHES={SHARED_MESHES} not found; shared meshes are "
+                   "left out", err=True)
     t = time.perf_counter()
     run_benchmark(config, out_dir, argv=[sys.argv[0]] + sys.argv[1:], plots=not no_plots)
     click.echo(f"wrote {out_dir}/results.jsonl, results.md, plots/ in "

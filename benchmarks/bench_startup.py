@@ -24,7 +24,12 @@ import time
 import click
 
 PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHARED = os.path.normpath(os.path.join(PROJECT, "..", "shared", "meshes"))
+if PROJECT not in sys.path:
+    sys.path.insert(0, PROJECT)
+
+from tests.real_meshes import meshes_dir, missing_reason  # noqa: E402
+
+DEFAULT_MESH = os.path.join(meshes_dir(), "stanford-bunny.obj")  # GOURAUD_TEST_MESHES
 
 
 def gouraud_command():
@@ -61,7 +66,7 @@ def spread(values):
 
 
 @click.command()
-@click.option("--mesh", default=os.path.join(SHARED, "stanford-bunny.obj"), show_default=True)
+@click.option("--mesh", default=DEFAULT_MESH, show_default=True)
 @click.option("--width", type=int, default=1920, show_default=True)
 @click.option("--height", type=int, default=1080, show_default=True)
 @click.option("--shading", default="gouraud", show_default=True)
@@ -72,7 +77,8 @@ def spread(values):
 @click.option("--top", type=int, default=12, show_default=True, help="Imports listed.")
 def main(mesh, width, height, shading, repeats, cold_repeats, top):
     if not os.path.isfile(mesh):
-        raise SystemExit(f"{mesh}: not found (the shared meshes live in ../shared/meshes)")
+        raise SystemExit(missing_reason("stanford-bunny.obj") if mesh == DEFAULT_MESH
+                         else f"{mesh}: not found")
     work = tempfile.mkdtemp(prefix="bench-startup-")
     cache = os.path.join(work, "numba-cache")
     base = gouraud_command()

@@ -3,17 +3,17 @@ import os
 import numpy as np
 import pytest
 
-SHARED = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "..", "shared")
-SHARED_MESHES = os.path.normpath(os.path.join(SHARED, "meshes"))
-PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from tests.real_meshes import PROJECT, mesh_path, missing_reason
+
 SCENES = os.path.join(PROJECT, "scenes")
 
 
 def shared_mesh(name):
-    """Path to a mesh in ../shared/meshes, or skip the test cleanly where it is absent."""
-    path = os.path.join(SHARED_MESHES, name)
-    if not os.path.isfile(path):
-        pytest.skip(f"../shared/meshes/{name} is not available")
+    """Path to the real mesh `name` (tests/real_meshes.py: GOURAUD_TEST_MESHES), or skip the
+    test with the reason where it is absent."""
+    path = mesh_path(name)
+    if path is None:
+        pytest.skip(missing_reason(name))
     return path
 
 

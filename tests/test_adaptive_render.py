@@ -8,7 +8,7 @@ import pytest
 from gouraud.types import WorldMesh
 from tests.render_helpers import render
 from gouraud.io.scene import Camera, Light, Material, Scene, SceneObject, load_scene, scene_for_mesh, with_overrides
-from tests.conftest import SCENES, SHARED_MESHES, shared_mesh
+from tests.conftest import SCENES, shared_mesh
 from tests.tolerances import (ACCURACY_RMSE_RATIO, NEVER_WORSE_RTOL, PEAK_MISSED, PEAK_RECOVERY,
                               VISIBLE_SPECULAR_RMSE, WATERTIGHT_COVERAGE_DIFF)
 

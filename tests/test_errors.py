@@ -13,7 +13,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from gouraud_cli.main import main
 from gouraud.errors import UserError
 from gouraud.memory import check_fits
-from tests.conftest import SCENES, SHARED_MESHES, shared_mesh
+from tests.conftest import SCENES, shared_mesh
+from tests.real_meshes import mesh_path
 from tests.render_helpers import quad_scene, write
 
 
@@ -263,8 +264,8 @@ def test_fuzz_mesh_loading(tmp_path, seed, ext, random_bytes):
         data = rng.integers(0, 256, int(rng.integers(0, 400))).astype(np.uint8).tobytes()
     else:
         base = SMALL_OBJ
-        if ext == "ply" and os.path.isfile(os.path.join(SHARED_MESHES, "bunny.ply")):
-            base = open(os.path.join(SHARED_MESHES, "bunny.ply"), "rb").read()[:4000]
+        if ext == "ply" and mesh_path("bunny.ply"):
+            base = open(mesh_path("bunny.ply"), "rb").read()[:4000]
         data = mutate(base, rng)
     p = tmp_path / f"fuzz.{ext}"
     p.write_bytes(data)

@@ -401,3 +401,18 @@ def test_the_memory_benchmark_torus_loads_clean(tmp_path):
         assert report == (0, 0, normals, 0, 0, 0)
         if normals:  # the file's analytic normals, welded with their positions
             assert np.abs(np.linalg.norm(mesh.normals, axis=1) - 1).max() < 1e-6
+
+
+def test_real_meshes_come_only_from_the_setting(tmp_path, monkeypatch):
+    # GOURAUD_TEST_MESHES names the folder (relative paths from the project root); a mesh it
+    # lacks skips the test with the setting's value and the mesh in the reason.
+    from tests.real_meshes import PROJECT
+
+    (tmp_path / "here.obj").write_text(TETRA_OBJ)
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", str(tmp_path))
+    assert shared_mesh("here.obj") == str(tmp_path / "here.obj")
+    with pytest.raises(pytest.skip.Exception,
+                       match=f"GOURAUD_TEST_MESHES={tmp_path} has no bunny.ply; set it"):
+        shared_mesh("bunny.ply")
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", os.path.relpath(tmp_path, PROJECT))
+    assert shared_mesh("here.obj") == str(tmp_path / "here.obj")
