@@ -78,14 +78,6 @@ def rmse(a, b, mask=None):
     return float(np.sqrt(np.mean(d * d)))
 
 
-def max_abs_error(a, b, mask=None):
-    """Largest |a - b| over the mask's pixels (all if None) and channels; nan for an empty mask."""
-    d = _selected_diff(a, b, mask)
-    if d.size == 0:
-        return math.nan
-    return float(np.max(np.abs(d)))
-
-
 def psnr(a, b, peak=1.0):
     """Peak signal-to-noise ratio in dB, 10 log10(peak^2 / MSE) over all pixels and channels.
     peak = 1.0 is the display white of linear values clamped to [0, 1]. Identical images give

@@ -54,3 +54,62 @@ def coverage(tri_px, width, height):
         out[inside] = t
         hits += inside
     return out, hits
+
+
+def to_8bit(linear):
+    """(...) uint8 sRGB code values (IEC 61966-2-1 curve in float64, times 255, rounded half to
+    even) of linear values clamped to [0, 1]; NaN and -inf give 0, +inf 255."""
+    c = np.clip(np.nan_to_num(np.asarray(linear, np.float64), nan=0.0, posinf=1.0, neginf=0.0),
+                0.0, 1.0)
+    encoded = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
+    return np.round(encoded * 255.0).astype(np.uint8)
+
+
+def blinn_phong_per_point(p, n, m, materials, lights, ambient, eye):
+    """(N, 3) float64 Blinn-Phong at points p (N, 3) with unit normals n (N, 3) and material
+    rows m (N,) of the kernels' Materials; Lights of any kind (0 directional: vector is the
+    unit direction towards the light; else a point light at vector)."""
+    albedo = materials.albedo[m]
+    out = (materials.ka[m] * 1.0)[:, None] * ambient[None, :] * albedo
+    v = eye[None, :] - p
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for kind, vec, rad in zip(lights.kind, lights.vector, lights.radiance):
+        if kind == 0:
+            l = np.broadcast_to(vec, p.shape)
+        else:
+            l = vec[None, :] - p
+            l = l / np.linalg.norm(l, axis=1, keepdims=True)
+        ndl = np.einsum("ij,ij->i", n, l)
+        lit = ndl > 0
+        h = l + v
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        ndh = np.clip(np.einsum("ij,ij->i", n, h), 0.0, 1.0)
+        spec = materials.ks[m] * ndh ** materials.shininess[m]
+        term = ((materials.kd[m] * np.minimum(ndl, 1.0))[:, None] * albedo
+                + spec[:, None] * materials.specular_color[m])
+        out += np.where(lit[:, None], rad[None, :] * term, 0.0)
+    return out
+
+
+def tile_lists(bbox, width, height, tile):
+    """Brute-force binning: for each tile (row-major, tile x tile pixels), the indices of the
+    triangles whose inclusive pixel box bbox (T, 4: x0, y0, x1, y1; empty if x0 > x1 or
+    y0 > y1) overlaps it, in triangle order."""
+    tiles_x, tiles_y = -(-width // tile), -(-height // tile)
+    out = []
+    for k in range(tiles_x * tiles_y):
+        x0, y0 = (k % tiles_x) * tile, (k // tiles_x) * tile
+        bx0, by0, bx1, by1 = bbox.T
+        out.append(np.flatnonzero((bx0 <= bx1) & (by0 <= by1) & (bx0 < x0 + tile) & (bx1 >= x0)
+                                  & (by0 < y0 + tile) & (by1 >= y0)))
+    return out
+
+
+def perspective_barycentrics(corners_px, w, x, y):
+    """(3,) perspective-correct barycentrics at the pixel centre (x + 0.5, y + 0.5) of a
+    triangle with screen corners corners_px (3, 2) and clip w (3,): (l_i / w_i) / sum(l / w)
+    from the screen-space barycentrics l (unsnapped corners)."""
+    m = np.column_stack([corners_px[1] - corners_px[0], corners_px[2] - corners_px[0]])
+    l1, l2 = np.linalg.solve(m, np.array([x + 0.5, y + 0.5]) - corners_px[0])
+    q = np.array([1 - l1 - l2, l1, l2]) / w
+    return q / q.sum()

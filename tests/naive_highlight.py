@@ -6,6 +6,7 @@ max(0, c)^n, 0 where N.L <= 0; H = unit(L + V), local viewer; edge k of a face r
 import numpy as np
 
 from gouraud.kernels.lighting import LIGHT_DIRECTIONAL
+from tests.naive_mesh import edge_use_counts, triangle_areas  # noqa: F401  (mesh checks)
 
 
 def unit(v):
@@ -184,11 +185,6 @@ def interior_peak(p3, n3, m, materials, lights, eye, q, grid):
 # Mesh checks
 # ---------------------------------------------------------------------------------------------
 
-def triangle_areas(positions, faces):
-    p = positions[faces]
-    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-
-
 def barycentric_in(p3, x):
     """Barycentric coordinates of points x (K, 3) in triangle p3 (3, 3), in its own plane (least
     squares; x are assumed in the plane). Returns (K, 3)."""
@@ -215,17 +211,6 @@ def coverage_counts(result, parent_positions, parent_face, samples, rng, tol):
         loose += (bb >= -tol).all(axis=1)
         strict += (bb > tol).all(axis=1)
     return loose, strict
-
-
-def edge_use_counts(faces):
-    """dict (lo, hi) -> number of faces using that undirected edge."""
-    counts = {}
-    for f in faces:
-        for k in range(3):
-            a, b = int(f[k]), int(f[(k + 1) % 3])
-            key = (min(a, b), max(a, b))
-            counts[key] = counts.get(key, 0) + 1
-    return counts
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Build small scenes in a temporary folder for tests."""
+"""Build small scenes in a temporary folder for tests, render them, read images back."""
 import os
 import textwrap
 
@@ -57,3 +57,25 @@ def render(scene, world=None):
     from gouraud.pipeline import render as pipeline_render
 
     return pipeline_render(scene, world=world, keep_visibility=True)
+
+
+def read_image(path):
+    """(H, W, C) float32 as stored: linear for float formats, sRGB-encoded 0..1 for 8-bit ones."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(os.fspath(path))
+    assert inp is not None, f"{path}: cannot read image ({oiio.geterror()})"
+    try:
+        return np.asarray(inp.read_image("float"), np.float32)
+    finally:
+        inp.close()
+
+
+def soup_setup(clip_xyzw, width, height, cull_backfaces=False):
+    """gouraud.kernels.raster.setup_triangles for a triangle soup: (T, 3, 4) clip coordinates,
+    corner k of triangle t is vertex 3 t + k."""
+    from gouraud.kernels.raster import setup_triangles
+
+    clip_xyzw = np.ascontiguousarray(clip_xyzw, np.float64)
+    faces = np.arange(3 * len(clip_xyzw), dtype=np.int32).reshape(-1, 3)
+    return setup_triangles(clip_xyzw.reshape(-1, 4), faces, width, height, cull_backfaces)

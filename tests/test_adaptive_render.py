@@ -37,8 +37,8 @@ def shiny(scene, shininess=120.0, ks=0.6):
 def test_adaptive_is_watertight_on_shared_meshes(name):
     scene = shiny(with_overrides(scene_for_mesh(shared_mesh(name)), width=320, height=240, q=0.005))
     r = render_modes(scene, ["gouraud", "adaptive"])
-    g = r["gouraud"].extras["vis"].triangle >= 0
-    a = r["adaptive"].extras["vis"].triangle >= 0
+    g = r["gouraud"].extras["vis"].face >= 0
+    a = r["adaptive"].extras["vis"].face >= 0
     if name != "cube_compressed.obj":  # flat normals: nothing to split, rightly
         assert r["adaptive"].stats["triangles_out"] > r["adaptive"].stats["triangles_in"]
     assert holes(a) <= holes(g)  # no new holes; any left are the mesh's own
@@ -73,8 +73,8 @@ def test_adaptive_is_watertight_with_random_normals(seed):
     g = render(with_overrides(scene, shading="gouraud"), world=world)
     a = render(with_overrides(scene, shading="adaptive"), world=world)
     assert a.stats["triangles_out"] > 2 * len(world.faces)  # it really split
-    cg = g.extras["vis"].triangle >= 0
-    ca = a.extras["vis"].triangle >= 0
+    cg = g.extras["vis"].face >= 0
+    ca = a.extras["vis"].face >= 0
     assert holes(cg) == 0 and holes(ca) == 0
     # The grid fills a square well inside the image: coverage must be identical off its border.
     inner = np.zeros_like(cg)

@@ -16,7 +16,7 @@ def test_quad_lit_along_normal_is_ka_ia_plus_kd_il(tmp_path, mode):
     path = quad_scene(str(tmp_path), material="color = [1.0, 1.0, 1.0]\nka = 0.5\nkd = 0.7\nks = 0.0")
     scene = with_overrides(load_scene(path), shading=mode)
     result = render(scene)
-    covered = result.extras["vis"].triangle >= 0
+    covered = result.extras["vis"].face >= 0
     assert covered.mean() > 0.3  # the quad fills a third of the view
     expected = 0.5 * 0.3 + 0.7 * 0.9
     np.testing.assert_allclose(result.image[covered], expected, atol=ANALYTIC_ATOL)
@@ -27,7 +27,7 @@ def test_quad_with_no_lights_is_ambient_only(tmp_path):
     path = quad_scene(str(tmp_path), material="color = [1.0, 0.5, 0.25]\nka = 0.5", lights="")
     for mode in MODES:
         result = render(with_overrides(load_scene(path), shading=mode))
-        covered = result.extras["vis"].triangle >= 0
+        covered = result.extras["vis"].face >= 0
         expected = np.broadcast_to(np.array([1.0, 0.5, 0.25]) * 0.15, result.image[covered].shape)
         np.testing.assert_allclose(result.image[covered], expected, atol=ANALYTIC_ATOL)
 
@@ -57,10 +57,10 @@ ks = 0.0
     g = render(with_overrides(scene, shading="gouraud"))
     p = render(with_overrides(scene, shading="phong"))
     f = render(with_overrides(scene, shading="flat"))
-    np.testing.assert_array_equal(g.extras["vis"].triangle, p.extras["vis"].triangle)
+    np.testing.assert_array_equal(g.extras["vis"].face, p.extras["vis"].face)
     np.testing.assert_allclose(g.image, p.image, atol=FLAT_NORMALS_ATOL)
     np.testing.assert_allclose(f.image, p.image, atol=FLAT_NORMALS_ATOL)
-    assert (g.extras["vis"].triangle >= 0).mean() > 0.2
+    assert (g.extras["vis"].face >= 0).mean() > 0.2
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -72,4 +72,4 @@ def test_no_nan_or_inf_on_real_meshes(mode):
                                shading=mode)
         result = render(scene)
         assert np.isfinite(result.image).all()
-        assert (result.extras["vis"].triangle >= 0).mean() > 0.05
+        assert (result.extras["vis"].face >= 0).mean() > 0.05

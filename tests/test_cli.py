@@ -6,7 +6,8 @@ import numpy as np
 from click.testing import CliRunner
 
 from gouraud_cli.main import main
-from gouraud.io.image import read_image, srgb_encode
+from gouraud.io.image import srgb_encode
+from tests.render_helpers import read_image
 from tests.conftest import SCENES
 from tests.render_helpers import quad_scene
 

@@ -9,7 +9,8 @@ import pytest
 from gouraud import debug_view
 from gouraud import compare as cmp
 from gouraud.errors import UserError
-from gouraud.io.image import read_image, srgb_encode
+from gouraud.io.image import srgb_encode
+from tests.render_helpers import read_image
 from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import SCENES
 

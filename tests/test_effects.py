@@ -6,13 +6,12 @@ import numpy as np
 from click.testing import CliRunner
 
 from gouraud_cli.main import main
-from gouraud.io.image import read_image
 from tests.render_helpers import render
 from gouraud.plan import plan_effects
 from gouraud.io.scene import load_scene, with_overrides
 from gouraud.kernels.lighting import TERMS_AMBIENT_DIFFUSE
 from tests.conftest import SCENES
-from tests.render_helpers import quad_scene
+from tests.render_helpers import quad_scene, read_image
 from tests.tolerances import ANALYTIC_ATOL
 
 
@@ -46,7 +45,7 @@ def test_diffuse_only_image_matches_the_diffuse_formula(tmp_path):
     for mode in ("gouraud", "adaptive", "phong"):
         r = render(with_overrides(load_scene(path), shading=mode))
         assert r.stats["lighting_terms"] == "ambient+diffuse"
-        covered = r.extras["vis"].triangle >= 0
+        covered = r.extras["vis"].face >= 0
         np.testing.assert_allclose(r.image[covered], 0.5 * 0.3 + 0.7 * 0.9, atol=ANALYTIC_ATOL)
 
 
@@ -59,7 +58,7 @@ def test_no_lights_renders_ambient_only(tmp_path):
         assert not any(e.startswith(("diffuse", "specular", "highlight")) for e in r.stats["effects"])
         assert {"diffuse", "specular"} <= skipped_names(r.stats)
         assert r.stats["lighting_terms"] == "ambient"
-        covered = r.extras["vis"].triangle >= 0
+        covered = r.extras["vis"].face >= 0
         expected = np.broadcast_to(np.array([1.0, 0.5, 0.25]) * 0.15, r.image[covered].shape)
         np.testing.assert_allclose(r.image[covered], expected, atol=ANALYTIC_ATOL)
 

@@ -15,7 +15,7 @@ from gouraud.errors import UserError
 from gouraud.memory import check_fits
 from tests.conftest import SCENES, shared_mesh
 from tests.real_meshes import mesh_path
-from tests.render_helpers import quad_scene, write
+from tests.render_helpers import quad_scene, read_image, write
 
 
 def run(*args):
@@ -234,7 +234,6 @@ def test_fuzz_scene_parser(tmp_path, entries):
     if r.exit_code == 1:
         assert r.output.startswith("error: "), r.output
     else:
-        from gouraud.io.image import read_image
         assert np.isfinite(read_image(str(out))).all()
 
 
@@ -274,7 +273,6 @@ def test_fuzz_mesh_loading(tmp_path, seed, ext, random_bytes):
     assert r.exit_code in (0, 1), r.output
     assert "Traceback" not in r.output and "internal error" not in r.output, r.output
     if r.exit_code == 0:
-        from gouraud.io.image import read_image
         assert np.isfinite(read_image(str(out))).all()
 
 
@@ -299,4 +297,4 @@ def test_a_mesh_with_millions_of_triangles_renders(tmp_path):
                   lights=(Light("directional", (0.0, 0.0, -1.0)),), objects=(SceneObject("<grid>"),))
     r = render(scene, world=world)
     assert r.stats["triangles_in"] > 1_000_000
-    assert np.isfinite(r.image).all() and (r.extras["vis"].triangle >= 0).mean() > 0.5
+    assert np.isfinite(r.image).all() and (r.extras["vis"].face >= 0).mean() > 0.5

@@ -8,6 +8,7 @@ from hypothesis import assume, given, settings, strategies as st
 from gouraud.highlight import split as hl
 from gouraud.kernels.lighting import make_lights, make_materials
 from tests import naive_highlight as naive
+from tests import naive_mesh
 from tests.conftest import shared_mesh
 from tests.tolerances import (HL_ADAPTIVE_MAX_ERROR, HL_AREA_RTOL, HL_BARYCENTRIC_ATOL,
                               HL_DECISION_BAND, HL_EDGE_SAMPLES, HL_EDGE_SEARCH_RATIO,
@@ -696,16 +697,6 @@ def test_no_specular_never_splits():
 # ---------------------------------------------------------------------------------------------
 
 
-def numpy_edges(faces, n_vertices):
-    """Twin of mesh_edges: np.unique over the canonical edge keys."""
-    a = faces.astype(np.int64)
-    b = np.roll(a, -1, axis=1)
-    key = np.minimum(a, b) * n_vertices + np.maximum(a, b)
-    unique, inverse = np.unique(key.ravel(), return_inverse=True)
-    return ((unique // n_vertices).astype(np.int32), (unique % n_vertices).astype(np.int32),
-            inverse.reshape(-1, 3).astype(np.int32))
-
-
 def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_material, materials,
                         lights, eye, q, max_depth=hl.DEFAULT_MAX_DEPTH):
     """Twin of split_adaptive: every pass decides every edge and face of the pieces it looks at
@@ -728,7 +719,7 @@ def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_materia
         n_v, n_f = cur_positions.shape[0], cur_faces.shape[0]
         act_faces = np.ascontiguousarray(cur_faces[active])
         act_material = np.ascontiguousarray(face_material[cur_parent[active]])
-        edge_lo, edge_hi, face_edge = numpy_edges(act_faces, n_v)
+        edge_lo, edge_hi, face_edge = naive_mesh.edges(act_faces, n_v)
         split_t = np.empty(edge_lo.shape[0])
         hl._decide_edges(edge_lo, edge_hi, cur_positions, cur_unit_normals, cur_material,
                          materials, lights, eye, q, split_t, np.empty(edge_lo.shape[0]))
@@ -832,7 +823,7 @@ def test_mesh_edges_matches_numpy_unique(seed, n_faces, spread):
     n_v = int(rng.integers(1, spread + 2))
     faces = rng.integers(0, n_v, size=(n_faces, 3)).astype(np.int32)
     got = hl.mesh_edges(faces, n_v)
-    for g, w in zip(got, numpy_edges(faces, n_v)):
+    for g, w in zip(got, naive_mesh.edges(faces, n_v)):
         assert g.dtype == np.int32 and np.array_equal(g, w)
 
 

@@ -1,9 +1,11 @@
-"""The 8-bit sRGB encode: the threshold kernel against the float64 numpy reference."""
+"""The 8-bit sRGB encode: the threshold kernel against the float64 numpy twin (tests/naive.py)."""
 import numpy as np
 import pytest
 
 from gouraud.io import image as image_io
-from gouraud.io.image import read_image, to_8bit, to_8bit_reference, write_image
+from gouraud.io.image import to_8bit, write_image
+from tests import naive
+from tests.render_helpers import read_image
 
 
 def _thresholds():
@@ -20,7 +22,7 @@ def test_every_boundary_and_its_neighbours():
     above = np.nextafter(t, np.float32(2))
     k = np.arange(1, 256)
     for x, expected in ((t, k), (above, k), (below, k - 1)):
-        np.testing.assert_array_equal(to_8bit_reference(x), expected)
+        np.testing.assert_array_equal(naive.to_8bit(x), expected)
         np.testing.assert_array_equal(to_8bit(x), expected)
 
 
@@ -29,14 +31,14 @@ def test_random_values_match_the_reference(rng):
     # Values spread log-uniformly over small magnitudes too, where the linear segment lives.
     y = (10.0 ** rng.uniform(-12, 0.3, 200_000)).astype(np.float32)
     for a in (x, y):
-        np.testing.assert_array_equal(to_8bit(a), to_8bit_reference(a))
+        np.testing.assert_array_equal(to_8bit(a), naive.to_8bit(a))
 
 
 def test_a_sweep_of_float32_bit_patterns_matches():
     # Every 97th float32 in [0, 1] (11 million values; all 1,065,353,217 were checked once).
     bits = np.arange(0, np.float32(1).view(np.uint32) + 1, 97, dtype=np.uint32)
     x = bits.view(np.float32)
-    np.testing.assert_array_equal(to_8bit(x), to_8bit_reference(x))
+    np.testing.assert_array_equal(to_8bit(x), naive.to_8bit(x))
 
 
 def test_adversarial_values():
@@ -44,7 +46,7 @@ def test_adversarial_values():
     x = np.array([np.nan, -np.nan, np.inf, -np.inf, -0.0, 0.0, -1e-30, 1e-45, 1e-38,
                   0.0031308, np.nextafter(f32(0.0031308), f32(1)), 1.0,
                   np.nextafter(f32(1), f32(0)), 1.0000001, 3.4e38, -3.4e38], f32)
-    expected = to_8bit_reference(x)
+    expected = naive.to_8bit(x)
     np.testing.assert_array_equal(to_8bit(x), expected)
     assert list(expected[:6]) == [0, 0, 255, 0, 0, 0]  # NaN -> 0, +inf -> 255, -inf -> 0
     assert expected[11] == 255 and expected[-2] == 255 and expected[-1] == 0
@@ -52,11 +54,11 @@ def test_adversarial_values():
 
 def test_shapes_layouts_and_dtypes(rng):
     x = rng.uniform(0, 1, (7, 5, 3)).astype(np.float32)
-    np.testing.assert_array_equal(to_8bit(x[:, ::2]), to_8bit_reference(x[:, ::2]))
+    np.testing.assert_array_equal(to_8bit(x[:, ::2]), naive.to_8bit(x[:, ::2]))
     assert to_8bit(x).shape == x.shape and to_8bit(x).dtype == np.uint8
-    # Other dtypes take the reference itself.
+    # Other dtypes take the float64 curve itself.
     d = x.astype(np.float64)
-    np.testing.assert_array_equal(to_8bit(d), to_8bit_reference(d))
+    np.testing.assert_array_equal(to_8bit(d), naive.to_8bit(d))
     assert to_8bit(np.zeros((0, 3), np.float32)).shape == (0, 3)
     assert len(image_io._encode_8bit.signatures) == 1
 
@@ -66,4 +68,4 @@ def test_png_round_trip(tmp_path, rng):
     path = str(tmp_path / "x.png")
     write_image(path, x)
     back = np.round(read_image(path) * 255).astype(np.uint8)
-    np.testing.assert_array_equal(back, to_8bit_reference(x))
+    np.testing.assert_array_equal(back, naive.to_8bit(x))

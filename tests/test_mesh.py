@@ -7,6 +7,7 @@ import pytest
 from gouraud.errors import UserError
 from gouraud.geometry.mesh import smooth_normals
 from gouraud.io.mesh_file import load_mesh
+from tests import naive_mesh
 from tests.conftest import shared_mesh
 from tests.render_helpers import write
 
@@ -310,12 +311,6 @@ def test_unique_rows_matches_numpy(rng):
     np.testing.assert_array_equal(inverse, ref_inverse.reshape(-1))
 
 
-def _weld_reference(positions, normals, faces):
-    unique, inverse = np.unique(np.concatenate([positions, normals], axis=1), axis=0,
-                                return_inverse=True)
-    return unique[:, :3], unique[:, 3:], inverse.reshape(-1)[faces]
-
-
 @pytest.mark.parametrize("creases", [False, True])
 def test_weld_matches_np_unique_over_position_and_normal(rng, creases):
     from gouraud.geometry.mesh import weld
@@ -326,7 +321,7 @@ def test_weld_matches_np_unique_over_position_and_normal(rng, creases):
     if creases:
         normals[::7] = rng.normal(size=normals[::7].shape)
     faces = rng.integers(0, len(pos), (400, 3))
-    for mine, ref in zip(weld(pos, normals, faces), _weld_reference(pos, normals, faces)):
+    for mine, ref in zip(weld(pos, normals, faces), naive_mesh.weld(pos, normals, faces)):
         np.testing.assert_array_equal(mine, ref)
 
 
@@ -337,17 +332,8 @@ def test_smooth_normals_keep_the_bits_of_the_per_corner_sum(rng):
     pos, faces = _grid(12, rng)
     pos = np.concatenate([pos, pos[:20]])  # duplicated positions merge
     faces = np.concatenate([faces, rng.integers(len(pos) - 20, len(pos), (5, 3))])
-    unique, merged = np.unique(pos, axis=0, return_inverse=True)
-    merged = merged.reshape(-1)
-    fn = face_normals(pos, faces)
-    acc = np.zeros((len(unique), 3))
-    for corner in range(3):
-        a = pos[faces[:, corner]]
-        b = pos[faces[:, (corner + 1) % 3]] - a
-        c = pos[faces[:, (corner + 2) % 3]] - a
-        angle = np.arctan2(np.linalg.norm(np.cross(b, c), axis=1), np.einsum("ij,ij->i", b, c))
-        np.add.at(acc, merged[faces[:, corner]], fn * angle[:, None])
-    assert np.array_equal(smooth_normals(pos, faces).view(np.uint64), acc[merged].view(np.uint64))
+    ref = naive_mesh.smooth_normals(pos, faces, face_normals(pos, faces))
+    assert np.array_equal(smooth_normals(pos, faces).view(np.uint64), ref.view(np.uint64))
 
 
 def test_slices_do_not_change_the_result(tmp_path, monkeypatch, rng):
@@ -367,17 +353,13 @@ def test_slices_do_not_change_the_result(tmp_path, monkeypatch, rng):
 
 
 def test_edge_defect_counts_against_counting_every_edge(rng):
-    from collections import Counter
-
     from gouraud.geometry.mesh import edge_defects
 
     faces = rng.integers(0, 12, (200, 3))
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
                   & (faces[:, 0] != faces[:, 2])]
-    directed = Counter((int(f[k]), int(f[(k + 1) % 3])) for f in faces for k in range(3))
-    undirected = Counter(tuple(sorted(e)) for f in faces for e in
-                         ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])))
-    expected = (sum(c > 2 for c in undirected.values()), sum(c > 1 for c in directed.values()))
+    expected = naive_mesh.edge_defects(faces)
+    assert expected[0] > 0 and expected[1] > 0  # random faces have both defects
     assert edge_defects(faces) == expected
 
 

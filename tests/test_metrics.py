@@ -24,7 +24,8 @@ B = two_pixels((0.1, 0.2, 0.2), (0.0, 0.0, 0.4))
 
 def test_rmse_max_psnr_by_hand():
     assert metrics.rmse(A, B) == pytest.approx(math.sqrt(1.0 / 24.0), abs=HAND_ATOL)
-    assert metrics.max_abs_error(A, B) == pytest.approx(0.4, abs=HAND_ATOL)
+    assert metrics.image_errors(A, B, A, with_flip=False)["max_abs"] == pytest.approx(
+        0.4, abs=HAND_ATOL)
     assert metrics.psnr(A, B) == pytest.approx(10.0 * math.log10(24.0), abs=1e-9)
     # peak 2: peak^2 = 4 adds 10 log10(4) dB.
     assert metrics.psnr(A, B, peak=2.0) == pytest.approx(10.0 * math.log10(96.0), abs=1e-9)
@@ -34,18 +35,15 @@ def test_mask_selects_pixels():
     first = np.array([[True, False]])
     # Only pixel 0: (0.01 + 0.04 + 0.04) / 3 = 0.03.
     assert metrics.rmse(A, B, first) == pytest.approx(math.sqrt(0.03), abs=HAND_ATOL)
-    assert metrics.max_abs_error(A, B, first) == pytest.approx(0.2, abs=HAND_ATOL)
-    second = ~first
-    assert metrics.max_abs_error(A, B, second) == pytest.approx(0.4, abs=HAND_ATOL)
+    assert metrics.rmse(A, B, ~first) == pytest.approx(math.sqrt(0.16 / 3.0), abs=HAND_ATOL)
 
 
 def test_identical_and_empty_guards():
     assert metrics.rmse(B, B) == 0.0
-    assert metrics.max_abs_error(B, B) == 0.0
+    assert metrics.image_errors(B, B, B, with_flip=False)["max_abs"] == 0.0
     assert metrics.psnr(B, B) == math.inf
     empty = np.zeros((1, 2), bool)
     assert math.isnan(metrics.rmse(A, B, empty))
-    assert math.isnan(metrics.max_abs_error(A, B, empty))
     assert math.isnan(metrics.highlight_rmse(A, B, empty))
     # Non-finite values become null in JSON; finite ones pass unchanged.
     row = {k: metrics.json_number(v) for k, v in
@@ -133,7 +131,7 @@ def test_image_errors_matches_single_functions(rng):
     mask = metrics.highlight_mask(ref.astype(np.float64) - base, 0.1)
     assert 0 < mask.sum() < mask.size
     expected = dict(rmse=metrics.rmse(img, ref), psnr=metrics.psnr(img, ref),
-                    max_abs=metrics.max_abs_error(img, ref),
+                    max_abs=float(np.max(np.abs(np.subtract(img, ref, dtype=np.float64)))),
                     highlight_rmse=metrics.highlight_rmse(img, ref, mask),
                     peak_recovery=metrics.peak_recovery(img, ref, base, mask),
                     flip=metrics.flip(img, ref))

@@ -30,8 +30,8 @@ def test_mirroring_scale_keeps_faces_front(tmp_path):
     scene = with_overrides(load_scene(str(path)), width=64, height=48, cull_backfaces=True)
     plain = with_overrides(load_scene(f"{SCENES}/lowpoly_sphere.toml"), width=64, height=48,
                            cull_backfaces=True)
-    a = render(scene).extras["vis"].triangle >= 0
-    b = render(plain).extras["vis"].triangle >= 0
+    a = render(scene).extras["vis"].face >= 0
+    b = render(plain).extras["vis"].face >= 0
     assert a.sum() > 100 and abs(int(a.sum()) - int(b.sum())) < 0.02 * b.sum()
 
 
@@ -42,7 +42,7 @@ def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_
     p = render(with_overrides(scene, shading="phong"))
     assert 0 < h.stats["highlight_faces"] < 120
     piece = g.extras["vis"].face
-    covered = g.extras["vis"].triangle >= 0
+    covered = g.extras["vis"].face >= 0
     from gouraud.surface import highlight_faces
     from gouraud.world import frame_camera, scene_arrays
     world = g.extras["world"]

@@ -6,6 +6,7 @@ from hypothesis import given, settings, strategies as st
 from gouraud.kernels import raster
 from gouraud.kernels.clip import MAX_POLY, clip_polygon
 from tests import naive
+from tests.render_helpers import soup_setup
 
 
 def clip_from_px(tri_px, width, height, z=0.0):
@@ -19,7 +20,7 @@ def clip_from_px(tri_px, width, height, z=0.0):
 
 
 def raster_px(tri_px, width, height, z=0.0):
-    s = raster.soup_setup(clip_from_px(tri_px, width, height, z), width, height)
+    s = soup_setup(clip_from_px(tri_px, width, height, z), width, height)
     return raster.rasterize(s, width, height), s
 
 
@@ -35,7 +36,7 @@ def hit_count(tri_px, width, height):
     hits = np.zeros((height, width), np.int32)
     for tri in tri_px:
         vis, _ = raster_px([tri], width, height)
-        hits += vis.triangle >= 0
+        hits += vis.face >= 0
     return hits
 
 
@@ -84,7 +85,7 @@ def test_single_triangle_matches_twin(c):
     tri = [[(c[0], c[1]), (c[2], c[3]), (c[4], c[5])]]
     vis, _ = raster_px(tri, 32, 24)
     ref, _ = naive.coverage(tri, 32, 24)
-    np.testing.assert_array_equal(vis.triangle, ref)
+    np.testing.assert_array_equal(vis.face, ref)
 
 
 def test_top_left_rule_cases():
@@ -106,18 +107,18 @@ def test_tiny_and_sliver_triangles():
     # A triangle smaller than a pixel that contains no centre covers nothing; one around a
     # centre covers exactly that pixel; a long sliver covers only pixels the twin says.
     vis, _ = raster_px([[(3.1, 3.1), (3.4, 3.1), (3.1, 3.4)]], 8, 8)
-    assert (vis.triangle >= 0).sum() == 0
+    assert (vis.face >= 0).sum() == 0
     vis, _ = raster_px([[(3.3, 3.3), (3.9, 3.4), (3.4, 3.9)]], 8, 8)
-    assert (vis.triangle >= 0).sum() == 1 and vis.triangle[3, 3] == 0
+    assert (vis.face >= 0).sum() == 1 and vis.face[3, 3] == 0
     sliver = [[(0.2, 0.4), (31.7, 5.6), (31.7, 5.61)]]
     vis, _ = raster_px(sliver, 32, 8)
     ref, _ = naive.coverage(sliver, 32, 8)
-    np.testing.assert_array_equal(vis.triangle, ref)
+    np.testing.assert_array_equal(vis.face, ref)
 
 
 def test_zero_area_in_screen_space_draws_nothing():
     vis, _ = raster_px([[(1.0, 1.0), (5.0, 5.0), (9.0, 9.0)]], 12, 12)
-    assert (vis.triangle < 0).all()
+    assert (vis.face < 0).all()
 
 
 def test_depth_test_nearer_wins_regardless_of_order():
@@ -125,11 +126,11 @@ def test_depth_test_nearer_wins_regardless_of_order():
     for order in ((0.5, -0.5), (-0.5, 0.5)):
         clip = np.concatenate([clip_from_px([big], 16, 16, order[0]),
                                clip_from_px([big], 16, 16, order[1])])
-        s = raster.soup_setup(clip, 16, 16)
+        s = soup_setup(clip, 16, 16)
         vis = raster.rasterize(s, 16, 16)
         nearer = int(np.argmin(order))
-        covered = vis.triangle >= 0
-        assert covered.any() and (vis.triangle[covered] == nearer).all()
+        covered = vis.face >= 0
+        assert covered.any() and (vis.face[covered] == nearer).all()
         assert np.allclose(vis.depth[covered], min(order))
 
 
@@ -137,7 +138,7 @@ def test_perspective_correct_barycentrics():
     # One triangle with different w per corner: the barycentrics at a pixel must equal the
     # perspective-correct values (l_i/w_i) / sum(l/w) from its screen-space barycentrics l.
     clip = np.array([[[-1.0, -1.0, 0.0, 1.0], [4.0, -4.0, 0.0, 4.0], [-2.0, 2.0, 0.0, 2.0]]])
-    s = raster.soup_setup(clip, 20, 20)
+    s = soup_setup(clip, 20, 20)
     vis = raster.rasterize(s, 20, 20)
     ndc = clip[0, :, :2] / clip[0, :, 3:]
     px = np.stack([(ndc[:, 0] + 1) / 2 * 20, (1 - ndc[:, 1]) / 2 * 20], axis=1)
@@ -145,11 +146,7 @@ def test_perspective_correct_barycentrics():
     ys, xs = np.nonzero(vis.face >= 0)
     assert len(ys) > 20
     for y, x in zip(ys, xs):
-        p = np.array([x + 0.5, y + 0.5])
-        m = np.column_stack([px[1] - px[0], px[2] - px[0]])
-        l1, l2 = np.linalg.solve(m, p - px[0])
-        q = np.array([1 - l1 - l2, l1, l2]) / w
-        b = q / q.sum()
+        b = naive.perspective_barycentrics(px, w, x, y)
         assert abs(vis.b1[y, x] - b[1]) < 2e-3  # snapping moves corners up to 1/512 px
         assert abs(vis.b2[y, x] - b[2]) < 2e-3
 
@@ -198,7 +195,7 @@ def test_setup_drops_only_triangles_that_cover_no_pixel(rng):
     # covers a pixel (it may keep some that cover none: the box test is conservative).
     tris_px = rng.uniform(-5, 37, size=(300, 3, 2))
     tris_px[::3] = tris_px[::3, :1] + rng.uniform(-0.6, 0.6, size=(100, 3, 2))  # tiny ones
-    s = raster.soup_setup(clip_from_px(tris_px, 32, 32), 32, 32)
+    s = soup_setup(clip_from_px(tris_px, 32, 32), 32, 32)
     assert len(s.face) < 300
     kept = set(s.face.tolist())
     for t in range(300):
@@ -215,13 +212,13 @@ def test_same_image_for_one_and_two_threads(rng):
     results = []
     for threads in (1, 2):
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        s = raster.soup_setup(clip, 128, 96)
+        s = soup_setup(clip, 128, 96)
         results.append(raster.rasterize(s, 128, 96))
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     a, b = results
-    np.testing.assert_array_equal(a.triangle, b.triangle)
+    np.testing.assert_array_equal(a.face, b.face)
     np.testing.assert_array_equal(a.depth, b.depth)
-    covered = a.triangle >= 0  # barycentrics are defined only there
+    covered = a.face >= 0  # barycentrics are defined only there
     assert covered.mean() > 0.5
     np.testing.assert_array_equal(a.b1[covered], b.b1[covered])
     np.testing.assert_array_equal(a.b2[covered], b.b2[covered])

@@ -8,6 +8,7 @@ from gouraud.io.mesh_file import load_mesh
 from gouraud.pipeline import WorldMesh
 from gouraud.geometry.subdivide import subdivide_once, subdivision_levels, uniform_subdivide
 from tests.conftest import SCENES
+from tests.naive_mesh import edge_use_counts, triangle_areas
 
 # Sum of piece areas vs parent area: cross products of coordinate differences of magnitude ~1,
 # rounded at ~1e-16 each, summed over a few thousand faces.
@@ -20,17 +21,6 @@ def world_from_file(name):
     v, f = len(mesh.positions), len(mesh.faces)
     return WorldMesh(mesh.positions, mesh.normals, mesh.faces, np.zeros(v, np.int32),
                      np.zeros(f, np.int32))
-
-
-def areas(world):
-    p = world.positions[world.faces]
-    return 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-
-
-def undirected_edge_counts(faces):
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return counts
 
 
 @pytest.mark.parametrize("faces, target, k", [
@@ -47,7 +37,7 @@ def test_levels_closest_to_target(faces, target, k):
 
 def test_counts_and_shared_midpoints():
     world = world_from_file("sphere_lowpoly.obj")
-    n_edges = len(undirected_edge_counts(world.faces))
+    n_edges = len(edge_use_counts(world.faces))
     once = subdivide_once(world)
     # One new vertex per undirected edge: shared edges are split once.
     assert len(once.positions) == len(world.positions) + n_edges
@@ -69,16 +59,17 @@ def test_area_kept_per_parent():
     world = world_from_file("torus_lowpoly.obj")
     out = subdivide_once(world)
     # Pieces of parent i are rows 4i..4i+3 and tile it exactly (midpoints stay in its plane).
-    np.testing.assert_allclose(areas(out).reshape(-1, 4).sum(axis=1), areas(world),
+    pieces = triangle_areas(out.positions, out.faces).reshape(-1, 4).sum(axis=1)
+    np.testing.assert_allclose(pieces, triangle_areas(world.positions, world.faces),
                                rtol=AREA_RTOL)
 
 
 def test_closed_mesh_stays_closed_and_oriented():
     world = world_from_file("sphere_lowpoly.obj")
-    assert (undirected_edge_counts(world.faces) == 2).all()
+    assert set(edge_use_counts(world.faces).values()) == {2}
     out, _ = uniform_subdivide(world, 120 * 64)
     # Every edge has exactly two faces: a T-junction would leave edges with one.
-    assert (undirected_edge_counts(out.faces) == 2).all()
+    assert set(edge_use_counts(out.faces).values()) == {2}
     # Consistent winding: each directed edge appears once (its twin runs the other way).
     f = out.faces
     directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])

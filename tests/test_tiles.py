@@ -15,7 +15,8 @@ from gouraud.pipeline import WorldMesh, scene_arrays
 from gouraud.plan import plan_effects
 from gouraud.io.scene import Camera, Light, Material, Scene, SceneObject
 from gouraud.kernels.lighting import SPECULAR_FLOOR, shade_vertices
-from tests.render_helpers import render
+from tests import naive
+from tests.render_helpers import render, soup_setup
 from tests.tolerances import TILE_COLOUR_ATOL
 
 
@@ -114,30 +115,6 @@ def test_gouraud_equals_interpolated_vertex_colours(rng, eye, two_sided, pixel_p
         assert back.any()  # the close camera sees inside faces of the two-sided object
 
 
-def _numpy_blinn_phong(p, n, m, materials, lights, ambient, eye):
-    """(N, 3) float64 Blinn-Phong per pixel (any light kinds, per-pixel materials)."""
-    albedo = materials.albedo[m]
-    out = (materials.ka[m] * 1.0)[:, None] * ambient[None, :] * albedo
-    v = eye[None, :] - p
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    for kind, vec, rad in zip(lights.kind, lights.vector, lights.radiance):
-        if kind == 0:
-            l = np.broadcast_to(vec, p.shape)
-        else:
-            l = vec[None, :] - p
-            l = l / np.linalg.norm(l, axis=1, keepdims=True)
-        ndl = np.einsum("ij,ij->i", n, l)
-        lit = ndl > 0
-        h = l + v
-        h /= np.linalg.norm(h, axis=1, keepdims=True)
-        ndh = np.clip(np.einsum("ij,ij->i", n, h), 0.0, 1.0)
-        spec = materials.ks[m] * ndh ** materials.shininess[m]
-        term = ((materials.kd[m] * np.minimum(ndl, 1.0))[:, None] * albedo
-                + spec[:, None] * materials.specular_color[m])
-        out += np.where(lit[:, None], rad[None, :] * term, 0.0)
-    return out
-
-
 @pytest.mark.parametrize("eye,two_sided", [((0.5, 0.8, 3.0), False), ((0.3, 0.2, 1.05), True)])
 def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided, pixel_path):
     world = _blob(rng)
@@ -152,8 +129,8 @@ def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided,
     n[back] *= -1.0
     plan = plan_effects(scene)
     materials, lights, ambient = scene_arrays(scene, plan.active_lights)
-    ref = _numpy_blinn_phong(p, n, world.face_material[f], materials, lights, ambient,
-                             np.asarray(scene.camera.eye, np.float64))
+    ref = naive.blinn_phong_per_point(p, n, world.face_material[f], materials, lights, ambient,
+                                      np.asarray(scene.camera.eye, np.float64))
     # The renderer skips specular powers below SPECULAR_FLOOR per light (shading.py).
     atol = TILE_COLOUR_ATOL + len(lights.kind) * SPECULAR_FLOOR
     np.testing.assert_allclose(result.image[ys, xs], ref, atol=atol, rtol=0)
@@ -178,17 +155,11 @@ def test_binning_matches_brute_force(rng):
     clip[..., 0] = tri_px[..., 0] / width * 2 - 1
     clip[..., 1] = 1 - tri_px[..., 1] / height * 2
     clip[..., 2] = 0.0
-    tris = raster.soup_setup(clip, width, height)
+    tris = soup_setup(clip, width, height)
     offsets, indices = raster.bin_triangles(tris, width, height)
-    tiles_x = -(-width // raster.TILE)
-    n_tiles = tiles_x * -(-height // raster.TILE)
-    assert len(offsets) == n_tiles + 1
-    for tile in range(n_tiles):
-        x0, y0 = (tile % tiles_x) * raster.TILE, (tile // tiles_x) * raster.TILE
-        b = tris.bbox
-        expect = np.flatnonzero((b[:, 0] <= b[:, 2]) & (b[:, 1] <= b[:, 3])
-                                & (b[:, 0] < x0 + raster.TILE) & (b[:, 2] >= x0)
-                                & (b[:, 1] < y0 + raster.TILE) & (b[:, 3] >= y0))
+    expected = naive.tile_lists(tris.bbox, width, height, raster.TILE)
+    assert len(offsets) == len(expected) + 1
+    for tile, expect in enumerate(expected):
         np.testing.assert_array_equal(indices[offsets[tile]:offsets[tile + 1]], expect)
 
 

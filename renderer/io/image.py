@@ -1,4 +1,4 @@
-"""Write and read images with OpenImageIO (the project's only OpenImageIO import).
+"""Write images with OpenImageIO (the project's only OpenImageIO import).
 
 The format follows the file extension. Display formats (PNG, JPEG, ...) get 8-bit sRGB-encoded
 values; EXR gets linear half floats, TIFF and HDR linear 32-bit floats. Writes go to a temporary
@@ -37,15 +37,15 @@ def srgb_decode(encoded):
     return np.where(c <= 0.04045, c / 12.92, np.power((c + 0.055) / 1.055, 2.4))
 
 
-def to_8bit_reference(linear):
+def _to_8bit_exact(linear):
     """(...) uint8 sRGB code values of linear values: the sRGB curve in float64, times 255,
-    rounded half to even. NaN and values <= 0 give 0, values >= 1 (and +inf) 255. The exact
-    definition the fast path (to_8bit) reproduces."""
+    rounded half to even. NaN and values <= 0 give 0, values >= 1 (and +inf) 255. The
+    definition the threshold kernel reproduces exactly."""
     return np.round(srgb_encode(np.asarray(linear, np.float64)) * 255.0).astype(np.uint8)
 
 
 def _thresholds(float_type, uint_type):
-    """(256,) float_type: entry k-1 is the smallest value of float_type that to_8bit_reference
+    """(256,) float_type: entry k-1 is the smallest value of float_type that _to_8bit_exact
     maps to k or more (k = 1..255); the last entry is NaN, which no comparison passes. Found by
     bisection over the bit patterns of [0, 1] (non-negative floats sort as their bits do), 255
     searches side by side. Exact for every input of float_type, given that the reference is
@@ -56,7 +56,7 @@ def _thresholds(float_type, uint_type):
     hi = np.full(255, np.array(1.0, float_type).view(uint_type))
     while (lo < hi).any():
         mid = lo + (hi - lo) // 2
-        ok = to_8bit_reference(mid.view(float_type)) >= k
+        ok = _to_8bit_exact(mid.view(float_type)) >= k
         hi = np.where(ok, mid, hi)
         lo = np.where(ok, lo, mid + 1)
     return np.append(lo.view(float_type), float_type(np.nan))
@@ -66,14 +66,14 @@ _THRESHOLDS_F32 = None
 
 
 def to_8bit(linear):
-    """(...) uint8 sRGB code values of linear values, equal to to_8bit_reference for every
-    input. float32 arrays (the renderer's images) take the parallel threshold kernel: about
-    15 ms for a 1920x1080 RGB image on 2 cores, where np.power over 6M values took 100-400 ms;
-    other dtypes take the reference."""
+    """(...) uint8 sRGB code values of linear values, equal to _to_8bit_exact for every input.
+    float32 arrays (the renderer's images) take the parallel threshold kernel: about 15 ms for
+    a 1920x1080 RGB image on 2 cores, where np.power over 6M values took 100-400 ms; other
+    dtypes take the float64 curve itself."""
     global _THRESHOLDS_F32
     linear = np.asarray(linear)
     if linear.dtype != np.float32:
-        return to_8bit_reference(linear)
+        return _to_8bit_exact(linear)
     if _THRESHOLDS_F32 is None:
         _THRESHOLDS_F32 = _thresholds(np.float32, np.uint32)
     flat = np.ascontiguousarray(linear).reshape(-1)
@@ -161,19 +161,6 @@ def _create_output(path):
     import OpenImageIO as oiio
 
     return oiio.ImageOutput.create(path)
-
-
-def read_image(path):
-    """(H, W, C) float32 as stored: linear for float formats, sRGB-encoded 0..1 for 8-bit ones."""
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(os.fspath(path))
-    if inp is None:
-        raise UserError(f"{path}: cannot read image ({oiio.geterror()})")
-    try:
-        return np.asarray(inp.read_image("float"), np.float32)
-    finally:
-        inp.close()
 
 
 def draw_labels(image, labels, size):

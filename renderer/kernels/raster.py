@@ -64,12 +64,6 @@ class VisBuffer(NamedTuple):
     b2: np.ndarray
     depth: np.ndarray
 
-    @property
-    def triangle(self):
-        # The name the tests and older callers use for `face`.
-        return self.face
-
-
 @njit_inline
 def _project(clip_pos, v, width, height):
     """(x, y, z, 1/w) of vertex v: x, y fixed-point (integers, held in float64 exactly: an
@@ -319,13 +313,6 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
         tris = tris._replace(**{k: getattr(tris, k)[keep] for k in
                                 ("fx", "fy", "z_plane", "w_plane", "bbox", "flags", "face", "clip_ref")})
     return tris
-
-
-def soup_setup(clip_xyzw, width, height, cull_backfaces=False):
-    """Triangles for a triangle soup (T, 3, 4) of clip coordinates (tests and tools)."""
-    clip_xyzw = np.ascontiguousarray(clip_xyzw, np.float64)
-    faces = np.arange(3 * len(clip_xyzw), dtype=np.int32).reshape(-1, 3)
-    return setup_triangles(clip_xyzw.reshape(-1, 4), faces, width, height, cull_backfaces)
 
 
 @njit_parallel
