@@ -2,6 +2,7 @@
 no module imports a module of a higher layer, nothing but the top imports the driver, and
 modules with jitted kernels import no I/O library."""
 import ast
+import functools
 import os
 
 from tests.conftest import PROJECT
@@ -18,17 +19,15 @@ LAYERS = (
     ("geometry", {"geometry"}),                          # camera, mesh repair, edge table
     ("highlight", {"highlight"}),                        # classify and split
     ("io", {"io"}),                                      # files: scenes, meshes, images
-    ("stages", {"plan", "world", "outputs", "stats", "warmup", "debug_view", "metrics",
+    ("stages", {"plan", "world", "surface", "outputs", "stats", "debug_view", "metrics",
                 "memory"}),                              # what the driver calls, Python side
     ("driver", {"pipeline"}),                            # render(): the stages in order
-    ("top", {"api", "compare", "__init__"}),             # what the CLI and users call
+    ("top", {"api", "compare", "warmup", "__init__"}),   # callers of render()
 )
 DEFAULT_LAYER = "stages"
 DRIVER = "pipeline"
 TOP = "top"
 IO_LIBRARIES = {"OpenImageIO", "trimesh", "click"}
-# A module is jitted if it imports Numba or the presets.
-JIT_IMPORTS = {"numba", "jit"}
 # Jitted modules that may import an I/O library, only inside functions (so loading their
 # kernels never loads it), with the reason.
 JIT_IO_ALLOWED_IN_FUNCTIONS = {
@@ -36,6 +35,7 @@ JIT_IO_ALLOWED_IN_FUNCTIONS = {
 }
 
 RANK = {name: rank for rank, (name, _) in enumerate(LAYERS)}
+_parse = functools.lru_cache(maxsize=None)(ast.parse)  # the tests below re-check the real tree
 
 
 def module_name(relpath):
@@ -76,17 +76,21 @@ def imports(module, tree, modules, packages):
     package = module.split(".") if module in packages else module.split(".")[:-1]
     if module == "__init__":
         package = []
-    in_function = set()
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            in_function.update(id(n) for n in ast.walk(node) if n is not node)
-
     def internal(parts):
         return ".".join(parts) if parts else "__init__"
 
+    def walk(node, nested):
+        """(import node, inside a function) for every import below node, in source order.
+        Imports are statements, so only statements (and except clauses) are entered."""
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.Import, ast.ImportFrom)):
+                yield child, nested
+            elif isinstance(child, (ast.stmt, ast.excepthandler)):
+                yield from walk(child, nested or isinstance(
+                    child, (ast.FunctionDef, ast.AsyncFunctionDef)))
+
     found = []
-    for node in ast.walk(tree):
-        nested = id(node) in in_function
+    for node, nested in walk(tree, False):
         if isinstance(node, ast.Import):
             for alias in node.names:
                 parts = alias.name.split(".")
@@ -123,9 +127,9 @@ def violations(sources):
         if layer is None:
             problems.append(f"{module}: folder {module.split('.')[0]}/ has no layer in LAYERS")
             continue
-        found = imports(module, ast.parse(source), modules, packages)
-        jitted = any(internal and target in JIT_IMPORTS or not internal and target == "numba"
-                     for target, internal, _, _ in found)
+        found = imports(module, _parse(source), modules, packages)
+        # Jitted: it imports Numba or the presets (gouraud.jit).
+        jitted = any(target == ("jit" if internal else "numba") for target, internal, _, _ in found)
         for target, internal, nested, line in found:
             where = f"{module}:{line}"
             if not internal:
