@@ -1,12 +1,13 @@
 """Slow, plain-numpy float64 twins of gouraud.highlight (dense sampling), used by the tests.
 
-Conventions as in renderer/highlight.py: S(c) = ks * max_rgb(radiance * specular_color) *
+Conventions as in gouraud.highlight: S(c) = ks * max_rgb(radiance * specular_color) *
 max(0, c)^n, 0 where N.L <= 0; H = unit(L + V), local viewer; edge k of a face runs v_k -> v_k+1.
 """
 import numpy as np
 
 from gouraud.kernels.lighting import LIGHT_DIRECTIONAL
 from tests.naive_mesh import edge_use_counts, triangle_areas  # noqa: F401  (mesh checks)
+from tests.tolerances import HL_DEGENERATE_AREA
 
 
 def unit(v):
@@ -205,7 +206,8 @@ def coverage_counts(result, parent_positions, parent_face, samples, rng, tol):
     strict = np.zeros(samples, int)
     for f in pieces:
         p3 = result.positions[result.faces[f]]
-        if triangle_areas(p3, np.array([[0, 1, 2]]))[0] <= 1e-12 * np.abs(p3).max() ** 2:
+        area = triangle_areas(p3, np.array([[0, 1, 2]]))[0]
+        if area <= HL_DEGENERATE_AREA * np.abs(p3).max() ** 2:
             continue
         bb = barycentric_in(p3, x)
         loose += (bb >= -tol).all(axis=1)

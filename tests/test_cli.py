@@ -7,9 +7,9 @@ from click.testing import CliRunner
 
 from gouraud_cli.main import main
 from gouraud.io.image import srgb_encode
-from tests.render_helpers import read_image
 from tests.conftest import SCENES
-from tests.render_helpers import quad_scene
+from tests.render_helpers import quad_scene, read_image
+from tests.tolerances import EIGHT_BIT_ATOL, HALF_FLOAT_ATOL
 
 
 def run(*args):
@@ -61,7 +61,7 @@ def test_render_writes_image_and_stats(tmp_path):
     assert img.shape == (30, 40, 3)
     # Centre pixel is the analytic value, sRGB-encoded to 8 bits.
     expected = float(srgb_encode(np.array(0.5 * 0.3 + 0.7 * 0.9)))
-    assert abs(img[15, 20, 0] - expected) <= 0.5 / 255 + 1e-6
+    assert abs(img[15, 20, 0] - expected) <= EIGHT_BIT_ATOL
     stats = json.loads(stats_path.read_text())
     for key in ("shading", "width", "height", "triangles_in", "triangles_rasterized"):
         assert key in stats
@@ -76,7 +76,7 @@ def test_exr_is_linear(tmp_path):
     out = tmp_path / "quad.exr"
     assert run("render", path, "-o", str(out), "--width", "40", "--height", "30").exit_code == 0
     img = read_image(str(out))
-    assert abs(img[15, 20, 0] - (0.5 * 0.3 + 0.7 * 0.9)) < 1e-3  # half float
+    assert abs(img[15, 20, 0] - (0.5 * 0.3 + 0.7 * 0.9)) < HALF_FLOAT_ATOL
 
 
 def test_shipped_scenes_render(tmp_path):

@@ -13,6 +13,7 @@ from gouraud.io.image import srgb_encode
 from tests.render_helpers import read_image
 from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import SCENES
+from tests.tolerances import ERROR_MAP_STOP_ATOL
 
 ROW_KEYS = {"method", "time_ms", "triangles_rasterized", "rmse", "max_abs", "highlight_rmse",
             "psnr", "flip", "peak_recovery", "highlight_pixels"}
@@ -80,9 +81,10 @@ def test_error_map_colours():
     img = np.array([[[0.0] * 3, [cmp.ERROR_MAP_SCALE / 2] * 3, [5.0] * 3]])
     shown = srgb_encode(debug_view.error_map(img, ref))
     # 0 -> the first stop, scale/2 -> the middle stop, beyond the scale -> clipped to the last.
-    np.testing.assert_allclose(shown[0, 0], debug_view.ERROR_MAP_STOPS[0][1], atol=1e-6)
-    np.testing.assert_allclose(shown[0, 1], debug_view.ERROR_MAP_STOPS[2][1], atol=1e-6)
-    np.testing.assert_allclose(shown[0, 2], debug_view.ERROR_MAP_STOPS[-1][1], atol=1e-6)
+    stops = debug_view.ERROR_MAP_STOPS
+    np.testing.assert_allclose(shown[0, 0], stops[0][1], atol=ERROR_MAP_STOP_ATOL)
+    np.testing.assert_allclose(shown[0, 1], stops[2][1], atol=ERROR_MAP_STOP_ATOL)
+    np.testing.assert_allclose(shown[0, 2], stops[-1][1], atol=ERROR_MAP_STOP_ATOL)
 
 
 def test_unknown_method_and_missing_folder(tmp_path):

@@ -12,7 +12,7 @@ from gouraud.io.scene import load_scene, with_overrides
 from gouraud.kernels.lighting import TERMS_AMBIENT_DIFFUSE
 from tests.conftest import SCENES
 from tests.render_helpers import quad_scene, read_image
-from tests.tolerances import ANALYTIC_ATOL
+from tests.tolerances import ANALYTIC_ATOL, HALF_FLOAT_NORM_ATOL
 
 
 def matte(scene):
@@ -95,7 +95,8 @@ def test_requested_outputs_appear_and_others_do_not(tmp_path):
     normals = read_image(str(tmp_path / "n.exr"))
     assert depth.shape == (48, 64, 1) and 0 < depth.min() < 1 and depth.max() == 1.0
     covered = depth[..., 0] < 1
-    np.testing.assert_allclose(np.linalg.norm(normals[covered], axis=1), 1.0, atol=2e-3)  # half
+    np.testing.assert_allclose(np.linalg.norm(normals[covered], axis=1), 1.0,
+                               atol=HALF_FLOAT_NORM_ATOL)  # half floats
     import json
     stats = json.loads((tmp_path / "st.json").read_text())
     assert {"output[debug_splits]", "output[depth]", "output[normals]", "output[error]",

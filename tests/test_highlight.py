@@ -10,10 +10,14 @@ from gouraud.kernels.lighting import make_lights, make_materials
 from tests import naive_highlight as naive
 from tests import naive_mesh
 from tests.conftest import shared_mesh
-from tests.tolerances import (HL_ADAPTIVE_MAX_ERROR, HL_AREA_RTOL, HL_BARYCENTRIC_ATOL,
-                              HL_DECISION_BAND, HL_EDGE_SAMPLES, HL_EDGE_SEARCH_RATIO,
-                              HL_ERROR_AT_T_ATOL, HL_INTERIOR_GRID, HL_PEAK_CLOSED_FORM_ATOL,
-                              HL_PEAK_ROUNDING_ATOL, HL_PEAK_SAMPLING_ATOL)
+from tests.tolerances import (FLOAT64_ATOL, HL_ADAPTIVE_MAX_ERROR, HL_AREA_ATOL, HL_AREA_RTOL,
+                              HL_BARYCENTRIC_ATOL, HL_CORNER_GAP, HL_DECISION_BAND,
+                              HL_DECISION_BAND_ABS, HL_DEGENERATE_AREA, HL_EDGE_SAMPLES,
+                              HL_EDGE_SEARCH_RATIO, HL_ERROR_AT_T_ATOL, HL_FAR_VIEWER_ATOL,
+                              HL_INTERIOR_GRID, HL_INTERIOR_WEIGHTS_ATOL, HL_NEAR_VERTEX_T,
+                              HL_ON_SEGMENT_ATOL, HL_PEAK_CLOSED_FORM_ATOL, HL_PEAK_ROUNDING_ATOL,
+                              HL_PEAK_SAMPLING_ATOL, HL_SCALE_INVARIANCE_ATOL, HL_SPECULAR_ATOL,
+                              HL_SYMMETRIC_PEAK_T_ATOL, LIGHTING_RTOL)
 
 Z = np.array([0.0, 0.0, 1.0])
 FAR_EYE = np.array([0.0, 0.0, 1e9])  # viewer along +z: V = z at every point of a small scene
@@ -68,7 +72,7 @@ def check_valid(result, m):
     assert np.isfinite(result.positions).all() and np.isfinite(result.normals).all()
     assert np.array_equal(result.positions[:n_v], positions)
     new_normals = result.normals[n_v:]
-    assert np.allclose(np.linalg.norm(new_normals, axis=1), 1.0, atol=1e-12)
+    assert np.allclose(np.linalg.norm(new_normals, axis=1), 1.0, atol=FLOAT64_ATOL)
     assert result.faces.min(initial=0) >= 0
     assert result.faces.max(initial=-1) < len(result.positions)
     assert np.array_equal(np.unique(result.face_parent), np.arange(n_f))
@@ -77,7 +81,7 @@ def check_valid(result, m):
     piece_area = np.bincount(result.face_parent,
                              naive.triangle_areas(result.positions, result.faces), n_f)
     scale = max(1.0, np.abs(positions).max()) ** 2
-    assert np.allclose(piece_area, parent_area, rtol=HL_AREA_RTOL, atol=1e-15 * scale)
+    assert np.allclose(piece_area, parent_area, rtol=HL_AREA_RTOL, atol=HL_AREA_ATOL * scale)
     pieces = np.bincount(result.face_parent, minlength=n_f)
     assert (pieces[result.face_parent][result.face_class == 0] == 1).all()
     assert ((result.face_depth == 0) == (result.face_class == 0)).all()
@@ -96,7 +100,8 @@ def check_coverage(result, m, rng, samples=200):
     positions, _, _, faces, _ = m
     for f in range(len(faces)):
         p3 = positions[faces[f]]
-        if naive.triangle_areas(p3, np.array([[0, 1, 2]]))[0] <= 1e-12 * np.abs(p3).max() ** 2:
+        area = naive.triangle_areas(p3, np.array([[0, 1, 2]]))[0]
+        if area <= HL_DEGENERATE_AREA * np.abs(p3).max() ** 2:
             continue
         loose, strict = naive.coverage_counts(result, p3, f, samples, rng, HL_BARYCENTRIC_ATOL)
         assert (loose >= 1).all(), "a point of the parent is in no piece"
@@ -123,7 +128,8 @@ def t_junctions(result, m):
         if n == 2:
             continue
         pa, pb = result.positions[a], result.positions[b]
-        if n == 1 and any(on_segment(pa, s0, s1, 1e-9) and on_segment(pb, s0, s1, 1e-9)
+        if n == 1 and any(on_segment(pa, s0, s1, HL_ON_SEGMENT_ATOL)
+                          and on_segment(pb, s0, s1, HL_ON_SEGMENT_ATOL)
                           for s0, s1 in boundary):
             continue
         bad.append((a, b, n))
@@ -228,7 +234,7 @@ def test_edge_decision_kernel_matches_twin(seed, kind, n_lights, two_sided, q):
                      mats, lights, eye, q, split_t, split_error)
     dense_error, _ = naive.edge_decision(positions[0], positions[1], na, nb, vm[0], vm[1], mats,
                                          lights, eye, q, HL_EDGE_SAMPLES)
-    band = max(HL_DECISION_BAND * q, 1e-6)
+    band = max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS)
     if split_t[0] < 0:
         assert dense_error <= q + band or dense_error * HL_EDGE_SEARCH_RATIO <= q, (
             f"twin finds error {dense_error} > q = {q} the kernel missed")
@@ -264,11 +270,11 @@ def test_paper_classify_kernel_matches_twin(seed, n_lights, two_sided, q):
                        split_t)
     twin_t, twin_value = naive.paper_face(positions, normals, 0, mats, lights, eye, q,
                                           HL_EDGE_SAMPLES)
-    band = max(HL_DECISION_BAND * q, 1e-6)
+    band = max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS)
     for k in range(3):
         na, nb = normals[k], normals[(k + 1) % 3]
         t = split_t[0, k]
-        if abs(twin_value[k] - q) <= band or min(twin_t[k], 1 - twin_t[k]) < 1e-3:
+        if abs(twin_value[k] - q) <= band or min(twin_t[k], 1 - twin_t[k]) < HL_NEAR_VERTEX_T:
             continue  # at the threshold or at a vertex: either answer is right
         assert (t > 0) == (twin_t[k] > 0), f"edge {k}: kernel t {t}, twin t {twin_t[k]}"
         if t > 0 and n_lights == 1 and not two_sided:
@@ -298,7 +304,7 @@ def test_interior_kernel_matches_twin(seed, q, shininess):
                                                          FAR_EYE, q, HL_INTERIOR_GRID)
     found = weights[0, 0] >= 0
     grid_step = 1.0 / HL_INTERIOR_GRID
-    if abs(twin_error - q) <= max(HL_DECISION_BAND * q, 1e-6) or (
+    if abs(twin_error - q) <= max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS) or (
             twin_w is not None and twin_min_w <= 3 * grid_step):
         return  # at the threshold, or the sampled peak is on the boundary: either is right
     assert found == (twin_w is not None)
@@ -306,8 +312,8 @@ def test_interior_kernel_matches_twin(seed, q, shininess):
         w = weights[0]
         assert np.isclose(w.sum(), 1.0) and (w > 0).all()
         # The kernel's point is where the normal is parallel to H: f = 1 there.
-        assert naive.unit(w @ normals) @ Z >= 1.0 - 1e-12
-        assert np.abs(w - twin_w).max() <= 0.05
+        assert naive.unit(w @ normals) @ Z >= 1.0 - HL_PEAK_ROUNDING_ATOL
+        assert np.abs(w - twin_w).max() <= HL_INTERIOR_WEIGHTS_ATOL
 
 
 def test_specular_helper_matches_twin():
@@ -317,7 +323,7 @@ def test_specular_helper_matches_twin():
             n, h, l = random_unit(rng), random_unit(rng), random_unit(rng)
             got = hl._specular(0.7, shininess, *n, *h, *l)
             want = naive.specular(0.7, shininess, n, h, l)
-            assert np.isclose(got, want, rtol=1e-9, atol=1e-15)
+            assert np.isclose(got, want, rtol=LIGHTING_RTOL, atol=HL_SPECULAR_ATOL)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -382,7 +388,7 @@ def test_paper_mode_can_crack_where_adaptive_does_not():
     paper = run("paper", m, mats, lights, eye, 0.01)
     check_valid(paper, m)
     on_shared_edge = [v for v in range(4, len(paper.positions))
-                      if abs(paper.positions[v, 1]) < 1e-12]
+                      if abs(paper.positions[v, 1]) < FLOAT64_ATOL]
     assert len(on_shared_edge) == 1  # only face 0 put a vertex on edge 0-1
     assert t_junctions(paper, m) != []
     adaptive = run("adaptive", m, mats, lights, eye, 0.01)
@@ -441,7 +447,7 @@ def test_face_parent_class_depth_track_the_original_face():
     centroids = result.positions[result.faces].mean(axis=1)
     for f in range(len(result.faces)):
         b = naive.barycentric_in(positions[faces[result.face_parent[f]]], centroids[f:f + 1])
-        assert (b >= -1e-9).all()
+        assert (b >= -HL_BARYCENTRIC_ATOL).all()
 
 
 def test_adaptive_meets_quality_bar_against_phong():
@@ -480,8 +486,8 @@ def test_symmetric_edge_peak_missed_by_paper_found_by_adaptive():
     check_valid(adaptive, m)
     assert adaptive.stats["split_2"] == 1
     new = adaptive.positions[3]
-    assert np.allclose(new, [0.0, 0.0, 0.0], atol=1e-12)  # the midpoint of edge 0-1
-    assert np.allclose(adaptive.normals[3], Z, atol=1e-12)
+    assert np.allclose(new, [0.0, 0.0, 0.0], atol=FLOAT64_ATOL)  # the midpoint of edge 0-1
+    assert np.allclose(adaptive.normals[3], Z, atol=FLOAT64_ATOL)
 
 
 def test_interior_peak_missed_by_paper_found_by_adaptive():
@@ -498,7 +504,7 @@ def test_interior_peak_missed_by_paper_found_by_adaptive():
     assert (adaptive.face_class == 5).all()
     # The first new vertex is the centre; its normal is H at the centroid (z to ~1e-10 with
     # the viewer 1e9 away).
-    assert np.allclose(adaptive.normals[3], Z, atol=1e-9)
+    assert np.allclose(adaptive.normals[3], Z, atol=HL_FAR_VIEWER_ATOL)
     one_level = run("adaptive", m, mats, sun(Z), FAR_EYE, 0.01, max_depth=1)
     assert one_level.stats["triangles_out"] == 3 and (one_level.faces[:, 2] == 3).all()
 
@@ -562,7 +568,7 @@ def test_hard_case(name, mode):
         # No split point at (or a hair from) a corner: T_EPS keeps them apart.
         new = result.positions[3:]
         gaps = np.linalg.norm(new[:, None, :] - TRIANGLE[None, :, :], axis=2)
-        assert gaps.min(initial=1.0) > 1e-7
+        assert gaps.min(initial=1.0) > HL_CORNER_GAP
 
 
 @pytest.mark.parametrize("kind", ["equal", "1e-8_apart", "antiparallel", "at_vertex",
@@ -575,7 +581,7 @@ def test_edge_peak_hard_cases(kind):
     elif kind == "1e-8_apart":
         a, b = tilted(0.5e-8, np.pi), tilted(0.5e-8, 0.0)
         t = hl._arc_peak_t(*a, *b, *Z)
-        assert abs(t - 0.5) <= 1e-6  # symmetric: the peak is the middle, to 1e-6 in t
+        assert abs(t - 0.5) <= HL_SYMMETRIC_PEAK_T_ATOL  # symmetric: the peak is the middle
         t_off = hl._arc_peak_t(*a, *b, *tilted(0.1, 0.0))  # H far beyond b: peak at b
         assert t_off == -1.0
     elif kind == "antiparallel":
@@ -636,7 +642,8 @@ def test_scene_scale_does_not_change_decisions(scale):
         check_valid(got, m)
         assert ref.stats["triangles_out"] > len(faces)
         assert np.array_equal(got.faces, ref.faces)
-        assert np.allclose(got.positions / scale, ref.positions, rtol=0, atol=1e-9)
+        assert np.allclose(got.positions / scale, ref.positions, rtol=0,
+                           atol=HL_SCALE_INVARIANCE_ATOL)
 
 
 def test_float32_and_float64_inputs_agree_and_compile_once():

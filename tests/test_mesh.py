@@ -10,6 +10,7 @@ from gouraud.io.mesh_file import load_mesh
 from tests import naive_mesh
 from tests.conftest import shared_mesh
 from tests.render_helpers import write
+from tests.tolerances import FILE_NORMAL_ATOL, FLOAT64_ATOL
 
 TETRA_OBJ = """v 0 0 0
 v 1 0 0
@@ -25,13 +26,13 @@ f 2 3 4
 def test_obj_without_normals_gets_unit_outward_smooth_normals(tmp_path):
     mesh, report = load_mesh(write(str(tmp_path / "t.obj"), TETRA_OBJ))
     assert not report.had_file_normals
-    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=FLOAT64_ATOL)
     centroid = mesh.positions.mean(axis=0)
     assert (np.einsum("ij,ij->i", mesh.normals, mesh.positions - centroid) > 0).all()
     # Vertex 0 sits at a corner with three right angles: equal angle weights, so its normal is
     # the normalized sum of the three face normals (-x, -y, -z).
     v0 = np.argmin(np.linalg.norm(mesh.positions, axis=1))
-    np.testing.assert_allclose(mesh.normals[v0], -np.ones(3) / np.sqrt(3), atol=1e-12)
+    np.testing.assert_allclose(mesh.normals[v0], -np.ones(3) / np.sqrt(3), atol=FLOAT64_ATOL)
 
 
 def test_angle_weighting_against_hand_computed_normal():
@@ -43,7 +44,7 @@ def test_angle_weighting_against_hand_computed_normal():
     fn_b = np.cross(pos[4] - pos[0], pos[3] - pos[0])
     fn_b /= np.linalg.norm(fn_b)
     expected = np.pi / 2 * np.array([0, 0, 1.0]) + np.pi / 4 * fn_b
-    np.testing.assert_allclose(n, expected, atol=1e-12)
+    np.testing.assert_allclose(n, expected, atol=FLOAT64_ATOL)
 
 
 def test_file_normals_are_kept():
@@ -54,13 +55,13 @@ def test_file_normals_are_kept():
     vn = np.array([list(map(float, l.split()[1:4])) for l in open(path) if l.startswith("vn ")])
     vn /= np.linalg.norm(vn, axis=1, keepdims=True)
     d = np.abs(mesh.normals[:, None, :] - vn[None, :, :]).max(axis=2).min(axis=1)
-    assert d.max() < 1e-6
+    assert d.max() < FILE_NORMAL_ATOL
 
 
 def test_flat_file_normals_stay_flat():
     mesh, _ = load_mesh(shared_mesh("cube_compressed.obj"))
     n = mesh.normals
-    assert np.allclose(np.abs(n).max(axis=1), 1.0, atol=1e-6)  # axis aligned, as in the file
+    assert np.allclose(np.abs(n).max(axis=1), 1.0, atol=FILE_NORMAL_ATOL)  # axis aligned (the file)
     assert len(mesh.positions) == 24  # 8 corners x 3 sides: hard edges are not welded
 
 
@@ -75,7 +76,7 @@ def test_ply_and_zero_length_normals_repaired():
     assert report.dropped_duplicate_faces == 6
     assert report.repaired_normals == 22  # the used vertices SOURCES.md lists as zero-length
     assert np.isfinite(mesh.normals).all()
-    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=FLOAT64_ATOL)
 
 
 def test_uv_seams_do_not_crease_shading():
@@ -382,7 +383,7 @@ def test_the_memory_benchmark_torus_loads_clean(tmp_path):
         assert len(mesh.faces) == len(faces) >= 5000 and len(mesh.positions) == len(pos)
         assert report == (0, 0, normals, 0, 0, 0)
         if normals:  # the file's analytic normals, welded with their positions
-            assert np.abs(np.linalg.norm(mesh.normals, axis=1) - 1).max() < 1e-6
+            assert np.abs(np.linalg.norm(mesh.normals, axis=1) - 1).max() < FILE_NORMAL_ATOL
 
 
 def test_real_meshes_come_only_from_the_setting(tmp_path, monkeypatch):

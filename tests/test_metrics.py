@@ -6,10 +6,7 @@ import numpy as np
 import pytest
 
 from gouraud import metrics
-
-# Hand-computed values are exact decimals; float64 arithmetic on them rounds at ~1e-16.
-HAND_ATOL = 1e-12
-
+from tests.tolerances import FLOAT64_ATOL, PSNR_DB_ATOL, SHARED_WORK_RTOL
 
 def two_pixels(p0, p1):
     """(1, 2, 3) image with pixels p0 and p1."""
@@ -23,19 +20,20 @@ B = two_pixels((0.1, 0.2, 0.2), (0.0, 0.0, 0.4))
 
 
 def test_rmse_max_psnr_by_hand():
-    assert metrics.rmse(A, B) == pytest.approx(math.sqrt(1.0 / 24.0), abs=HAND_ATOL)
+    assert metrics.rmse(A, B) == pytest.approx(math.sqrt(1.0 / 24.0), abs=FLOAT64_ATOL)
     assert metrics.image_errors(A, B, A, with_flip=False)["max_abs"] == pytest.approx(
-        0.4, abs=HAND_ATOL)
-    assert metrics.psnr(A, B) == pytest.approx(10.0 * math.log10(24.0), abs=1e-9)
+        0.4, abs=FLOAT64_ATOL)
+    assert metrics.psnr(A, B) == pytest.approx(10.0 * math.log10(24.0), abs=PSNR_DB_ATOL)
     # peak 2: peak^2 = 4 adds 10 log10(4) dB.
-    assert metrics.psnr(A, B, peak=2.0) == pytest.approx(10.0 * math.log10(96.0), abs=1e-9)
+    assert metrics.psnr(A, B, peak=2.0) == pytest.approx(10.0 * math.log10(96.0),
+                                                         abs=PSNR_DB_ATOL)
 
 
 def test_mask_selects_pixels():
     first = np.array([[True, False]])
     # Only pixel 0: (0.01 + 0.04 + 0.04) / 3 = 0.03.
-    assert metrics.rmse(A, B, first) == pytest.approx(math.sqrt(0.03), abs=HAND_ATOL)
-    assert metrics.rmse(A, B, ~first) == pytest.approx(math.sqrt(0.16 / 3.0), abs=HAND_ATOL)
+    assert metrics.rmse(A, B, first) == pytest.approx(math.sqrt(0.03), abs=FLOAT64_ATOL)
+    assert metrics.rmse(A, B, ~first) == pytest.approx(math.sqrt(0.16 / 3.0), abs=FLOAT64_ATOL)
 
 
 def test_identical_and_empty_guards():
@@ -65,7 +63,7 @@ def test_luminance_and_highlight_mask():
     # pure green 0.07 -> 0.050064 (in, just); pure red 0.2 -> 0.04252 (out, though brighter in R).
     spec = np.array([[[0.1, 0.1, 0.1], [0.04, 0.04, 0.04]],
                      [[0.0, 0.07, 0.0], [0.2, 0.0, 0.0]]])
-    assert metrics.luminance(spec)[1, 0] == pytest.approx(0.050064, abs=HAND_ATOL)
+    assert metrics.luminance(spec)[1, 0] == pytest.approx(0.050064, abs=FLOAT64_ATOL)
     assert metrics.highlight_mask(spec, 0.05).tolist() == [[True, False], [True, False]]
     # The default level is the documented module constant.
     assert metrics.highlight_mask(spec).tolist() == (metrics.luminance(spec) >
@@ -81,8 +79,8 @@ def test_peak_recovery_by_hand():
     img[0, 1] += 0.25       # the method's brightest highlight pixel: +0.25, elsewhere
     mask = metrics.highlight_mask(ref - base, 0.05)
     assert mask.tolist() == [[True, True], [False, False]]
-    assert metrics.peak_recovery(img, ref, base, mask) == pytest.approx(0.5, abs=HAND_ATOL)
-    assert metrics.peak_recovery(ref, ref, base, mask) == pytest.approx(1.0, abs=HAND_ATOL)
+    assert metrics.peak_recovery(img, ref, base, mask) == pytest.approx(0.5, abs=FLOAT64_ATOL)
+    assert metrics.peak_recovery(ref, ref, base, mask) == pytest.approx(1.0, abs=FLOAT64_ATOL)
 
 
 def test_peak_recovery_guards():
@@ -117,8 +115,8 @@ def test_image_errors_of_reference_is_zero():
     assert e["psnr"] == math.inf and e["peak_recovery"] == 1.0 and e["highlight_pixels"] == 4
     g = metrics.image_errors(base, ref, base, with_flip=False)
     # Missing the highlight entirely: error 0.4 on the 4 mask pixels, recovery 0.
-    assert g["highlight_rmse"] == pytest.approx(0.4, abs=HAND_ATOL)
-    assert g["peak_recovery"] == pytest.approx(0.0, abs=HAND_ATOL)
+    assert g["highlight_rmse"] == pytest.approx(0.4, abs=FLOAT64_ATOL)
+    assert g["peak_recovery"] == pytest.approx(0.0, abs=FLOAT64_ATOL)
     assert math.isnan(g["flip"])
 
 
@@ -136,5 +134,5 @@ def test_image_errors_matches_single_functions(rng):
                     peak_recovery=metrics.peak_recovery(img, ref, base, mask),
                     flip=metrics.flip(img, ref))
     for key, value in expected.items():
-        assert e[key] == pytest.approx(value, rel=1e-12), key
+        assert e[key] == pytest.approx(value, rel=SHARED_WORK_RTOL), key
     assert e["highlight_pixels"] == mask.sum() and e["highlight_level"] == 0.1

@@ -6,6 +6,7 @@ import pytest
 from tests.render_helpers import render
 from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import SCENES
+from tests.tolerances import MIRROR_COVERAGE_RTOL, PEAK_RECOVERY
 
 
 @pytest.mark.parametrize("mode", ["flat", "gouraud", "phong"])
@@ -32,7 +33,7 @@ def test_mirroring_scale_keeps_faces_front(tmp_path):
                            cull_backfaces=True)
     a = render(scene).extras["vis"].face >= 0
     b = render(plain).extras["vis"].face >= 0
-    assert a.sum() > 100 and abs(int(a.sum()) - int(b.sum())) < 0.02 * b.sum()
+    assert a.sum() > 100 and abs(int(a.sum()) - int(b.sum())) < MIRROR_COVERAGE_RTOL * b.sum()
 
 
 def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_is():
@@ -52,4 +53,4 @@ def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_
     unflagged = covered & ~flags[piece]
     np.testing.assert_array_equal(h.image[unflagged], g.image[unflagged])
     # The highlight lies on flagged faces: hybrid shows Phong's peak there, Gouraud does not.
-    assert h.image.max() >= 0.9 * p.image.max() > g.image.max()
+    assert h.image.max() >= PEAK_RECOVERY * p.image.max() > g.image.max()

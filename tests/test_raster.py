@@ -7,6 +7,7 @@ from gouraud.kernels import raster
 from gouraud.kernels.clip import MAX_POLY, clip_polygon
 from tests import naive
 from tests.render_helpers import soup_setup
+from tests.tolerances import FLOAT64_ATOL, SNAPPED_BARYCENTRIC_ATOL, VIS_FLOAT32_ATOL
 
 
 def clip_from_px(tri_px, width, height, z=0.0):
@@ -147,8 +148,8 @@ def test_perspective_correct_barycentrics():
     assert len(ys) > 20
     for y, x in zip(ys, xs):
         b = naive.perspective_barycentrics(px, w, x, y)
-        assert abs(vis.b1[y, x] - b[1]) < 2e-3  # snapping moves corners up to 1/512 px
-        assert abs(vis.b2[y, x] - b[2]) < 2e-3
+        assert abs(vis.b1[y, x] - b[1]) < SNAPPED_BARYCENTRIC_ATOL
+        assert abs(vis.b2[y, x] - b[2]) < SNAPPED_BARYCENTRIC_ATOL
 
 
 def test_near_plane_clipping_never_divides_by_nonpositive_w():
@@ -160,17 +161,19 @@ def test_near_plane_clipping_never_divides_by_nonpositive_w():
                      np.empty((MAX_POLY, 3)))
     assert n >= 3
     w, z = poly[:n, 3], poly[:n, 2]
-    assert (w > 0).all() and (z >= -w - 1e-12).all()
+    assert (w > 0).all() and (z >= -w - FLOAT64_ATOL).all()
     # The clipped corners' barycentrics reproduce their clip positions.
-    np.testing.assert_allclose(bary[:n] @ clip_pos, poly[:n], atol=1e-12)
+    np.testing.assert_allclose(bary[:n] @ clip_pos, poly[:n], atol=FLOAT64_ATOL)
     tris = raster.setup_triangles(clip_pos, np.array([[0, 1, 2]], np.int32), 32, 32)
     assert len(tris.face) == n - 2 and (tris.clip_ref >= 0).all()
-    np.testing.assert_allclose(tris.clip_bary.sum(axis=2), 1.0, atol=1e-12)
+    np.testing.assert_allclose(tris.clip_bary.sum(axis=2), 1.0, atol=FLOAT64_ATOL)
     vis = raster.rasterize(tris, 32, 32)
     covered = vis.face >= 0
     assert covered.any()
-    assert np.isfinite(vis.depth[covered]).all() and (np.abs(vis.depth[covered]) <= 1 + 1e-6).all()
-    assert (vis.b1[covered] >= -1e-6).all() and (vis.b2[covered] >= -1e-6).all()
+    assert np.isfinite(vis.depth[covered]).all()
+    assert (np.abs(vis.depth[covered]) <= 1 + VIS_FLOAT32_ATOL).all()
+    assert (vis.b1[covered] >= -VIS_FLOAT32_ATOL).all()
+    assert (vis.b2[covered] >= -VIS_FLOAT32_ATOL).all()
 
 
 def test_triangle_behind_the_eye_is_culled():

@@ -5,7 +5,7 @@ from hypothesis import given, settings, strategies as st
 
 from gouraud.kernels.lighting import TERMS_ALL, blinn_phong, make_lights, make_materials, shade_vertices, specular_power
 from tests import naive
-from tests.tolerances import LIGHTING_ATOL, LIGHTING_RTOL
+from tests.tolerances import FLOAT64_ATOL, LIGHTING_ATOL, LIGHTING_RTOL
 
 
 def unit(v):
@@ -83,5 +83,5 @@ def test_oriented_face_normals_match_numpy(rng):
     ref = face_normals(pos, faces)
     flip = np.einsum("ij,ij->i", ref, vn[faces].sum(axis=1)) < 0
     ref[flip] *= -1
-    np.testing.assert_allclose(out, ref, atol=1e-12)
+    np.testing.assert_allclose(out, ref, atol=FLOAT64_ATOL)
     assert (out[0] == 0).all()

@@ -9,12 +9,7 @@ from gouraud.pipeline import WorldMesh
 from gouraud.geometry.subdivide import subdivide_once, subdivision_levels, uniform_subdivide
 from tests.conftest import SCENES
 from tests.naive_mesh import edge_use_counts, triangle_areas
-
-# Sum of piece areas vs parent area: cross products of coordinate differences of magnitude ~1,
-# rounded at ~1e-16 each, summed over a few thousand faces.
-AREA_RTOL = 1e-12
-UNIT_ATOL = 1e-12
-
+from tests.tolerances import FLOAT64_ATOL, SUBDIVIDE_AREA_RTOL
 
 def world_from_file(name):
     mesh, _ = load_mesh(os.path.join(SCENES, "meshes", name))
@@ -61,7 +56,7 @@ def test_area_kept_per_parent():
     # Pieces of parent i are rows 4i..4i+3 and tile it exactly (midpoints stay in its plane).
     pieces = triangle_areas(out.positions, out.faces).reshape(-1, 4).sum(axis=1)
     np.testing.assert_allclose(pieces, triangle_areas(world.positions, world.faces),
-                               rtol=AREA_RTOL)
+                               rtol=SUBDIVIDE_AREA_RTOL)
 
 
 def test_closed_mesh_stays_closed_and_oriented():
@@ -86,10 +81,10 @@ def test_midpoints_and_unit_normals():
                                          world.positions[parents[:, 1]]) * 0.5)
     np.testing.assert_array_equal(p[c], (world.positions[parents[:, 2]] +
                                          world.positions[parents[:, 0]]) * 0.5)
-    np.testing.assert_allclose(np.linalg.norm(out.normals, axis=1), 1.0, atol=UNIT_ATOL)
+    np.testing.assert_allclose(np.linalg.norm(out.normals, axis=1), 1.0, atol=FLOAT64_ATOL)
     expected = world.normals[parents[:, 1]] + world.normals[parents[:, 2]]
     expected /= np.linalg.norm(expected, axis=1, keepdims=True)
-    np.testing.assert_allclose(out.normals[b], expected, atol=UNIT_ATOL)
+    np.testing.assert_allclose(out.normals[b], expected, atol=FLOAT64_ATOL)
 
 
 def test_seam_with_split_indices_has_no_crack():
@@ -113,4 +108,4 @@ def test_antiparallel_normals_fall_back():
                       np.zeros(3, np.int32), np.zeros(1, np.int32))
     out = subdivide_once(world)
     assert np.isfinite(out.normals).all()
-    np.testing.assert_allclose(np.linalg.norm(out.normals, axis=1), 1.0, atol=UNIT_ATOL)
+    np.testing.assert_allclose(np.linalg.norm(out.normals, axis=1), 1.0, atol=FLOAT64_ATOL)

@@ -21,7 +21,7 @@ ANALYTIC_ATOL = 1e-6
 # Compared here with ks = 0 so the only difference is interpolation rounding (float32 output).
 FLAT_NORMALS_ATOL = 2e-6
 
-# ---- Highlight classification and splitting (renderer/highlight.py) -------------------------
+# ---- Highlight classification and splitting (gouraud.highlight) ----------------------------
 
 # Dense sampling used by the highlight twins: edge samples (t step 5e-5) and the barycentric
 # grid for interior peaks (step 1/300). Enough to put a sampled maximum of f within ~1e-6 of
@@ -80,7 +80,8 @@ HL_ADAPTIVE_MAX_ERROR = 0.1
 # sides, so they cannot open; 0.2% bounds the silhouette effect with margin.
 WATERTIGHT_COVERAGE_DIFF = 0.002
 
-# The issue's bar: adaptive recovers at least 90% of Phong's peak where the paper misses it.
+# The issue's bar: adaptive recovers at least 90% of Phong's peak where the paper misses it
+# (hybrid, lit per pixel on the faces it flags, is held to it too).
 PEAK_RECOVERY = 0.9
 # "Missed": the method shows less than half of Phong's peak value.
 PEAK_MISSED = 0.5
@@ -123,3 +124,104 @@ PEER_GL_COVERAGE_DIFF = 0.002
 # with colours below ~4 that bounds the difference near 1e-6, so 1e-5 leaves room without
 # hiding a wrong vertex, side or light (those move pixels by > 1e-2).
 TILE_COLOUR_ATOL = 1e-5
+
+# ---- Float64 arithmetic, meshes, metrics ----------------------------------------------------
+
+# A float64 result of order 1 against the same value computed another way (a normalized vector's
+# norm, a normal, a midpoint, barycentrics summing to 1, a hand-computed decimal, one sum in
+# another order): each operation rounds at ~1e-16 and tens of them stay below 1e-14; any real
+# error (a wrong weight, term or index) is far above 1e-12.
+FLOAT64_ATOL = 1e-12
+
+# Sum of the four pieces' areas vs the parent's (uniform subdivision): cross products of
+# coordinate differences of magnitude ~1, rounded at ~1e-16 each, summed over a few thousand
+# faces.
+SUBDIVIDE_AREA_RTOL = 1e-12
+
+# Normals read from a file (text with about 6 significant digits, or float32 PLY) and normalized
+# in float64: within ~1e-7 of the file's direction.
+FILE_NORMAL_ATOL = 1e-6
+
+# PSNR in dB (values 10-20) of hand-made images: float64 MSE through log10 rounds at ~1e-14 dB.
+PSNR_DB_ATOL = 1e-9
+
+# metrics.image_errors shares one difference image between the metrics; its means and maxima
+# group the same float64 terms in another order than the single functions: ~1e-14 relative.
+SHARED_WORK_RTOL = 1e-12
+
+# ---- Images read back, the visibility buffer ------------------------------------------------
+
+# A value read back from an 8-bit sRGB PNG: half a code step (the encode rounds to the nearest
+# of 255), plus float32 rounding of the decode.
+EIGHT_BIT_ATOL = 0.5 / 255 + 1e-6
+
+# A value near 0.8 stored as half float (11-bit significand): rounded by at most 2.4e-4.
+HALF_FLOAT_ATOL = 1e-3
+# The norm of a unit normal stored as three half floats: each rounds by up to 2^-11 of itself,
+# the norm by up to ~1e-3.
+HALF_FLOAT_NORM_ATOL = 2e-3
+
+# Error-map colours against their stops: float32 image values through the float64 sRGB curve
+# (slope up to 12.92 times the 6e-8 float32 rounding).
+ERROR_MAP_STOP_ATOL = 1e-6
+
+# Depth and barycentrics are float32 in the visibility buffer: values on the edge of their range
+# ([-1, 1], >= 0) overshoot it by rounding only (~6e-8).
+VIS_FLOAT32_ATOL = 1e-6
+
+# The rasterizer's barycentrics (corners snapped to 1/256 pixel) against the unsnapped
+# triangle's: snapping moves a corner by up to 1/512 px, ~1e-4 of the test's 20-pixel triangle,
+# amplified up to 4x by the perspective division (corner w 1 to 4).
+SNAPPED_BARYCENTRIC_ATOL = 2e-3
+
+# Coverage of a mesh mirrored by its transform (winding flipped with it) vs the mesh itself: the
+# low-poly sphere is not mirror-symmetric, so its silhouette pixels differ; 2% of the covered
+# pixels bounds that while a lost front side (culling the wrong faces) changes far more.
+MIRROR_COVERAGE_RTOL = 0.02
+
+# ---- Highlight twins: more float64 bounds (tests/test_highlight.py) -------------------------
+
+# Absolute floor of the piece-area check, in units of R^2 (R the largest coordinate): pieces of
+# near-zero area round at ~1e-16 R^2, so the relative HL_AREA_RTOL alone would be too tight.
+HL_AREA_ATOL = 1e-15
+
+# A piece with area below this times R^2 is a sliver (a split at t near 0 or 1): the
+# least-squares barycentrics in its plane are ill-conditioned, so coverage is not sampled in it.
+HL_DEGENERATE_AREA = 1e-12
+
+# An output vertex on an input boundary edge (a split point at parameter t) lies within rounding
+# (~1e-16 R) of the segment; 1e-9 tells on from off.
+HL_ON_SEGMENT_ATOL = 1e-9
+
+# HL_DECISION_BAND's absolute floor, for q ~ 0.
+HL_DECISION_BAND_ABS = 1e-6
+
+# Paper-mode edges whose sampled peak lies within this of a vertex (in t) are not compared: so
+# close to a vertex the twin's grid (step 5e-5) and the kernel's T_EPS window may put the peak
+# at the vertex (no split) or just inside the edge; 1e-3 is 20 grid steps.
+HL_NEAR_VERTEX_T = 1e-3
+
+# The kernel's interior peak (barycentric weights) vs the twin's best grid point (step 1/300):
+# the grid point lies about a step from the true peak; 0.05 (15 steps) is a wide margin that
+# still fails a point misplaced by a twentieth of the triangle.
+HL_INTERIOR_WEIGHTS_ATOL = 0.05
+
+# The specular kernel vs the twin where pow() underflows towards 0 and the relative test
+# (LIGHTING_RTOL) says nothing: S <= 0.7 here, so 1e-15 is a few ulps.
+HL_SPECULAR_ATOL = 1e-15
+
+# H at a point of a unit-size scene with the eye 1e9 away differs from the eye's direction by
+# under 1e-9 (the parallax of a unit offset), so the normal inserted at H equals it to that.
+HL_FAR_VIEWER_ATOL = 1e-9
+
+# Split points keep T_EPS = 1e-6 of the edge parameter from the corners: on the test triangle
+# (edges >= 1.8) at least 1.8e-6 in space; 1e-7 leaves a margin and is far from 0.
+HL_CORNER_GAP = 1e-7
+
+# Normals 1e-8 apart, symmetric about H: the peak is the middle; rounding of their difference
+# (relative ~1e-16 / 1e-8) moves t by ~1e-8.
+HL_SYMMETRIC_PEAK_T_ATOL = 1e-6
+
+# Splitting a copy scaled by 1e-6 or 1e6 and scaling back: the same faces (asserted exactly)
+# and points equal up to rounding of the interpolation at the other scale.
+HL_SCALE_INVARIANCE_ATOL = 1e-9
