@@ -1,10 +1,10 @@
-"""The one Numba preset every kernel uses."""
+"""The Numba presets every kernel uses: one fastmath set, on-disk caching."""
 import os
 
 # Numba's OpenMP layer lets idle worker threads spin (libgomp's "active" default). On a machine
-# shared with other processes a spinning thread steals the core the working one needs: measured
-# here, a 64x48 render took 36 ms on 2 threads with another process busy, 0.4 ms with passive
-# waiting. Set before numba starts its threads; the user's own setting wins.
+# shared with other processes a spinning thread takes the core the working one needs: a 64x48
+# render on 2 cores with another process busy takes 36 ms so, 0.4 ms with passive waiting. Set
+# before numba starts its threads; the user's own setting wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba  # noqa: E402

@@ -30,6 +30,7 @@ def available_bytes():
 
 
 def estimate_bytes(width, height, triangles, vertices):
+    """Peak bytes of a render by the per-pixel, per-triangle and per-vertex costs above."""
     return (width * height * BYTES_PER_PIXEL + triangles * BYTES_PER_TRIANGLE
             + vertices * BYTES_PER_VERTEX)
 

@@ -126,7 +126,7 @@ def peak_recovery(image, reference, reference_ks0, mask):
 def flip(image, reference):
     """Mean LDR-FLIP error (NVIDIA's perceptual metric, 0 = identical, 1 = worst) of two linear
     (H, W, 3) images, compared as a display shows them: clamped to [0, 1] and sRGB-encoded
-    (renderer.image_io.srgb_encode), at FLIP's default 67 pixels per degree. The flip_evaluator
+    (gouraud.io.image.srgb_encode), at FLIP's default 67 pixels per degree. The flip_evaluator
     package computes it locally (no download)."""
     import flip_evaluator
 

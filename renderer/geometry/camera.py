@@ -1,4 +1,5 @@
-"""OpenGL look-at and perspective matrices (right-handed world, camera looks down -Z)."""
+"""Camera and object matrices in OpenGL's conventions (right-handed world, camera looks down
+-Z), and the automatic framing of a bare mesh."""
 import math
 
 import numpy as np
@@ -53,7 +54,7 @@ def auto_camera(lo, hi, aspect, fov_y=40.0):
     radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-12)
     half = math.radians(fov_y) / 2.0
     half_narrow = min(half, math.atan(math.tan(half) * aspect))
-    distance = radius / math.sin(half_narrow) * 1.05
+    distance = radius / math.sin(half_narrow) * 1.05  # a 5% margin around the sphere
     eye = centre + np.array([0.0, 0.0, distance])
     return Camera(tuple(eye), tuple(centre), (0.0, 1.0, 0.0), fov_y,
                   near=max(distance - radius * 1.5, distance * 1e-3), far=distance + radius * 1.5)

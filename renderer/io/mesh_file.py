@@ -1,5 +1,6 @@
-"""Read mesh files into raw arrays: plain OBJ and PLY with numpy, every other format through
-trimesh (the project's only trimesh import); then repaired by geometry.mesh.clean_mesh."""
+"""Read mesh files into arrays and repair them (geometry.mesh.clean_mesh). Plain OBJ and PLY
+files are read with numpy; every other file, including OBJ and PLY files the plain readers do not
+accept, goes through trimesh (the library's only trimesh import)."""
 import os
 
 import numpy as np
@@ -67,7 +68,7 @@ def _parts_trimesh(path):
 # bunny at 1920x1080 together. Most meshes are files of the plainest kind, which numpy reads in a
 # few passes. These readers accept only that kind, exactly, and return None for anything else
 # (other records, odd whitespace, short lines, bad numbers, indices out of range, ...), which
-# then goes to trimesh: so errors, and every file they do not accept, behave as before. For the
+# then goes to trimesh: so errors, and every file they do not accept, are trimesh's. For the
 # files they accept they give what trimesh.load(path, process=False) gives (tests compare the
 # two on every shared mesh and on generated files).
 
