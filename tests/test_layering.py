@@ -33,6 +33,11 @@ IO_LIBRARIES = {"OpenImageIO", "trimesh", "click"}
 JIT_IO_ALLOWED_IN_FUNCTIONS = {
     "io.image": "the 8-bit sRGB encode kernel sits beside the image writer, its one user",
 }
+# Upward imports allowed inside functions only (never when the module loads), with the reason.
+# Remove an entry once nothing needs it.
+UPWARD_ALLOWED_IN_FUNCTIONS = {
+    ("pipeline", "warmup"): "pipeline.warm_up stays importable (benchmarks import it there)",
+}
 
 RANK = {name: rank for rank, (name, _) in enumerate(LAYERS)}
 _parse = functools.lru_cache(maxsize=None)(ast.parse)  # the tests below re-check the real tree
@@ -140,6 +145,8 @@ def violations(sources):
             target_layer = layer_of(target, packages)
             if target_layer is None:
                 continue  # reported as the target's own problem
+            if nested and (module, target) in UPWARD_ALLOWED_IN_FUNCTIONS:
+                continue
             if RANK[target_layer] > RANK[layer]:
                 problems.append(f"{where}: {module} ({layer}) imports {target} "
                                 f"({target_layer}, a higher layer)")
@@ -197,6 +204,15 @@ def test_a_stage_importing_the_driver_fails():
     assert violations(real_with(newstage="from .pipeline import render\n")) != []
     # The top may.
     assert violations(real_with(api="from .pipeline import render\n")) == []
+
+
+def test_an_allowed_upward_import_only_inside_functions():
+    pipeline = library_sources()["pipeline"]
+    assert violations(real_with(pipeline=pipeline + "\nfrom .warmup import warm_up\n")) == [
+        f"pipeline:{pipeline.count(chr(10)) + 2}: pipeline (driver) imports warmup (top, a "
+        "higher layer)"]
+    lazy = pipeline + "\n\ndef probe():\n    from .api import render_file\n"
+    assert violations(real_with(pipeline=lazy)) != []  # only the listed pair
 
 
 def test_a_lower_layer_importing_a_higher_one_fails():
