@@ -21,7 +21,8 @@ PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, PROJECT)
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from gouraud.pipeline import load_world, render, warm_up  # noqa: E402
+from gouraud.pipeline import load_world, render  # noqa: E402
+from gouraud.warmup import warm_up  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.io.scene import (Camera, Light, Material, Scene, SceneObject,  # noqa: E402
                             load_scene, scene_for_mesh, with_overrides)

@@ -15,7 +15,7 @@ Method of measurement
   exists, and calls numba.set_num_threads(T) (gouraud.api.set_threads) for ours. llvmpipe's T
   threads rasterize and shade fragments; its vertex processing and binning run on the calling
   thread. The workers run one after the other, never at the same time.
-- In a worker: kernels compiled first (pipeline.warm_up per shading, timed apart), meshes
+- In a worker: kernels compiled first (warmup.warm_up per shading, timed apart), meshes
   generated in memory and uploaded to GL once per mesh, then per case (scene, resolution) the
   four configurations ours-gouraud, GL-gouraud, ours-phong, GL-phong each render once untimed
   (warm; these renders give the correctness images), then `repeats` rounds interleaved
@@ -67,7 +67,8 @@ import peer_gl  # noqa: E402
 from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
 from generate_meshes import torus  # noqa: E402
 from gouraud.geometry import camera as cam  # noqa: E402
-from gouraud.pipeline import render, warm_up  # noqa: E402
+from gouraud.pipeline import render  # noqa: E402
+from gouraud.warmup import warm_up  # noqa: E402
 from gouraud.types import WorldMesh  # noqa: E402
 from gouraud.io.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
                             SceneObject)

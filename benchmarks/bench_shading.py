@@ -53,7 +53,8 @@ if PROJECT not in sys.path:
 
 from gouraud import metrics  # noqa: E402
 from gouraud.compare import without_specular  # noqa: E402
-from gouraud.pipeline import load_world, render, warm_up  # noqa: E402
+from gouraud.pipeline import load_world, render  # noqa: E402
+from gouraud.warmup import warm_up  # noqa: E402
 from gouraud.io.scene import load_scene, scene_for_mesh, with_overrides  # noqa: E402
 from gouraud.modes import SHADING_MODES  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402

@@ -71,12 +71,3 @@ def render_reference(scene, world=None):
     """(H, W, 3) float32: the scene's colour image in the reference mode (Phong), the image the
     error map and `compare` measure against. world: the unsplit WorldMesh, if loaded."""
     return render(with_overrides(scene, shading=REFERENCE, outputs=("color",)), world=world).image
-
-
-def __getattr__(name):
-    # warm_up lives above the driver (it calls render) but stays importable from here.
-    if name == "warm_up":
-        from .warmup import warm_up
-
-        return warm_up
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -31,7 +31,7 @@ def test_second_run_loads_every_kernel_from_the_cache(tmp_path):
 WARM_UP_CHECK = """
 import sys
 from numba.core import event
-from gouraud import pipeline
+from gouraud import pipeline, warmup
 from gouraud.io.scene import load_scene, with_overrides
 from gouraud.modes import MODES
 from gouraud.warmup import grid_world
@@ -54,7 +54,7 @@ for shading in sys.argv[2:]:
     for width, height in ((320, 240), (32, 24)):  # per-triangle planes, then the dense path
         scene = with_overrides(load_scene(sys.argv[1]), shading=shading, width=width,
                                height=height)
-        pipeline.warm_up(scene)
+        warmup.warm_up(scene)
         seen.clear()
         w = with_edge_table(world) if MODES[shading].edge_table else world
         pipeline.render(scene, world=w)

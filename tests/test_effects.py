@@ -126,7 +126,7 @@ def test_explain_prints_the_plan(tmp_path):
 
 
 def test_kernels_compile_once(tmp_path):
-    from gouraud import pipeline
+    from gouraud import warmup
     from gouraud.kernels import lighting as shading
     from gouraud.kernels import tiles
     # One machine-code version per kernel whatever the scene's effects: the mask is a run-time
@@ -137,7 +137,7 @@ def test_kernels_compile_once(tmp_path):
     shiny = quad_scene(str(tmp_path / "shiny"), material="ks = 0.8")
     for path in (matte, shiny):
         for mode in ("flat", "gouraud", "phong", "hybrid"):
-            pipeline.warm_up(with_overrides(load_scene(path), shading=mode))
+            warmup.warm_up(with_overrides(load_scene(path), shading=mode))
     for kernel in (tiles._tiles_gouraud, tiles._tiles_phong, tiles._tiles_flat,
                    tiles._tiles_hybrid, shading._shade_vertices):
         assert len(kernel.signatures) == 1

@@ -36,7 +36,6 @@ JIT_IO_ALLOWED_IN_FUNCTIONS = {
 # Upward imports allowed inside functions only (never when the module loads), with the reason.
 # Remove an entry once nothing needs it.
 UPWARD_ALLOWED_IN_FUNCTIONS = {
-    ("pipeline", "warmup"): "pipeline.warm_up stays importable (benchmarks import it there)",
 }
 
 RANK = {name: rank for rank, (name, _) in enumerate(LAYERS)}
