@@ -21,6 +21,7 @@ PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, PROJECT)
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+from gouraud.io.atomic import write_text  # noqa: E402
 from gouraud.pipeline import load_world, render, warm_up  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.io.scene import (Camera, Light, Material, Scene, SceneObject,  # noqa: E402
@@ -87,25 +88,25 @@ def main(repeats, width, height, out_path):
 
     os.makedirs(os.path.dirname(out_path), exist_ok=True)
     rows = []
-    with open(out_path, "w") as fh:
-        fh.write(json.dumps({"record": "header", "platform": platform.platform(),
-                             "cpu_count": os.cpu_count(), "repeats": repeats,
-                             "width": width, "height": height,
-                             "loadavg": os.getloadavg()}) + "\n")
-        for (group, label, scene), stats in zip(configs, samples):
-            totals = [s["timings_ms"]["total"] for s in stats]
-            splits = [s["timings_ms"]["split"] for s in stats]
-            shades = [s["timings_ms"]["shade"] + s["timings_ms"]["prepare"] for s in stats]
-            row = dict(group=group, config=label, scene=scene.source,
-                       triangles_in=stats[0]["triangles_in"],
-                       triangles_rasterized=stats[0]["triangles_rasterized"],
-                       total_ms=statistics.median(totals), total_min=min(totals),
-                       total_max=max(totals), split_ms=statistics.median(splits),
-                       lighting_ms=statistics.median(shades),
-                       lighting_terms=stats[0]["lighting_terms"],
-                       skipped=[s["effect"] for s in stats[0]["skipped"]])
-            rows.append(row)
-            fh.write(json.dumps(row) + "\n")
+    lines = [json.dumps({"record": "header", "platform": platform.platform(),
+                         "cpu_count": os.cpu_count(), "repeats": repeats,
+                         "width": width, "height": height,
+                         "loadavg": os.getloadavg()})]
+    for (group, label, scene), stats in zip(configs, samples):
+        totals = [s["timings_ms"]["total"] for s in stats]
+        splits = [s["timings_ms"]["split"] for s in stats]
+        shades = [s["timings_ms"]["shade"] + s["timings_ms"]["prepare"] for s in stats]
+        row = dict(group=group, config=label, scene=scene.source,
+                   triangles_in=stats[0]["triangles_in"],
+                   triangles_rasterized=stats[0]["triangles_rasterized"],
+                   total_ms=statistics.median(totals), total_min=min(totals),
+                   total_max=max(totals), split_ms=statistics.median(splits),
+                   lighting_ms=statistics.median(shades),
+                   lighting_terms=stats[0]["lighting_terms"],
+                   skipped=[s["effect"] for s in stats[0]["skipped"]])
+        rows.append(row)
+        lines.append(json.dumps(row))
+    write_text(out_path, "".join(line + "\n" for line in lines))
     print(f"{width}x{height}, {repeats} interleaved repeats, medians (min-max); load average "
           f"{os.getloadavg()[0]:.2f}")
     print("| comparison | configuration | triangles out | total ms | split ms | prepare+shade ms "

@@ -145,6 +145,7 @@ def run_worker(mesh, shading, width, height, out_json):
     sys.path.insert(0, PROJECT)
     from gouraud import api
     from gouraud import pipeline
+    from gouraud.io.atomic import write_text
 
     sampler = Sampler()
     records = [dict(stage="python+imports", ms=round((time.perf_counter() - t_start) * 1e3, 1),
@@ -207,8 +208,7 @@ def run_worker(mesh, shading, width, height, out_json):
     with stage("write"):
         api.write_outputs(result, os.path.join(os.path.dirname(out_json), "worker.png"))
     sampler.stop = True
-    with open(out_json, "w") as fh:
-        json.dump(dict(records=records, max_rss_mb=round(_high_water() / MB)), fh)
+    write_text(out_json, json.dumps(dict(records=records, max_rss_mb=round(_high_water() / MB))))
 
 
 # ---- Driver ----------------------------------------------------------------------------------

@@ -67,6 +67,7 @@ import peer_gl  # noqa: E402
 from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
 from generate_meshes import torus  # noqa: E402
 from gouraud.geometry import camera as cam  # noqa: E402
+from gouraud.io.atomic import write_text  # noqa: E402
 from gouraud.pipeline import render, warm_up  # noqa: E402
 from gouraud.types import WorldMesh  # noqa: E402
 from gouraud.io.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
@@ -304,9 +305,7 @@ def worker(config_name, threads, out_path, color_format):
         records += run_case(case, config["repeats"], peer, world, color_format)
     info["worker_s"] = round(time.perf_counter() - t, 1)
     peer.release()
-    with open(out_path, "w") as fh:
-        for r in records:
-            fh.write(json.dumps(_jsonable(r)) + "\n")
+    write_text(out_path, "".join(json.dumps(_jsonable(r)) + "\n" for r in records))
 
 
 def _threading_layer():
@@ -477,11 +476,9 @@ def run(config_name, threads, out_dir, color_format, argv):
     text = report(head, workers, records)
     print(text)
     os.makedirs(out_dir, exist_ok=True)
-    with open(os.path.join(out_dir, "peer.jsonl"), "w") as fh:
-        for r in [head] + workers + records:
-            fh.write(json.dumps(_jsonable(r)) + "\n")
-    with open(os.path.join(out_dir, "peer.md"), "w") as fh:
-        fh.write(text)
+    write_text(os.path.join(out_dir, "peer.jsonl"),
+               "".join(json.dumps(_jsonable(r)) + "\n" for r in [head] + workers + records))
+    write_text(os.path.join(out_dir, "peer.md"), text)
     print(f"wrote {os.path.join(out_dir, 'peer.jsonl')} and peer.md ({head['run_s']} s)",
           file=sys.stderr)
     return 0

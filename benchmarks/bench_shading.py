@@ -36,6 +36,7 @@ results.md (table + target report), plots/*.png (matplotlib, Agg).
 import dataclasses
 import datetime
 import gc
+import io
 import json
 import math
 import os
@@ -58,6 +59,7 @@ from gouraud.io.scene import load_scene, scene_for_mesh, with_overrides  # noqa:
 from gouraud.modes import SHADING_MODES  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.geometry.subdivide import uniform_subdivide  # noqa: E402
+from gouraud.io.atomic import write_bytes, write_text  # noqa: E402
 from tests.real_meshes import mesh_path, meshes_dir  # noqa: E402
 
 SCENES = os.path.join(PROJECT, "scenes")
@@ -442,9 +444,9 @@ def run_benchmark(config, out_dir, argv=None, plots=True, progress=True):
         bar.close()
         numba.set_num_threads(threads_before)
     head = header(config, compile_ms, argv or sys.argv, load_before)
-    with open(os.path.join(out_dir, "results.jsonl"), "w") as fh:
-        for rec in [head] + records:
-            fh.write(json.dumps(_jsonable(rec), allow_nan=False) + "\n")
+    write_text(os.path.join(out_dir, "results.jsonl"),
+               "".join(json.dumps(_jsonable(rec), allow_nan=False) + "\n"
+                       for rec in [head] + records))
     report = target_report(records)
     before = head["load_average_before"]
     if before and before[0] > 0.5:
@@ -452,8 +454,7 @@ def run_benchmark(config, out_dir, argv=None, plots=True, progress=True):
         # includes this benchmark's own threads.
         report += (f"note: 1-minute load average {before[0]} before the run: other processes "
                    "were running, multi-thread times may be inflated and noisy\n")
-    with open(os.path.join(out_dir, "results.md"), "w") as fh:
-        fh.write(markdown(head, records, report))
+    write_text(os.path.join(out_dir, "results.md"), markdown(head, records, report))
     if plots:
         make_plots(records, os.path.join(out_dir, "plots"))
     print(report)
@@ -637,6 +638,16 @@ def pareto_front(points):
     return front
 
 
+def _save(fig, path):
+    """Write a figure as PNG, atomically, and close it."""
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes(path, buf.getbuffer())
+
+
 def make_plots(records, folder):
     """Error vs time per case (Pareto front marked), time vs triangles and vs pixels (log-log,
     fitted slope in the legend), speed-up vs Phong per method. PNGs in folder."""
@@ -684,8 +695,7 @@ def make_plots(records, folder):
         for ax in list(axes.flat)[len(shown):]:
             ax.axis("off")
         fig.tight_layout()
-        fig.savefig(os.path.join(folder, f"error_vs_time_{metric}.png"), dpi=110)
-        plt.close(fig)
+        _save(fig, os.path.join(folder, f"error_vs_time_{metric}.png"))
 
     # Scaling, log-log with fitted slopes.
     for sweep, x_key, xlabel, fname in (("triangles", "triangles_in", "triangles in",
@@ -712,8 +722,7 @@ def make_plots(records, folder):
             ax.set_title(f"{sweep} sweep: {group}")
             ax.legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(os.path.join(folder, fname), dpi=110)
-        plt.close(fig)
+        _save(fig, os.path.join(folder, fname))
 
     # Speed-up vs Phong per method, grouped by case.
     keys = [k for k, v in cases.items() if "phong" in v]
@@ -733,8 +742,7 @@ def make_plots(records, folder):
         ax.legend(fontsize=7, ncol=min(len(methods), 6), loc="lower center",
                   bbox_to_anchor=(0.5, 1.0), frameon=False)
         fig.tight_layout()
-        fig.savefig(os.path.join(folder, "speedup_vs_phong.png"), dpi=110)
-        plt.close(fig)
+        _save(fig, os.path.join(folder, "speedup_vs_phong.png"))
 
 
 # ---- Command line ---------------------------------------------------------------------------

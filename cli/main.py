@@ -1,5 +1,6 @@
 """`gouraud`: render meshes and scenes from the command line. Parses, calls the library, reports."""
 import os
+import signal
 import sys
 import threading
 
@@ -30,6 +31,24 @@ def _exit_now(code):
     os._exit(code)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C so that every cleanup (temporary files)
+    runs; Python's default for SIGTERM is to die at once."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _interrupted(exc):
+    """Exit as a shell reports a process stopped by the signal: 128 + its number."""
+    if isinstance(exc, Terminated):
+        click.echo("error: terminated", err=True)
+        sys.exit(128 + signal.SIGTERM)
+    click.echo("error: interrupted", err=True)
+    sys.exit(128 + signal.SIGINT)
+
+
 def _fail(message, verbose):
     if verbose:
         import traceback
@@ -40,8 +59,12 @@ def _fail(message, verbose):
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="gouraud-highlight")
-def main():
+@click.pass_context
+def main(ctx):
     """Highlight-preserving Gouraud shading against full Phong, on the CPU."""
+    if threading.current_thread() is threading.main_thread():  # only it may set handlers
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        ctx.call_on_close(lambda: signal.signal(signal.SIGTERM, previous))
 
 
 @main.command()
@@ -101,15 +124,15 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         finally:
             notice.cancel()
         result = api.render(scene)
-        write_ms = api.write_outputs(result, output, extra_outputs)
-        stats = api.finish_stats(result, scene, compile_ms, write_ms, output)
-        if stats_json:
-            api.write_json(stats_json, stats)
+        with api.all_or_nothing():  # a failed write changes none of the outputs
+            write_ms = api.write_outputs(result, output, extra_outputs)
+            stats = api.finish_stats(result, scene, compile_ms, write_ms, output)
+            if stats_json:
+                api.write_json(stats_json, stats)
     except UserError as exc:
         _fail(str(exc), verbose)
-    except KeyboardInterrupt:
-        click.echo("error: interrupted", err=True)
-        sys.exit(130)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc)
     except MemoryError:
         _fail("out of memory; try a smaller --width/--height", verbose)
     except Exception as exc:  # a bug, not a user mistake: still one line unless --verbose
@@ -152,16 +175,16 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
         api.set_threads(scene.render.threads)
         method_list = [m.strip() for m in methods.split(",") if m.strip()]
         # Steps: load, compile, the reference, one per method, the sheet.
-        with click.progressbar(length=len(method_list) + 4, label="compare", file=sys.stderr,
-                               item_show_func=lambda s: s) as bar:
+        with api.all_or_nothing(), click.progressbar(
+                length=len(method_list) + 4, label="compare", file=sys.stderr,
+                item_show_func=lambda s: s) as bar:
             rows = api.compare(scene, method_list, out_dir,
                                progress=lambda step: bar.update(1, step), repeats=repeats,
                                with_flip=flip)
     except UserError as exc:
         _fail(str(exc), verbose)
-    except KeyboardInterrupt:
-        click.echo("error: interrupted", err=True)
-        sys.exit(130)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc)
     except Exception as exc:  # a bug, not a user mistake
         _fail(f"internal error: {type(exc).__name__}: {exc} (re-run with --verbose for a "
               "traceback and please report it)", verbose)

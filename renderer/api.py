@@ -7,7 +7,7 @@ import numpy as np
 
 from . import __version__
 from .errors import UserError
-from .io.atomic import write_json  # noqa: F401  (re-exported for the CLI)
+from .io.atomic import all_or_nothing, write_json  # noqa: F401  (re-exported for the CLI)
 from .io.image import check_writable, warm_up_encoder, write_image
 from .io.mesh_file import PLAIN_FORMATS, mesh_extensions
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)

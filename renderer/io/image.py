@@ -1,18 +1,17 @@
 """Write images with OpenImageIO (the project's only OpenImageIO import).
 
 The format follows the file extension. Display formats (PNG, JPEG, ...) get 8-bit sRGB-encoded
-values; EXR gets linear half floats, TIFF and HDR linear 32-bit floats. Writes go to a temporary
-file in the target folder that is renamed into place, so a failed write never leaves a partial
-image or replaces a good one.
+values; EXR gets linear half floats, TIFF and HDR linear 32-bit floats. Writes go through
+io/atomic.py (a temporary file beside the target, renamed into place when complete), so a failed
+write never leaves a partial image or replaces a good one.
 """
 import os
-import tempfile
 
 import numpy as np
 
 from numba import prange
 
-from .atomic import publish
+from .atomic import copy_fd, replacing
 from ..errors import UserError
 from ..jit import njit_parallel
 
@@ -138,23 +137,52 @@ def write_image(path, rgb, data=False):
         pixels, fmt = np.round(np.clip(np.nan_to_num(rgb), 0.0, 1.0) * 255.0).astype(np.uint8), oiio.UINT8
     else:
         pixels, fmt = to_8bit(rgb), oiio.UINT8
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
-    os.close(fd)
+    spec = oiio.ImageSpec(width, height, channels, fmt)
+    if not data:
+        spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
+    if ext == ".png":
+        for key, value in PNG_SETTINGS.items():
+            spec.attribute(key, value)
+    with replacing(path) as tmp:
+        if not _can_stage_in_memory():
+            _encode(path, tmp.name, tmp.name, pixels, spec)
+            return
+        # OpenImageIO encodes into memory and this module writes the disk, checking every write:
+        # OpenImageIO's writers do not all survive a full disk. Measured with OpenImageIO 3.2.2
+        # on a full tmpfs: PNG's write_image() returns True and reports the short writes only
+        # through has_error(), JPEG's libjpeg calls exit(1) from inside write_image(), WebP
+        # loops forever, and no message names the cause. The staged copy costs the file's
+        # size in memory, within memory.py's per-pixel budget for the 8-bit encode.
+        stage = os.memfd_create("gouraud-image", os.MFD_CLOEXEC)
+        try:
+            _encode(path, f"/proc/self/fd/{stage}", tmp.name, pixels, spec)
+            copy_fd(stage, tmp.fd)
+        finally:
+            os.close(stage)
+
+
+def _can_stage_in_memory():
+    """True where OpenImageIO can write to an anonymous memory file by name (Linux)."""
+    return hasattr(os, "memfd_create") and os.path.isdir("/proc/self/fd")
+
+
+def _encode(path, name, plugin_name, pixels, spec):
+    """Write pixels with OpenImageIO to the file `name`, with the writer for plugin_name's
+    extension; raise UserError naming `path` if OpenImageIO reports a failure at any step."""
+    import OpenImageIO as oiio
+
+    out = _create_output(plugin_name)
     try:
-        out = _create_output(tmp)
-        spec = oiio.ImageSpec(width, height, channels, fmt)
-        if not data:
-            spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
-        if ext == ".png":
-            for key, value in PNG_SETTINGS.items():
-                spec.attribute(key, value)
-        if not out.open(tmp, spec) or not out.write_image(pixels) or not out.close():
-            raise UserError(f"{path}: cannot write image ({out.geterror() or oiio.geterror()})")
-        publish(tmp, path)
+        ok = (out.open(name, spec) and not out.has_error
+              and out.write_image(pixels) and not out.has_error)
     finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        # Also after a failure, to release the writer's file. TIFF's close() leaves has_error()
+        # set on every successful write ("failed TIFFWriteCustomDirectory() of the Exif data")
+        # with the file intact, so only close()'s result counts here.
+        closed = out.close()
+    if not (ok and closed):
+        message = (out.geterror() or oiio.geterror() or "no reason given").strip()
+        raise UserError(f"{path}: cannot write image ({message.splitlines()[0].strip()})")
 
 
 def _create_output(path):
