@@ -46,7 +46,7 @@ def gouraud(*args, script=None, process=True):
         return Run(result.exit_code, result.output)  # the command's stdout is empty
     code = (script or "") + "\nfrom gouraud_cli.main import main\nmain(sys.argv[1:], 'gouraud')\n"
     done = subprocess.run([sys.executable, "-c", "import sys\n" + code, *args],
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=300)
     return Run(done.returncode, done.stderr)
 
 
@@ -112,10 +112,11 @@ def fill(folder, leave=0):
     return path
 
 
-@pytest.mark.parametrize("ext", [".png", ".jpg", ".exr", ".tif"])
+@pytest.mark.parametrize("ext", [".png", ".jpg", ".exr", ".tif", ".webp"])
 def test_full_disk_keeps_the_old_image(small_disk, ext):
-    # JPEG in its own process: should its libjpeg reach the full disk, it calls exit().
-    process = ext == ".jpg"
+    # JPEG and WebP in a process of their own: should their writers reach the full disk, libjpeg
+    # calls exit() and WebP's loops forever (the subprocess has a timeout).
+    process = ext in (".jpg", ".webp")
     out = small_disk / f"good{ext}"
     assert gouraud("render", SCENE, "-o", out, *SMALL, process=process).returncode == 0
     filler = fill(small_disk, leave=12 * 1024)  # the write fails part-way, not at its start
@@ -165,7 +166,8 @@ def test_full_disk_without_the_memory_stage(small_disk, monkeypatch, ext):
 # sends the signal to its own process (Python runs the handler at once, in this function).
 HOOK = textwrap.dedent("""
     import os, signal
-    import gouraud.io.atomic as atomic, gouraud.io.image as image, gouraud.pipeline as pipeline
+    import gouraud.api, gouraud.io.atomic as atomic, gouraud.io.image as image
+    import gouraud.kernels.tiles as tiles
     SIG, STAGE, FOLDER = getattr(signal, sys.argv.pop(1)), sys.argv.pop(1), sys.argv.pop(1)
 
     def hook(module, name):
@@ -175,11 +177,14 @@ HOOK = textwrap.dedent("""
             print(f"signal at {STAGE}: {listing}", file=sys.stderr, flush=True)
             os.kill(os.getpid(), SIG)
             return real(*args, **kwargs)
-        setattr(module, name, stop)
+        # Every module that imported the function by name calls it through its own global.
+        for m in list(sys.modules.values()):
+            if getattr(m, "__name__", "").startswith("gouraud") and getattr(m, name, None) is real:
+                setattr(m, name, stop)
 
     # render: before the tile pass; image: the image's temporary file exists, OpenImageIO is
     # about to write; stats: the image is complete and waits as a temporary file.
-    hook(*{"render": (pipeline, "render_image"), "image": (image, "_create_output"),
+    hook(*{"render": (tiles, "render_image"), "image": (image, "_create_output"),
            "stats": (atomic, "write_text")}[STAGE])
 """)
 
@@ -207,8 +212,8 @@ def test_signal_at_a_stage_keeps_the_old_files(tmp_path, sig, stage):
     assert snapshot(tmp_path) == before
 
 
-def test_a_signal_during_cleanup_waits_for_it(tmp_path):
-    # A second Ctrl-C while a temporary file is being removed is held until it is gone.
+def test_held_signals_wait_for_the_end_of_the_block():
+    # How a second Ctrl-C during a cleanup (or the final renames) waits until it is done.
     script = textwrap.dedent("""
         import os, signal
         from gouraud.io import atomic
