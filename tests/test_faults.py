@@ -21,6 +21,7 @@ from gouraud.io import atomic
 from gouraud.io import image as image_io
 from gouraud_cli.main import main
 from tests.conftest import SCENES
+from tests.render_helpers import read_image
 
 SCENE = os.path.join(SCENES, "shapes.toml")
 # Written by the tests that fill the disk: every format's file is well over the free space they
@@ -278,7 +279,7 @@ def test_staged_and_direct_writes_give_the_same_bytes(tmp_path, monkeypatch):
         with monkeypatch.context() as m:
             m.setattr(image_io, "_can_stage_in_memory", lambda: False)
             image_io.write_image(str(tmp_path / f"direct{ext}"), pixels)
-        a, b = (np.asarray(image_io.read_image(tmp_path / f"{k}{ext}")) for k in ("staged", "direct"))
+        a, b = (read_image(tmp_path / f"{k}{ext}") for k in ("staged", "direct"))
         assert np.array_equal(a, b), ext
         if ext != ".tif":  # TIFF holds its DateTime, to the second
             assert (tmp_path / f"staged{ext}").read_bytes() == (tmp_path / f"direct{ext}").read_bytes()
