@@ -17,6 +17,7 @@ from ..errors import UserError
 TEMP_PREFIX = ".tmp-"
 # Bytes per os.write / os.pread call when copying: bounded memory for any file size.
 CHUNK = 1 << 22
+_CLOEXEC = getattr(os, "O_CLOEXEC", 0)  # POSIX only
 
 # The temporary files of the current all_or_nothing() block, waiting to be renamed: [(tmp, path)].
 _pending = contextvars.ContextVar("gouraud_pending_outputs", default=None)
@@ -93,7 +94,7 @@ def replacing(path, suffix=None):
             # file the cleanup below does not know about.
             tmp = os.path.join(folder, f"{TEMP_PREFIX}{secrets.token_hex(6)}{suffix}")
             try:
-                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _CLOEXEC, 0o666)
             except FileExistsError:  # another writer's name: not ours to remove
                 tmp = None
         yield Temp(fd, tmp)
