@@ -1,7 +1,8 @@
 """Write the procedural meshes the shipped scenes use (run from anywhere; writes beside itself).
 
 The meshes are generated here, so the project may redistribute them: a UV sphere, a torus and a
-ground quad, as OBJ with exact analytic vertex normals.
+ground quad, as OBJ with exact analytic vertex normals. The benchmarks import the generators
+(icosphere, torus) to write meshes of any density to a folder of their own.
 """
 import os
 
@@ -56,6 +57,33 @@ def torus(major, minor, segments, sides):
             faces.append((a, b, c))
             faces.append((a, c, d))
     return np.array(pos), np.array(nrm), np.array(faces)
+
+
+def icosphere(levels):
+    """Positions, normals, faces of a unit icosphere: the icosahedron (20 faces) with every face
+    split 1-to-4 `levels` times, each new vertex pushed onto the sphere (20 * 4**levels faces).
+    Vertices are shared (each edge midpoint made once), faces wind counter-clockwise seen from
+    outside."""
+    g = (1.0 + 5.0 ** 0.5) / 2.0
+    v = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g],
+                  [0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]],
+                 float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    for _ in range(levels):
+        # One vertex per undirected edge: number the unique (lo, hi) pairs.
+        e = np.stack([f, np.roll(f, -1, axis=1)], axis=2).reshape(-1, 2)
+        pairs, index = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)
+        mid = v[pairs[:, 0]] + v[pairs[:, 1]]
+        m = len(v) + index.reshape(-1, 3)  # m[:, k]: midpoint of edge v_k -> v_{k+1}
+        v = np.concatenate([v, mid / np.linalg.norm(mid, axis=1, keepdims=True)])
+        f = np.concatenate([np.stack([f[:, 0], m[:, 0], m[:, 2]], 1),
+                            np.stack([m[:, 0], f[:, 1], m[:, 1]], 1),
+                            np.stack([m[:, 2], m[:, 1], f[:, 2]], 1), m])
+    return v, v.copy(), f
 
 
 def quad(size):
