@@ -203,7 +203,9 @@ def _fmt(v, spec):
 
 
 def markdown(headers, records):
-    ctx = headers[-1]
+    ctx = dict(headers[-1])
+    if records and records[-1].get("load_average") is not None:
+        ctx["load_average_after"] = records[-1]["load_average"]
     out = ["# Crossover: adaptive against phong", "", common.context_line(ctx), "",
            f"{len(records)} configurations; medians of {ctx['repeats']} interleaved runs; work ="
            " split + prepare + raster + shade (ms); errors against phong over covered pixels "
@@ -239,21 +241,28 @@ def _resolutions(records):
     return sorted({(r["width"], r["height"]) for r in records}, key=lambda wh: wh[0] * wh[1])
 
 
-def heatmap(records, path):
-    """One panel per mesh: phong / adaptive over lights (rows) x resolution (columns)."""
+def _panels(records, panel_w, panel_h, extra_w=0.0, **kw):
+    """(pyplot, figure, axes, meshes by size, light counts, resolutions): one panel per mesh,
+    up to 4 a row (matplotlib with the Agg backend, imported here: only plots need it)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.colors import LogNorm
 
     meshes = sorted({r["mesh"] for r in records},
                     key=lambda m: next(r["triangles"] for r in records if r["mesh"] == m))
-    lights = sorted({r["lights"] for r in records})
-    res = _resolutions(records)
     cols = min(4, len(meshes))
     rows = math.ceil(len(meshes) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols + 1.2, 2.8 * rows),
-                             squeeze=False, constrained_layout=True)
+    fig, axes = plt.subplots(rows, cols, figsize=(panel_w * cols + extra_w, panel_h * rows),
+                             squeeze=False, **kw)
+    return plt, fig, axes, meshes, sorted({r["lights"] for r in records}), _resolutions(records)
+
+
+def heatmap(records, path):
+    """One panel per mesh: phong / adaptive over lights (rows) x resolution (columns)."""
+    from matplotlib.colors import LogNorm
+
+    plt, fig, axes, meshes, lights, res = _panels(records, 3.3, 2.8, 1.2,
+                                                  constrained_layout=True)
     values = [r["methods"]["adaptive"]["phong_over"] for r in records
               if r["methods"]["adaptive"]["phong_over"]]
     span = max(2.0, max(max(values), 1.0 / min(values))) if values else 2.0
@@ -301,18 +310,9 @@ def pareto(records, path, metric="max_abs_interior"):
     """One panel per mesh: error against phong vs time relative to phong for every method and
     configuration (colour: lights, marker: method (down triangles: extra q values), size:
     resolution; thin lines join one configuration's methods), the panel's Pareto front dashed."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter, ScalarFormatter
 
-    meshes = sorted({r["mesh"] for r in records},
-                    key=lambda m: next(r["triangles"] for r in records if r["mesh"] == m))
-    lights = sorted({r["lights"] for r in records})
-    res = _resolutions(records)
-    cols = min(4, len(meshes))
-    rows = math.ceil(len(meshes) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), squeeze=False)
+    plt, fig, axes, meshes, lights, res = _panels(records, 3.6, 3.0)
     markers = {"gouraud": "o", "adaptive": "^"}
     for ax, mesh in zip(axes.flat, meshes):
         pts = []
