@@ -17,8 +17,8 @@ Method of measurement
 - gouraud, adaptive (the scene's q, 0.02, and any --q values) and phong run interleaved,
   `repeats` rounds after one untimed render each; medians are reported and every ratio is of
   medians from the same configuration. The kernels are compiled first (bench_split.warm_up).
-- Errors against the Phong image of the same configuration (gouraud.metrics.rmse and
-  max_abs_error, linear pixel values) over covered pixels: those that differ from the black
+- Errors against the Phong image of the same configuration (gouraud.metrics.rmse, and the
+  largest absolute difference, linear pixel values) over covered pixels: those that differ from the black
   background in both images (with ambient 0.05 and ka = 1 every covered pixel is > 0), and
   max_abs_interior over those whose 4 neighbours are covered too (no silhouette pixels, where
   a split can move coverage by a pixel).
@@ -130,12 +130,20 @@ def interior(mask):
     return inner
 
 
+def max_abs(image, reference, mask):
+    """Largest |image - reference| over the mask's pixels and channels; nan for an empty mask
+    (gouraud.metrics has RMSE over a mask, not this)."""
+    if not mask.any():
+        return math.nan
+    return float(np.max(np.abs(np.subtract(image[mask], reference[mask], dtype=np.float64))))
+
+
 def errors(image, reference):
     both = covered(image) & covered(reference)
     inner = interior(both)
     return dict(rmse=metrics.rmse(image, reference, both),
-                max_abs=metrics.max_abs_error(image, reference, both),
-                max_abs_interior=metrics.max_abs_error(image, reference, inner),
+                max_abs=max_abs(image, reference, both),
+                max_abs_interior=max_abs(image, reference, inner),
                 covered_pixels=int(both.sum()))
 
 

@@ -24,8 +24,8 @@ Method of measurement
   so slow drift of a shared machine hits all alike; medians are reported, every ratio is of
   medians from the same mesh in the same run. Numba's threads wait passively
   (OMP_WAIT_POLICY=PASSIVE unless set), as bench_shading.py explains.
-- Real meshes: every .obj/.ply in $GOURAUD_TEST_MESHES (default ../shared/meshes beside the
-  project, i.e. /work/shared/meshes) when the folder exists. Generated meshes are always run:
+- Real meshes: every .obj/.ply in the folder GOURAUD_TEST_MESHES names (tests/real_meshes.py;
+  default ../shared/meshes from the project root) when it exists. Generated meshes are always run:
   icospheres from scenes/generate_meshes.py written to a temporary folder.
 
 Writes benchmarks/results/split.json and split.md (date, machine, commit, command, the table).
@@ -51,9 +51,9 @@ if PROJECT not in sys.path:
 from gouraud.io.scene import scene_for_mesh, with_overrides  # noqa: E402
 from gouraud.pipeline import render  # noqa: E402
 from scenes.generate_meshes import icosphere, write_obj  # noqa: E402
+from tests.real_meshes import meshes_dir  # noqa: E402
 
 DEFAULT_OUT = os.path.join(PROJECT, "benchmarks", "results")
-DEFAULT_MESHES = os.path.normpath(os.path.join(PROJECT, "..", "shared", "meshes"))
 WORK_STAGES = ("split", "prepare", "raster", "shade")
 MODES = ("gouraud", "adaptive", "phong")
 
@@ -69,13 +69,10 @@ QUICK_LEVELS = (1, 2, 3)             # 80 .. 1,280 faces
 
 # ---- The run's context (shared with bench_crossover.py) -------------------------------------
 
-def shared_mesh_folder():
-    return os.environ.get("GOURAUD_TEST_MESHES", DEFAULT_MESHES)
-
-
 def shared_meshes(folder=None):
-    """[(name, path)] of every .obj / .ply in the shared folder (none if it is absent)."""
-    folder = shared_mesh_folder() if folder is None else folder
+    """[(name, path)] of every .obj / .ply in the shared folder (tests/real_meshes.py:
+    GOURAUD_TEST_MESHES), none if it is absent."""
+    folder = meshes_dir() if folder is None else folder
     if not os.path.isdir(folder):
         return []
     names = sorted(n for n in os.listdir(folder) if n.lower().endswith((".obj", ".ply")))
@@ -376,8 +373,9 @@ def main(quick, repeats, width, height, threads, names, out_dir):
     """Time the adaptive split and check issue 12's targets."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     repeats = repeats or (3 if quick else 7)
-    if not quick and not os.path.isdir(shared_mesh_folder()):
-        click.echo(f"note: {shared_mesh_folder()} not found; shared meshes left out", err=True)
+    if not quick and not os.path.isdir(meshes_dir()):
+        click.echo(f"note: GOURAUD_TEST_MESHES={meshes_dir()} not found; shared meshes left "
+                   "out", err=True)
     with tempfile.TemporaryDirectory() as tmp:
         meshes = select_meshes(tmp, quick, names)
         _, md = run(meshes, width, height, threads, repeats, out_dir, command_line(__file__))

@@ -191,3 +191,20 @@ def test_icosphere_closed_and_outward(levels):
     assert len(v) - len(uses) + len(f) == 2                   # a sphere (Euler)
     cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
     assert (np.einsum("ij,ij->i", cross, v[f].mean(axis=1)) > 0).all()   # counter-clockwise
+
+
+def test_crossover_error_masks(crossover_bench):
+    image = np.zeros((7, 7, 3), np.float32)
+    image[1:6, 1:6] = 0.25                     # a covered 5 x 5 block on black
+    reference = image.copy()
+    reference[1, 1, 0] = 0.75                  # a silhouette pixel off by 0.5
+    reference[3, 3, 2] = 0.5                   # an inner pixel off by 0.25
+    covered = crossover_bench.covered(image)
+    assert covered.sum() == 25
+    inner = crossover_bench.interior(covered)
+    assert inner.sum() == 9 and inner[2:5, 2:5].all()
+    e = crossover_bench.errors(image, reference)
+    assert e["covered_pixels"] == 25
+    assert e["max_abs"] == 0.5 and e["max_abs_interior"] == 0.25
+    assert math.isclose(e["rmse"], math.sqrt((0.5 ** 2 + 0.25 ** 2) / 75))
+    assert math.isnan(crossover_bench.max_abs(image, reference, np.zeros((7, 7), bool)))
