@@ -173,8 +173,8 @@ class PeerInputs(NamedTuple):
     """What the peer needs from a scene, derived exactly as pipeline.render derives it."""
     clip_from_world: np.ndarray  # (4, 4) float64
     eye: np.ndarray              # (3,) float64
-    materials: object            # shading.Materials
-    lights: object               # shading.Lights
+    materials: np.ndarray        # (M, MAT_COLUMNS) float64: kernels/lighting.py's table
+    lights: np.ndarray           # (L, LIGHT_COLUMNS) float64
     ambient: np.ndarray          # (3,) float64
     background: tuple
     width: int
@@ -270,8 +270,10 @@ class GLPeer:
         return self._fbos[key][0]
 
     def _set_uniforms(self, prog, clip_from_world, eye, materials, lights, ambient):
-        n_mat = len(materials.ka)
-        n_lights = len(lights.kind)
+        from gouraud.kernels import lighting as L
+
+        n_mat = len(materials)
+        n_lights = len(lights)
         if n_mat > MAX_MATERIALS:
             raise ValueError(f"{n_mat} materials; the GL peer takes at most {MAX_MATERIALS}")
         if n_lights > MAX_LIGHTS:
@@ -291,21 +293,22 @@ class GLPeer:
         put("eye", eye, "f4", 1, 3)
         put("ambient", ambient, "f4", 1, 3)
         put("n_lights", n_lights, "i4", 1)
-        put("light_kind", lights.kind, "i4", MAX_LIGHTS)
-        put("light_vector", lights.vector, "f4", MAX_LIGHTS, 3)
-        put("light_radiance", lights.radiance, "f4", MAX_LIGHTS, 3)
-        put("m_albedo", materials.albedo, "f4", MAX_MATERIALS, 3)
-        put("m_ka", materials.ka, "f4", MAX_MATERIALS)
-        put("m_kd", materials.kd, "f4", MAX_MATERIALS)
-        put("m_ks", materials.ks, "f4", MAX_MATERIALS)
-        put("m_shininess", materials.shininess, "f4", MAX_MATERIALS)
-        put("m_specular", materials.specular_color, "f4", MAX_MATERIALS, 3)
-        put("m_two_sided", materials.two_sided.astype(np.int32), "i4", MAX_MATERIALS)
+        put("light_kind", lights[:, L.LIGHT_KIND], "i4", MAX_LIGHTS)
+        put("light_vector", lights[:, L.LIGHT_VECTOR:L.LIGHT_VECTOR + 3], "f4", MAX_LIGHTS, 3)
+        put("light_radiance", lights[:, L.LIGHT_RADIANCE:L.LIGHT_RADIANCE + 3], "f4", MAX_LIGHTS,
+            3)
+        put("m_albedo", materials[:, L.MAT_ALBEDO:L.MAT_ALBEDO + 3], "f4", MAX_MATERIALS, 3)
+        put("m_ka", materials[:, L.MAT_KA], "f4", MAX_MATERIALS)
+        put("m_kd", materials[:, L.MAT_KD], "f4", MAX_MATERIALS)
+        put("m_ks", materials[:, L.MAT_KS], "f4", MAX_MATERIALS)
+        put("m_shininess", materials[:, L.MAT_SHININESS], "f4", MAX_MATERIALS)
+        put("m_specular", materials[:, L.MAT_SPECULAR:L.MAT_SPECULAR + 3], "f4", MAX_MATERIALS, 3)
+        put("m_two_sided", materials[:, L.MAT_TWO_SIDED], "i4", MAX_MATERIALS)
 
     def render(self, shading, clip_from_world, eye, materials, lights, ambient, background,
                width, height, read=False, color_format="rgba32f"):
         """Draw the uploaded mesh once; GLFrame. shading: "gouraud" | "phong"; clip_from_world
-        (4, 4); eye (3,); materials, lights: shading.Materials / shading.Lights; ambient (3,)
+        (4, 4); eye (3,); materials, lights: kernels/lighting.py's tables; ambient (3,)
         colour * intensity; background linear RGB. Timed: clear + draw + ctx.finish() (uniforms
         are set before the clock starts); the read-back, if asked for, is timed apart."""
         import moderngl

@@ -49,9 +49,22 @@ class WorldMesh(NamedTuple):
     faces: np.ndarray            # (F, 3) int32
     vertex_material: np.ndarray  # (V,) int32
     face_material: np.ndarray    # (F,) int32
-    # highlight.mesh_edges(faces, V): the edge table the adaptive split starts from. It depends
-    # only on the mesh, not the view, so load_world builds it once for the modes that use it.
+    # geometry.edges.mesh_edges(faces, V): the edge table the adaptive split starts from. It
+    # depends only on the mesh, not the view, so load_world builds it once for the modes that
+    # use it.
     edges: tuple | None = None
+
+
+class SplitResult(NamedTuple):
+    """A mesh after the highlight split (highlight/): input vertices first, unchanged."""
+    positions: np.ndarray        # (V2, 3) float64, world space
+    normals: np.ndarray          # (V2, 3) float64, unit
+    vertex_material: np.ndarray  # (V2,) int32
+    faces: np.ndarray            # (F2, 3) int32, winding of the parent kept
+    face_parent: np.ndarray      # (F2,) int32, input face each piece comes from
+    face_class: np.ndarray       # (F2,) int8: first-level split of the parent, 0/2/3/4/5
+    face_depth: np.ndarray       # (F2,) int8: pass that produced the piece (0 = original)
+    stats: dict
 
 
 class RenderResult(NamedTuple):
@@ -63,8 +76,8 @@ class RenderResult(NamedTuple):
 
 class SceneArrays(NamedTuple):
     """The scene's materials and lights as the kernels take them (world.scene_arrays)."""
-    materials: tuple        # kernels.lighting.Materials, one row per object
-    lights: tuple           # kernels.lighting.Lights, the active lights only
+    materials: np.ndarray   # (M, MAT_COLUMNS) kernels.lighting table, one row per object
+    lights: np.ndarray      # (L, LIGHT_COLUMNS) kernels.lighting table, the active lights only
     ambient: np.ndarray     # (3,) float64, ambient colour * intensity
 
 

@@ -6,14 +6,9 @@ from .geometry import camera as cam
 from .geometry.camera import auto_camera
 from .io.mesh_file import load_mesh
 from .kernels.clip import to_clip
-from .kernels.lighting import make_lights, make_materials
+from .kernels.lighting import make_lights, make_materials, unit_rows
 from .modes import MODES
 from .types import SceneArrays, WorldMesh
-
-
-def _unit_rows(v):
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
 
 
 def load_world(scene, warnings):
@@ -31,7 +26,7 @@ def load_world(scene, warnings):
         world = cam.world_from_object(obj.translate, obj.rotate_deg, obj.scale)
         positions = mesh.positions @ world[:3, :3].T + world[:3, 3]
         # Normals transform by the inverse transpose; a mirroring scale flips the winding.
-        normals = _unit_rows(mesh.normals @ np.linalg.inv(world[:3, :3]))
+        normals = unit_rows(mesh.normals @ np.linalg.inv(world[:3, :3]))
         faces = mesh.faces if np.linalg.det(world[:3, :3]) > 0 else mesh.faces[:, ::-1]
         parts.append((positions, normals, faces, index))
     offsets = np.cumsum([0] + [len(p[0]) for p in parts])

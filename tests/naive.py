@@ -1,25 +1,40 @@
 """Slow, plain-numpy twins of the kernels: the references tests compare them with."""
 import numpy as np
 
+from gouraud.kernels.lighting import (LIGHT_DIRECTIONAL, LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR,
+                                      MAT_ALBEDO, MAT_KA, MAT_KD, MAT_KS, MAT_SHININESS,
+                                      MAT_SPECULAR)
+
 SUB = 256  # must match gouraud.kernels.raster.SUBPIXEL; tests assert that
 
 
-def blinn_phong(p, n, albedo, ka, kd, ks, shininess, spec_color, light_dirs, light_rad, ambient,
-                eye):
-    """(N, 3) colours at points p (N, 3) with unit normals n (N, 3); one material; light_dirs
-    (L, 3) unit vectors towards each (directional) light; light_rad (L, 3)."""
-    v = eye[None, :] - p
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    out = np.tile(ka * ambient * albedo, (len(p), 1))
-    for l, rad in zip(light_dirs, light_rad):
-        ndl = n @ l
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def blinn_phong(p, n, m, materials, lights, ambient, eye):
+    """(N, 3) Blinn-Phong colours at points p (N, 3) with unit normals n (N, 3) and material
+    rows m (N,) (or one int) of the material table, lit by every light of the light table
+    (the tables of gouraud.kernels.lighting, read through its column names); no cutoffs."""
+    mat = materials[np.broadcast_to(m, (len(p),))]
+    albedo = mat[:, MAT_ALBEDO:MAT_ALBEDO + 3]
+    shininess = mat[:, MAT_SHININESS]
+    v = _unit(eye[None, :] - p)
+    out = mat[:, MAT_KA, None] * ambient[None, :] * albedo
+    for light in lights:
+        vector = light[LIGHT_VECTOR:LIGHT_VECTOR + 3]
+        if light[LIGHT_KIND] == LIGHT_DIRECTIONAL:
+            l = np.broadcast_to(vector, p.shape)
+        else:
+            l = _unit(vector[None, :] - p)
+        ndl = np.einsum("ij,ij->i", n, l)
         lit = ndl > 0
-        h = l[None, :] + v
-        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        h = _unit(l + v)
         ndh = np.clip(np.einsum("ij,ij->i", n, h), 0.0, 1.0)
-        spec = np.ones_like(ndh) if shininess == 0 else ndh ** shininess
-        term = (kd * np.minimum(ndl, 1.0))[:, None] * albedo + (ks * spec)[:, None] * spec_color
-        out += np.where(lit[:, None], rad[None, :] * term, 0.0)
+        spec = mat[:, MAT_KS] * np.where(shininess == 0, 1.0, ndh ** shininess)
+        term = ((mat[:, MAT_KD] * np.minimum(ndl, 1.0))[:, None] * albedo
+                + spec[:, None] * mat[:, MAT_SPECULAR:MAT_SPECULAR + 3])
+        out += np.where(lit[:, None], light[None, LIGHT_RADIANCE:LIGHT_RADIANCE + 3] * term, 0.0)
     return out
 
 
@@ -63,32 +78,6 @@ def to_8bit(linear):
                 0.0, 1.0)
     encoded = np.where(c <= 0.0031308, 12.92 * c, 1.055 * np.power(c, 1.0 / 2.4) - 0.055)
     return np.round(encoded * 255.0).astype(np.uint8)
-
-
-def blinn_phong_per_point(p, n, m, materials, lights, ambient, eye):
-    """(N, 3) float64 Blinn-Phong at points p (N, 3) with unit normals n (N, 3) and material
-    rows m (N,) of the kernels' Materials; Lights of any kind (0 directional: vector is the
-    unit direction towards the light; else a point light at vector)."""
-    albedo = materials.albedo[m]
-    out = (materials.ka[m] * 1.0)[:, None] * ambient[None, :] * albedo
-    v = eye[None, :] - p
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    for kind, vec, rad in zip(lights.kind, lights.vector, lights.radiance):
-        if kind == 0:
-            l = np.broadcast_to(vec, p.shape)
-        else:
-            l = vec[None, :] - p
-            l = l / np.linalg.norm(l, axis=1, keepdims=True)
-        ndl = np.einsum("ij,ij->i", n, l)
-        lit = ndl > 0
-        h = l + v
-        h /= np.linalg.norm(h, axis=1, keepdims=True)
-        ndh = np.clip(np.einsum("ij,ij->i", n, h), 0.0, 1.0)
-        spec = materials.ks[m] * ndh ** materials.shininess[m]
-        term = ((materials.kd[m] * np.minimum(ndl, 1.0))[:, None] * albedo
-                + spec[:, None] * materials.specular_color[m])
-        out += np.where(lit[:, None], rad[None, :] * term, 0.0)
-    return out
 
 
 def tile_lists(bbox, width, height, tile):

@@ -1,11 +1,13 @@
 """Slow, plain-numpy float64 twins of gouraud.highlight (dense sampling), used by the tests.
 
-Conventions as in gouraud.highlight: S(c) = ks * max_rgb(radiance * specular_color) *
+Conventions as in gouraud.highlight.common: S(c) = ks * max_rgb(radiance * specular_color) *
 max(0, c)^n, 0 where N.L <= 0; H = unit(L + V), local viewer; edge k of a face runs v_k -> v_k+1.
+Materials and lights are the tables of gouraud.kernels.lighting (read through its column names).
 """
 import numpy as np
 
-from gouraud.kernels.lighting import LIGHT_DIRECTIONAL
+from gouraud.kernels.lighting import (LIGHT_DIRECTIONAL, LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR,
+                                      MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED)
 from tests.naive_mesh import edge_use_counts, triangle_areas  # noqa: F401  (mesh checks)
 from tests.tolerances import HL_DEGENERATE_AREA
 
@@ -17,9 +19,10 @@ def unit(v):
 
 
 def light_dir(lights, j, p):
-    if lights.kind[j] == LIGHT_DIRECTIONAL:
-        return np.broadcast_to(lights.vector[j], np.shape(p)).astype(np.float64)
-    return unit(lights.vector[j] - p)
+    vector = lights[j, LIGHT_VECTOR:LIGHT_VECTOR + 3]
+    if lights[j, LIGHT_KIND] == LIGHT_DIRECTIONAL:
+        return np.broadcast_to(vector, np.shape(p)).astype(np.float64)
+    return unit(vector - p)
 
 
 def halfway(lights, j, p, eye):
@@ -30,7 +33,8 @@ def halfway(lights, j, p, eye):
 
 
 def spec_scale(materials, lights, m, j):
-    return materials.ks[m] * np.max(lights.radiance[j] * materials.specular_color[m])
+    return materials[m, MAT_KS] * np.max(lights[j, LIGHT_RADIANCE:LIGHT_RADIANCE + 3]
+                                         * materials[m, MAT_SPECULAR:MAT_SPECULAR + 3])
 
 
 def specular(scale, shininess, n, h, l):
@@ -41,7 +45,7 @@ def specular(scale, shininess, n, h, l):
 
 
 def sides(materials, m):
-    return (1.0, -1.0) if materials.two_sided[m] else (1.0,)
+    return (1.0, -1.0) if materials[m, MAT_TWO_SIDED] else (1.0,)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -94,14 +98,14 @@ def edge_decision(pa, pb, na, nb, ma, mb, materials, lights, eye, q, samples):
     if not np.sum((pb - pa) ** 2) > 0:
         return best_error, best_t
     t = np.linspace(0.0, 1.0, samples)
-    for j in range(len(lights.kind)):
+    for j in range(len(lights)):
         h0, l0 = halfway(lights, j, mid, eye)
         for m in dict.fromkeys([int(ma), int(mb)]):
             scale = spec_scale(materials, lights, m, j)
             if not scale > 0:
                 continue
             for sg in sides(materials, m):
-                e = np.abs(edge_error_at(pa, pb, na, nb, scale, materials.shininess[m],
+                e = np.abs(edge_error_at(pa, pb, na, nb, scale, materials[m, MAT_SHININESS],
                                          sg * h0, sg * l0, t))
                 i = int(np.argmax(e))
                 if e[i] > best_error:
@@ -123,7 +127,7 @@ def paper_face(p3, n3, m, materials, lights, eye, q, samples):
     values = np.full(3, -1.0)
     for k in range(3):
         na, nb = n3[k], n3[(k + 1) % 3]
-        for j in range(len(lights.kind)):
+        for j in range(len(lights)):
             scale = spec_scale(materials, lights, m, j)
             if not scale > 0:
                 continue
@@ -135,7 +139,7 @@ def paper_face(p3, n3, m, materials, lights, eye, q, samples):
                 t, _ = sampled_edge_peak(na, nb, h, samples)
                 if not (0.0 < t < 1.0):
                     continue
-                value = specular(scale, materials.shininess[m], unit(na + t * (nb - na)), h, l)
+                value = specular(scale, materials[m, MAT_SHININESS], unit(na + t * (nb - na)), h, l)
                 if value > q and value > values[k]:
                     values[k], ts[k] = value, t
     return ts, values
@@ -162,7 +166,7 @@ def interior_peak(p3, n3, m, materials, lights, eye, q, grid):
     normals = unit(b @ n3)
     centroid = p3.mean(axis=0)
     best = (q, None, 0.0)
-    for j in range(len(lights.kind)):
+    for j in range(len(lights)):
         scale = spec_scale(materials, lights, m, j)
         if not scale > 0:
             continue
@@ -173,7 +177,7 @@ def interior_peak(p3, n3, m, materials, lights, eye, q, grid):
             w = b[i]
             if w.min() <= 0:
                 continue
-            n_exp = materials.shininess[m]
+            n_exp = materials[m, MAT_SHININESS]
             peak = specular(scale, n_exp, normals[i], h, l)
             corner = specular(scale, n_exp, n3, h[None, :], l[None, :])
             error = peak - w @ corner
@@ -229,12 +233,12 @@ def gouraud_specular_error(result, positions, normals, faces, m, materials, ligh
     area-weighted mean."""
     def s_total(n, p):
         total = np.zeros(n.shape[:-1])
-        for j in range(len(lights.kind)):
+        for j in range(len(lights)):
             scale = spec_scale(materials, lights, m, j)
             if not scale > 0:
                 continue
             h, l = halfway(lights, j, p, eye)
-            total += specular(scale, materials.shininess[m], n, h, l)
+            total += specular(scale, materials[m, MAT_SHININESS], n, h, l)
         return total
 
     vertex_s = s_total(result.normals, result.positions)

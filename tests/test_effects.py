@@ -138,6 +138,5 @@ def test_kernels_compile_once(tmp_path):
     for path in (matte, shiny):
         for mode in ("flat", "gouraud", "phong", "hybrid"):
             warmup.warm_up(with_overrides(load_scene(path), shading=mode))
-    for kernel in (tiles._tiles_gouraud, tiles._tiles_phong, tiles._tiles_flat,
-                   tiles._tiles_hybrid, shading._shade_vertices):
+    for kernel in (tiles._tiles, shading._shade_vertices):
         assert len(kernel.signatures) == 1

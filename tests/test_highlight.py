@@ -1,12 +1,15 @@
-"""Highlight classification and splitting (renderer/highlight.py) against the dense-sampling
+"""Highlight classification and splitting (renderer/highlight/) against the dense-sampling
 twins in tests/naive_highlight.py, its numerical hard cases, and mesh properties."""
 import numba
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from gouraud.highlight import split as hl
-from gouraud.kernels.lighting import make_lights, make_materials
+from gouraud import highlight as hl
+from gouraud.geometry import edges as edge_table
+from gouraud.highlight import adaptive, common, filters, paper, pieces as piece_kernels
+from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, MAT_SHININESS,
+                                      MAT_TWO_SIDED, make_lights, make_materials, unit3_rows)
 from tests import naive_highlight as naive
 from tests import naive_mesh
 from tests.conftest import shared_mesh
@@ -189,7 +192,7 @@ def random_mesh(rng, n_faces, scale=1.0):
 def test_edge_peak_matches_dense_sampling(seed, kind):
     rng = np.random.default_rng(seed)
     na, nb, h = random_edge_normals(rng, kind)
-    t = hl._arc_peak_t(*na, *nb, *h)
+    t = common.arc_peak_t(*na, *nb, *h)
     t_s, f_s = naive.sampled_edge_peak(na, nb, h, HL_EDGE_SAMPLES)
     if t < 0:
         # No interior maximum: the sampled maximum is at (or rounds to) a vertex.
@@ -230,8 +233,8 @@ def test_edge_decision_kernel_matches_twin(seed, kind, n_lights, two_sided, q):
     normals = np.stack([na, nb])
     vm = rng.integers(0, 2, 2).astype(np.int32)
     split_t, split_error = np.empty(1), np.empty(1)
-    hl._decide_edges(np.array([0], np.int32), np.array([1], np.int32), positions, normals, vm,
-                     mats, lights, eye, q, split_t, split_error)
+    adaptive.decide_edges(np.array([0], np.int32), np.array([1], np.int32), positions, normals, vm,
+                          mats, lights, eye, q, split_t, split_error)
     dense_error, _ = naive.edge_decision(positions[0], positions[1], na, nb, vm[0], vm[1], mats,
                                          lights, eye, q, HL_EDGE_SAMPLES)
     band = max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS)
@@ -240,19 +243,19 @@ def test_edge_decision_kernel_matches_twin(seed, kind, n_lights, two_sided, q):
             f"twin finds error {dense_error} > q = {q} the kernel missed")
         return
     t = split_t[0]
-    assert hl.T_EPS < t < 1 - hl.T_EPS
+    assert common.T_EPS < t < 1 - common.T_EPS
     assert split_error[0] > q
     assert split_error[0] >= HL_EDGE_SEARCH_RATIO * dense_error - HL_ERROR_AT_T_ATOL
     # The reported error is the twin's |S - lerp| at the kernel's t for one light/material.
     mid = 0.5 * (positions[0] + positions[1])
     candidates = []
-    for j in range(len(lights.kind)):
+    for j in range(len(lights)):
         h, l = naive.halfway(lights, j, mid, eye)
         for m in set(vm.tolist()):
             for sg in naive.sides(mats, m):
                 candidates.append(abs(naive.edge_error_at(
                     positions[0], positions[1], na, nb, naive.spec_scale(mats, lights, m, j),
-                    mats.shininess[m], sg * h, sg * l, t)[0]))
+                    mats[m, MAT_SHININESS], sg * h, sg * l, t)[0]))
     assert min(abs(c - split_error[0]) for c in candidates) <= HL_ERROR_AT_T_ATOL
 
 
@@ -266,8 +269,8 @@ def test_paper_classify_kernel_matches_twin(seed, n_lights, two_sided, q):
     normals = naive.unit(base + rng.uniform(0.05, 1.0) * rng.normal(size=(3, 3)))
     faces = np.array([[0, 1, 2]], np.int32)
     split_t = np.empty((1, 3))
-    hl._paper_classify(faces, positions, normals, np.zeros(1, np.int32), mats, lights, eye, q,
-                       split_t)
+    paper._paper_classify(faces, positions, normals, np.zeros(1, np.int32), mats, lights, eye, q,
+                          split_t)
     twin_t, twin_value = naive.paper_face(positions, normals, 0, mats, lights, eye, q,
                                           HL_EDGE_SAMPLES)
     band = max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS)
@@ -298,8 +301,8 @@ def test_interior_kernel_matches_twin(seed, q, shininess):
     positions = TRIANGLE
     faces = np.array([[0, 1, 2]], np.int32)
     weights = np.empty((1, 3))
-    hl._decide_interior(faces, np.zeros(1, np.bool_), positions, normals, np.zeros(1, np.int32),
-                        mats, lights, FAR_EYE, q, weights)
+    adaptive.decide_interior(faces, np.zeros(1, np.bool_), positions, normals,
+                             np.zeros(1, np.int32), mats, lights, FAR_EYE, q, weights)
     twin_error, twin_w, twin_min_w = naive.interior_peak(positions, normals, 0, mats, lights,
                                                          FAR_EYE, q, HL_INTERIOR_GRID)
     found = weights[0, 0] >= 0
@@ -321,7 +324,7 @@ def test_specular_helper_matches_twin():
     for shininess in (0.0, 1.0, 37.5, 1e4):
         for _ in range(50):
             n, h, l = random_unit(rng), random_unit(rng), random_unit(rng)
-            got = hl._specular(0.7, shininess, *n, *h, *l)
+            got = common.specular(0.7, shininess, *n, *h, *l)
             want = naive.specular(0.7, shininess, n, h, l)
             assert np.isclose(got, want, rtol=LIGHTING_RTOL, atol=HL_SPECULAR_ATOL)
 
@@ -577,37 +580,37 @@ def test_edge_peak_hard_cases(kind):
     """_arc_peak_t on the degenerate edges, against what f(t) does."""
     if kind == "equal":
         a, b, h = Z, Z, tilted(0.3, 1.0)
-        assert hl._arc_peak_t(*a, *b, *h) == -1.0
+        assert common.arc_peak_t(*a, *b, *h) == -1.0
     elif kind == "1e-8_apart":
         a, b = tilted(0.5e-8, np.pi), tilted(0.5e-8, 0.0)
-        t = hl._arc_peak_t(*a, *b, *Z)
+        t = common.arc_peak_t(*a, *b, *Z)
         assert abs(t - 0.5) <= HL_SYMMETRIC_PEAK_T_ATOL  # symmetric: the peak is the middle
-        t_off = hl._arc_peak_t(*a, *b, *tilted(0.1, 0.0))  # H far beyond b: peak at b
+        t_off = common.arc_peak_t(*a, *b, *tilted(0.1, 0.0))  # H far beyond b: peak at b
         assert t_off == -1.0
     elif kind == "antiparallel":
         for h in (Z, tilted(0.7, 0.2), tilted(1.5, 2.0)):
-            assert hl._arc_peak_t(*Z, *(-Z), *h) == -1.0
+            assert common.arc_peak_t(*Z, *(-Z), *h) == -1.0
         # Antiparallel to rounding (a 1e-16 sideways part): f is flat, no peak from noise.
         a = tilted(1.2, 0.0)
-        assert hl._arc_peak_t(*a, *tilted(np.pi - 1.2, np.pi), *Z) == -1.0
+        assert common.arc_peak_t(*a, *tilted(np.pi - 1.2, np.pi), *Z) == -1.0
     elif kind == "at_vertex":
         b = tilted(0.4, 0.0)
-        t = hl._arc_peak_t(*Z, *b, *Z)
-        assert t == -1.0 or t < hl.T_EPS
+        t = common.arc_peak_t(*Z, *b, *Z)
+        assert t == -1.0 or t < common.T_EPS
     elif kind == "outside":
-        assert hl._arc_peak_t(*tilted(0.2, 0.0), *tilted(0.5, 0.0), *Z) == -1.0
-        assert hl._arc_peak_t(*tilted(0.5, 0.0), *tilted(0.2, 0.0), *Z) == -1.0
+        assert common.arc_peak_t(*tilted(0.2, 0.0), *tilted(0.5, 0.0), *Z) == -1.0
+        assert common.arc_peak_t(*tilted(0.5, 0.0), *tilted(0.2, 0.0), *Z) == -1.0
     elif kind == "cos_sum_zero":
         # N_A.H = -N_B.H: a stationary point only at infinity; the maximum is at a vertex.
         a, b = tilted(1.2, 0.0), tilted(np.pi - 1.2, np.pi / 2)
         assert abs(a @ Z + b @ Z) < 1e-15
-        assert hl._arc_peak_t(*a, *b, *Z) == -1.0
-        assert hl._arc_peak_t(*b, *a, *Z) == -1.0
+        assert common.arc_peak_t(*a, *b, *Z) == -1.0
+        assert common.arc_peak_t(*b, *a, *Z) == -1.0
     elif kind == "cos_sum_negative":
         # The stationary point is a minimum; f is largest at a vertex.
         a, b = tilted(1.3, 0.3), tilted(np.pi - 1.2, np.pi / 2)
         assert a @ Z + b @ Z < 0
-        assert hl._arc_peak_t(*a, *b, *Z) == -1.0
+        assert common.arc_peak_t(*a, *b, *Z) == -1.0
 
 
 def test_zero_area_and_duplicate_vertices():
@@ -632,8 +635,8 @@ def test_scene_scale_does_not_change_decisions(scale):
     positions, faces = naive.icosphere(1)
     lights = make_lights([dict(kind="directional", vector=(-0.3, -0.5, -1.0), radiance=(1, 1, 1)),
                           dict(kind="point", vector=(3.0, -2.0, 2.5), radiance=(0.7, 0.7, 0.7))])
-    scaled = lights._replace(vector=np.where(lights.kind[:, None] == 1, lights.vector * scale,
-                                             lights.vector))
+    scaled = lights.copy()
+    scaled[lights[:, LIGHT_KIND] == LIGHT_POINT, LIGHT_VECTOR:LIGHT_VECTOR + 3] *= scale
     eye = np.array([0.2, 0.1, 4.0])
     for mode in ("paper", "adaptive"):
         ref = run(mode, mesh(positions, positions, faces), material(300.0), lights, eye, 0.01)
@@ -653,9 +656,8 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
     m64 = (p32.astype(np.float64), n32.astype(np.float64), np.zeros(len(p32), np.int64),
            faces.astype(np.int64), np.zeros(len(faces), np.int64))
     m32 = (p32, n32, np.zeros(len(p32), np.int16), faces, np.zeros(len(faces), np.int32))
-    lights32 = sun(np.array([0.2, 0.3, 1.0]))
-    lights32 = lights32._replace(vector=lights32.vector.astype(np.float32))
-    lights = lights32._replace(vector=lights32.vector.astype(np.float64))
+    lights32 = sun(np.array([0.2, 0.3, 1.0])).astype(np.float32)
+    lights = lights32.astype(np.float64)
     for mode in ("paper", "adaptive"):
         a = run(mode, m64, material(300.0), lights, FAR_EYE, 0.01)
         b = run(mode, m32, material(300.0), lights32, FAR_EYE.astype(np.float32), 0.01)
@@ -667,11 +669,12 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
                           edges=edges16)
     assert np.array_equal(c.faces, b.faces)
     # At most one signature each (a kernel only some inputs reach may not have run at all).
-    for kernel in (hl._paper_classify, hl._paper_vertices, hl._fill_pieces, hl._decide_edges,
-                   hl._edge_points, hl._decide_interior, hl._interior_points, hl._unit_rows,
-                   hl._edge_candidates, hl._classify_faces, hl._vertex_halfways,
-                   hl._split_thresholds, hl._unique_edges, hl._edge_table, hl._edges_mismatch,
-                   hl._piece_offsets, hl._merge_pieces):
+    for kernel in (paper._paper_classify, paper._paper_vertices, piece_kernels.fill_pieces,
+                   adaptive.decide_edges, adaptive.edge_points, adaptive.decide_interior,
+                   adaptive.interior_points, unit3_rows, filters.edge_candidates,
+                   filters.classify_faces, filters.vertex_halfways, filters.split_thresholds,
+                   edge_table.unique_edges, edge_table._edge_table, edge_table._edges_mismatch,
+                   piece_kernels.piece_offsets, piece_kernels.merge_pieces):
         assert len(kernel.signatures) <= 1, kernel
 
 
@@ -710,15 +713,15 @@ def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_materia
     with _decide_edges / _decide_interior and rebuilds the whole face list (the implementation
     before the filters and the first-pass compaction). Same kernels, so the same bits."""
     (positions, normals, vertex_material, faces, face_material, materials, lights, eye,
-     q) = hl._coerce(positions, normals, vertex_material, faces, face_material, materials,
-                     lights, eye, q)
+     q) = common.coerce_inputs(positions, normals, vertex_material, faces, face_material, materials,
+                               lights, eye, q)
     n_v0, n_f0 = positions.shape[0], faces.shape[0]
-    cur_positions, cur_unit_normals = positions, hl._unit_copy(normals)
+    cur_positions, cur_unit_normals = positions, common.unit_copy(normals)
     new_normal_blocks, cur_material, cur_faces = [], vertex_material, faces
     cur_parent = np.arange(n_f0, dtype=np.int32)
     cur_class, cur_depth = np.zeros(n_f0, np.int8), np.zeros(n_f0, np.int8)
     active = np.arange(n_f0)
-    stats = hl._first_level_stats(np.ones(n_f0, np.int64), np.zeros(n_f0, np.bool_))
+    stats = piece_kernels.first_level_stats(np.ones(n_f0, np.int64), np.zeros(n_f0, np.bool_))
     depth_reached = 0
     for level in range(1, max_depth + 1):
         if active.size == 0:
@@ -728,12 +731,12 @@ def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_materia
         act_material = np.ascontiguousarray(face_material[cur_parent[active]])
         edge_lo, edge_hi, face_edge = naive_mesh.edges(act_faces, n_v)
         split_t = np.empty(edge_lo.shape[0])
-        hl._decide_edges(edge_lo, edge_hi, cur_positions, cur_unit_normals, cur_material,
-                         materials, lights, eye, q, split_t, np.empty(edge_lo.shape[0]))
+        adaptive.decide_edges(edge_lo, edge_hi, cur_positions, cur_unit_normals, cur_material,
+                              materials, lights, eye, q, split_t, np.empty(edge_lo.shape[0]))
         split_count = np.count_nonzero((split_t > 0.0)[face_edge], axis=1)
         weights = np.empty((act_faces.shape[0], 3))
-        hl._decide_interior(act_faces, split_count > 0, cur_positions, cur_unit_normals,
-                            act_material, materials, lights, eye, q, weights)
+        adaptive.decide_interior(act_faces, split_count > 0, cur_positions, cur_unit_normals,
+                                 act_material, materials, lights, eye, q, weights)
         has_centre = weights[:, 0] >= 0.0
         split_edges = np.flatnonzero(split_t > 0.0).astype(np.int32)
         interior_faces = np.flatnonzero(has_centre).astype(np.int32)
@@ -743,10 +746,11 @@ def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_materia
         n_e, n_c = split_edges.size, interior_faces.size
         new_p, new_n = np.empty((n_e + n_c, 3)), np.empty((n_e + n_c, 3))
         new_m = np.empty(n_e + n_c, np.int32)
-        hl._edge_points(edge_lo, edge_hi, split_t, split_edges, cur_positions, cur_unit_normals,
-                        cur_material, new_p[:n_e], new_n[:n_e], new_m[:n_e])
-        hl._interior_points(act_faces, weights, interior_faces, cur_positions, cur_unit_normals,
-                            act_material, new_p[n_e:], new_n[n_e:], new_m[n_e:])
+        adaptive.edge_points(edge_lo, edge_hi, split_t, split_edges, cur_positions,
+                             cur_unit_normals, cur_material, new_p[:n_e], new_n[:n_e], new_m[:n_e])
+        adaptive.interior_points(act_faces, weights, interior_faces, cur_positions,
+                                 cur_unit_normals, act_material, new_p[n_e:], new_n[n_e:],
+                                 new_m[n_e:])
         edge_vertex = np.full(edge_lo.shape[0], -1, np.int32)
         edge_vertex[split_edges] = n_v + np.arange(n_e, dtype=np.int32)
         centre_act = np.full(act_faces.shape[0], -1, np.int32)
@@ -765,10 +769,10 @@ def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_materia
         n_out = int(pieces.sum())
         out = (np.empty((n_out, 3), np.int32), np.empty(n_out, np.int32),
                np.empty(n_out, np.int8), np.empty(n_out, np.int8))
-        hl._fill_pieces(cur_faces, edge_point, centre_point, offsets, cur_positions, cur_parent,
-                        cur_class, cur_depth, level, level == 1, *out)
+        piece_kernels.fill_pieces(cur_faces, edge_point, centre_point, offsets, cur_positions,
+                                  cur_parent, cur_class, cur_depth, level, level == 1, *out)
         if level == 1:
-            stats = hl._first_level_stats(pieces, centre_point >= 0)
+            stats = piece_kernels.first_level_stats(pieces, centre_point >= 0)
         cur_faces, cur_parent, cur_class, cur_depth = out
         active = np.flatnonzero(cur_depth == level)
     stats.update(depth_reached=depth_reached, vertices_added=cur_positions.shape[0] - n_v0,
@@ -883,8 +887,9 @@ def test_split_matches_whole_mesh_passes_on_shared_meshes(name, variant):
         lights = make_lights([dict(kind="directional", vector=(1.0, -1.0, -1.0), radiance=(1, 1, 1)),
                               dict(kind="point", vector=tuple(eye * 1.2 + [0.3, 0.5, 0.0]),
                                    radiance=(0.7, 0.6, 0.5))])
-        materials = materials._replace(shininess=materials.shininess * 0 + 400.0,
-                                       two_sided=np.ones_like(materials.two_sided))
+        materials = materials.copy()
+        materials[:, MAT_SHININESS] = 400.0
+        materials[:, MAT_TWO_SIDED] = 1.0
         q = 0.01
     m = (world.positions, world.normals, world.vertex_material, world.faces,
          world.face_material)
@@ -905,37 +910,37 @@ def test_filters_never_drop_a_decision(seed, spread, q, distance, coarse):
     materials, lights = highlight_scene(rng, 3)
     positions, normals, faces = smooth_patch(rng, 9, spread, random_unit(rng), size=0.3)
     eye = positions.mean(axis=0) + distance * random_unit(rng)
-    lights = lights._replace(vector=np.where(lights.kind[:, None] == 1,
-                                             eye + distance * rng.normal(size=(len(lights.kind), 3)),
-                                             lights.vector))
+    point = lights[:, LIGHT_KIND] == LIGHT_POINT
+    lights[point, LIGHT_VECTOR:LIGHT_VECTOR + 3] = (
+        eye + distance * rng.normal(size=(len(lights), 3)))[point]
     # Aim the first light so that H is roughly the patch's normal direction.
     n = len(positions)
     vm = rng.integers(0, 3, n).astype(np.int32)
     fm = rng.integers(0, 3, len(faces)).astype(np.int32)
     (positions, normals, vm, faces, fm, materials, lights, eye,
-     q) = hl._coerce(positions, normals, vm, faces, fm, materials, lights, eye, q)
-    unit_normals = hl._unit_copy(normals)
+     q) = common.coerce_inputs(positions, normals, vm, faces, fm, materials, lights, eye, q)
+    unit_normals = common.unit_copy(normals)
     lo, hi, fe = hl.mesh_edges(faces, n)
-    thresholds = np.empty((len(materials.ks), len(lights.kind)))
-    hl._split_thresholds(materials, lights, q, thresholds)
-    vertex_h = np.empty((n, len(lights.kind), 5))
-    hl._vertex_halfways(positions, lights, eye, vertex_h)
+    thresholds = np.empty((len(materials), len(lights)))
+    filters.split_thresholds(materials, lights, q, thresholds)
+    vertex_h = np.empty((n, len(lights), 5))
+    filters.vertex_halfways(positions, lights, eye, vertex_h)
     if not coarse:
         vertex_h = vertex_h[:0]
     candidate = np.empty(len(lo), np.bool_)
-    hl._edge_candidates(lo, hi, 0, positions, unit_normals, vm, materials, lights, eye, q,
-                        thresholds, vertex_h, candidate)
+    filters.edge_candidates(lo, hi, 0, positions, unit_normals, vm, materials, lights, eye, q,
+                            thresholds, vertex_h, candidate)
     split_t = np.empty(len(lo))
-    hl._decide_edges(lo, hi, positions, unit_normals, vm, materials, lights, eye, q, split_t,
-                     np.empty(len(lo)))
+    adaptive.decide_edges(lo, hi, positions, unit_normals, vm, materials, lights, eye, q, split_t,
+                          np.empty(len(lo)))
     assert not (split_t > 0)[~candidate].any(), "the edge filter dropped a split edge"
     unsplit = np.full(len(lo), -1.0)  # no edge split: every face is asked about its interior
     face_split = np.empty(len(faces), np.int8)
-    hl._classify_faces(faces, fe, unsplit, positions, unit_normals, fm, materials, lights, eye,
-                       vertex_h, face_split)
+    filters.classify_faces(faces, fe, unsplit, positions, unit_normals, fm, materials, lights, eye,
+                           vertex_h, face_split)
     weights = np.empty((len(faces), 3))
-    hl._decide_interior(faces, np.zeros(len(faces), np.bool_), positions, unit_normals, fm,
-                        materials, lights, eye, q, weights)
+    adaptive.decide_interior(faces, np.zeros(len(faces), np.bool_), positions, unit_normals, fm,
+                             materials, lights, eye, q, weights)
     assert not (weights[:, 0] >= 0)[face_split == 0].any(), "the face filter dropped a peak"
 
 

@@ -229,5 +229,10 @@ def test_same_image_for_one_and_two_threads(rng):
 
 def test_kernels_compile_once():
     raster_px([[(0, 0), (5, 0), (0, 5)]], 8, 8)
+    # A mesh past one setup chunk also reaches the parallel setup kernels (whatever ran before).
+    n = raster.SETUP_CHUNK + 1
+    rng = np.random.default_rng(0)
+    clip = np.column_stack([rng.uniform(-1, 1, (3 * n, 2)), np.zeros(3 * n), np.ones(3 * n)])
+    raster.setup_triangles(clip, np.arange(3 * n, dtype=np.int32).reshape(n, 3), 8, 8, False)
     assert len(raster._visibility_tiles.signatures) == 1
     assert len(raster._fill.signatures) == 1

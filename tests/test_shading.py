@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from gouraud.kernels.lighting import TERMS_ALL, blinn_phong, make_lights, make_materials, shade_vertices, specular_power
+from gouraud.kernels.lighting import (TERMS_ALL, make_lights, make_materials, shade_vertices,
+                                      specular_power)
 from tests import naive
 from tests.tolerances import FLOAT64_ATOL, LIGHTING_ATOL, LIGHTING_RTOL
 
@@ -28,19 +29,16 @@ def test_vertex_lighting_matches_twin(seed, shininess, n_lights):
                           for d, r in zip(dirs, rad)])
     ambient = rng.uniform(0, 0.2, 3)
     eye = np.array([0.3, -0.2, 9.0])
+    materials = make_materials([mat])
     out = np.empty((n, 3))
-    shade_vertices(p, nrm, np.zeros(n, np.int32), make_materials([mat]), lights, ambient, eye,
-                   TERMS_ALL, False, out)
-    ref = naive.blinn_phong(p, nrm, mat["albedo"], 0.3, 0.8, 0.5, shininess,
-                            mat["specular_color"], dirs.reshape(-1, 3), rad.reshape(-1, 3),
-                            ambient, eye)
+    shade_vertices(p, nrm, np.zeros(n, np.int32), materials, lights, ambient, eye, TERMS_ALL,
+                   False, out)
+    ref = naive.blinn_phong(p, nrm, 0, materials, lights, ambient, eye)
     np.testing.assert_allclose(out, ref, rtol=LIGHTING_RTOL, atol=LIGHTING_ATOL)
     # The flipped side is the twin with negated normals.
-    shade_vertices(p, nrm, np.zeros(n, np.int32), make_materials([mat]), lights, ambient, eye,
-                   TERMS_ALL, True, out)
-    ref = naive.blinn_phong(p, -nrm, mat["albedo"], 0.3, 0.8, 0.5, shininess,
-                            mat["specular_color"], dirs.reshape(-1, 3), rad.reshape(-1, 3),
-                            ambient, eye)
+    shade_vertices(p, nrm, np.zeros(n, np.int32), materials, lights, ambient, eye, TERMS_ALL,
+                   True, out)
+    ref = naive.blinn_phong(p, -nrm, 0, materials, lights, ambient, eye)
     np.testing.assert_allclose(out, ref, rtol=LIGHTING_RTOL, atol=LIGHTING_ATOL)
 
 
@@ -52,21 +50,27 @@ def test_specular_power_guards():
     assert np.isfinite(specular_power(1e-300, 1e6))
 
 
+def _shade_one(materials, lights, ambient, eye):
+    """shade_vertices at one vertex at the origin with normal +z: its RGB."""
+    out = np.empty((1, 3))
+    shade_vertices(np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]]), np.zeros(1, np.int32),
+                   materials, lights, np.asarray(ambient, np.float64),
+                   np.asarray(eye, np.float64), TERMS_ALL, False, out)
+    return tuple(out[0])
+
+
 def test_point_light_at_the_surface_point_is_finite():
     mat = make_materials([dict(albedo=(1, 1, 1), ka=0.1, kd=1, ks=1, shininess=10,
                                specular_color=(1, 1, 1), two_sided=False)])
     lights = make_lights([dict(kind="point", vector=(0, 0, 0), radiance=(1, 1, 1))])
-    rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.ones(3),
-                      np.zeros(3), TERMS_ALL)  # the eye sits there too
+    rgb = _shade_one(mat, lights, np.ones(3), np.zeros(3))  # the eye sits there too
     assert np.isfinite(rgb).all() and rgb == pytest.approx((0.1, 0.1, 0.1))
 
 
 def test_no_lights_is_ambient_only():
     mat = make_materials([dict(albedo=(0.5, 0.25, 1), ka=0.4, kd=1, ks=1, shininess=10,
                                specular_color=(1, 1, 1), two_sided=False)])
-    lights = make_lights([])
-    rgb = blinn_phong(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0, mat, lights, np.array([1.0, 2.0, 0.5]),
-                      np.array([0, 0, 5.0]), TERMS_ALL)
+    rgb = _shade_one(mat, make_lights([]), (1.0, 2.0, 0.5), (0, 0, 5.0))
     assert rgb == pytest.approx((0.2, 0.2, 0.2))
 
 

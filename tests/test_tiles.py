@@ -129,10 +129,10 @@ def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided,
     n[back] *= -1.0
     plan = plan_effects(scene)
     materials, lights, ambient = scene_arrays(scene, plan.active_lights)
-    ref = naive.blinn_phong_per_point(p, n, world.face_material[f], materials, lights, ambient,
-                                      np.asarray(scene.camera.eye, np.float64))
-    # The renderer skips specular powers below SPECULAR_FLOOR per light (shading.py).
-    atol = TILE_COLOUR_ATOL + len(lights.kind) * SPECULAR_FLOOR
+    ref = naive.blinn_phong(p, n, world.face_material[f], materials, lights, ambient,
+                            np.asarray(scene.camera.eye, np.float64))
+    # The renderer skips specular powers below SPECULAR_FLOOR per light (lighting.py).
+    atol = TILE_COLOUR_ATOL + len(lights) * SPECULAR_FLOOR
     np.testing.assert_allclose(result.image[ys, xs], ref, atol=atol, rtol=0)
     assert ref.max() > 0.5  # highlights are in view, so the specular path was exercised
 

@@ -6,6 +6,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..types import LoadReport, MeshData
+from .edges import edge_key
 
 
 # Faces per slice where work goes a slice at a time: each (F, 3) float64 temporary is 1.5 MB
@@ -167,9 +168,10 @@ def edge_defects(faces):
     undirected edge used by more than two faces; a directed edge used twice (its two faces
     disagree on the winding)."""
     n = np.int64(faces.max()) + 1
-    # One int64 key per edge (n^2 < 2^63 for any mesh that fits in memory): a 1-D sort, far
-    # cheaper than np.unique over rows. Filled a slice at a time into one buffer (directed
-    # edges, then undirected) and sorted in place: the only full-size array.
+    # One int64 key per edge side (edges.edge_key; a directed edge a -> b is a * n + b): a 1-D
+    # sort, far cheaper than np.unique over rows or a full edge table. Filled a slice at a time
+    # into one buffer (directed edges, then undirected) and sorted in place: the only full-size
+    # array.
     keys = np.empty(3 * len(faces), np.int64)
     counts = []
     for directed, limit in ((True, 1), (False, 2)):
@@ -178,7 +180,7 @@ def edge_defects(faces):
                 a = faces[rows, corner].astype(np.int64)
                 b = faces[rows, (corner + 1) % 3].astype(np.int64)
                 at = slice(corner * len(faces) + rows.start, corner * len(faces) + rows.stop)
-                keys[at] = a * n + b if directed else np.minimum(a, b) * n + np.maximum(a, b)
+                keys[at] = a * n + b if directed else edge_key(a, b, n)
         keys.sort()
         counts.append(_max_run_over(keys, limit))
     inconsistent, non_manifold = counts

@@ -9,6 +9,9 @@ of render times.
 """
 import numpy as np
 
+from ..kernels.lighting import unit_rows
+from .edges import mesh_edges
+
 
 def subdivision_levels(n_faces, target_triangles):
     """k >= 0 minimizing |n_faces * 4^k - target_triangles| (ties: the smaller k)."""
@@ -25,16 +28,8 @@ def subdivision_levels(n_faces, target_triangles):
     return k
 
 
-def _unit_rows(v, fallback):
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    ok = n[:, 0] > 0.0
-    out = fallback.copy()
-    out[ok] = v[ok] / n[ok]
-    return out
-
-
 def subdivide_once(world):
-    """One 1-to-4 midpoint subdivision of a WorldMesh (renderer.pipeline.WorldMesh).
+    """One 1-to-4 midpoint subdivision of a WorldMesh (types.WorldMesh).
 
     Every undirected edge (by vertex index) gets one new vertex, shared by both faces that use
     it, so the result has no T-junctions and no cracks: V' = V + E, F' = 4 F.
@@ -47,23 +42,16 @@ def subdivide_once(world):
 
     faces = np.asarray(world.faces, np.int64)
     n_vertices = len(world.positions)
-    n_faces = len(faces)
-    # Edges in the order ab, bc, ca per face; the key of an undirected edge is lo * V + hi.
-    a = faces[:, [0, 1, 2]].reshape(-1)
-    b = faces[:, [1, 2, 0]].reshape(-1)
-    lo = np.minimum(a, b)
-    hi = np.maximum(a, b)
-    _, first, inverse = np.unique(lo * n_vertices + hi, return_index=True, return_inverse=True)
-    edge_lo = lo[first]
-    edge_hi = hi[first]
+    # Sides ab, bc, ca of each face are its edges 0, 1, 2 in the table.
+    edge_lo, edge_hi, face_edge = mesh_edges(faces, n_vertices)
     # (a + b) * 0.5 is commutative in IEEE arithmetic, so two faces that list the same position
     # pair under different vertex indices (a seam) still get bitwise identical midpoints.
     positions = world.positions
     normals = world.normals
     mid_positions = (positions[edge_lo] + positions[edge_hi]) * 0.5
-    mid_normals = _unit_rows(normals[edge_lo] + normals[edge_hi], normals[edge_lo])
+    mid_normals = unit_rows(normals[edge_lo] + normals[edge_hi], normals[edge_lo])
 
-    mid = (n_vertices + inverse).reshape(n_faces, 3)   # vertex index of midpoints ab, bc, ca
+    mid = n_vertices + face_edge.astype(np.int64)   # vertex index of midpoints ab, bc, ca
     va, vb, vc = faces[:, 0], faces[:, 1], faces[:, 2]
     ab, bc, ca = mid[:, 0], mid[:, 1], mid[:, 2]
     new_faces = np.stack([np.stack([va, ab, ca], 1), np.stack([ab, vb, bc], 1),

@@ -34,7 +34,7 @@ def _planes_range(t0, t1, face, flags, clip_ref, clip_bary, w_plane, faces, face
     values (S, V, C) (side 1 for the back of a two-sided face; sign_back multiplies the
     attribute there: -1 for normals), and, if fallback has rows, row row0 + C the face's
     fallback vector (sign applied). Arrays come one by one: inlined helpers taking the
-    Triangles tuple cost reference counting per triangle (measured 2-3x)."""
+    Triangles tuple cost reference counting per triangle."""
     n_attr = values.shape[2]
     for t in range(t0, t1):
         f = face[t]

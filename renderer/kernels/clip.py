@@ -110,9 +110,8 @@ def _to_clip(m, positions, out):
 
 
 def to_clip(clip_from_world, positions):
-    """(V, 4) float64 homogeneous clip coordinates of (V, 3) world positions (a kernel: for
-    655,362 vertices numpy's matmul with an inner size of 3 took 38 ms here, this 4.7 ms on one
-    thread, 2.2 ms on two)."""
+    """(V, 4) float64 homogeneous clip coordinates of (V, 3) world positions (a kernel: numpy's
+    matmul with an inner size of 3 is several times slower, even on one thread)."""
     out = np.empty((len(positions), 4))
     _to_clip(np.ascontiguousarray(clip_from_world, np.float64),
              np.ascontiguousarray(positions, np.float64), out)

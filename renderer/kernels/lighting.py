@@ -1,13 +1,17 @@
-"""Blinn-Phong lighting: the one lighting function every shading mode calls.
+"""Blinn-Phong lighting: the material and light tables, and the terms that vertex lighting
+(here), per-pixel lighting (pixels.py) and the split's error model (highlight/) all evaluate.
 
 Conventions (README "Lighting"): per light,
     ambient  ka * Ia * albedo
   + Il * (kd * albedo * max(0, N.L) + ks * specular_color * max(0, N.H)^n),
-specular only where N.L > 0; local viewer (V from the surface point to the eye);
+specular only where N.L > 0; local viewer (V from the surface point to the eye), H = unit(L + V);
 directional lights have no falloff, point lights have no distance attenuation.
-"""
-from typing import NamedTuple
 
+Materials and lights are float64 tables, one row per material (M, MAT_COLUMNS) and per light
+(L, LIGHT_COLUMNS), read through the column constants below. Kernels take them as two plain
+arrays: numba reference-counts an array taken from a tuple at every access, and inside per-pixel
+loops on several threads those atomic updates cost more than the lighting.
+"""
 import numpy as np
 
 from numba import prange
@@ -17,75 +21,96 @@ from ..jit import njit, njit_inline, njit_parallel
 LIGHT_DIRECTIONAL = 0
 LIGHT_POINT = 1
 
-# Which terms blinn_phong evaluates (a bit mask): the effect plan (plan.py) picks one per scene
-# and the kernels evaluate only those terms (the per-pixel passes for the others do not run);
-# hybrid lights the specular term alone per pixel.
+# Which terms lighting evaluates (a bit mask): the effect plan (plan.py) picks one per scene and
+# the kernels evaluate only those terms (the per-pixel passes for the others do not run); hybrid
+# lights the specular term alone per pixel.
 TERMS_AMBIENT = 1
 TERMS_DIFFUSE = 2
 TERMS_SPECULAR = 4
 TERMS_AMBIENT_DIFFUSE = TERMS_AMBIENT | TERMS_DIFFUSE
 TERMS_ALL = TERMS_AMBIENT | TERMS_DIFFUSE | TERMS_SPECULAR
 
-
-class Materials(NamedTuple):
-    """Structure of arrays, one row per material (M rows)."""
-    albedo: np.ndarray          # (M, 3) float64, linear RGB
-    ka: np.ndarray              # (M,) float64
-    kd: np.ndarray              # (M,) float64
-    ks: np.ndarray              # (M,) float64
-    shininess: np.ndarray       # (M,) float64, Blinn-Phong exponent n >= 0
-    specular_color: np.ndarray  # (M, 3) float64, linear RGB
-    two_sided: np.ndarray       # (M,) bool
-
-
-class Lights(NamedTuple):
-    """Structure of arrays, one row per light (L rows, L may be 0)."""
-    kind: np.ndarray      # (L,) int32: LIGHT_DIRECTIONAL or LIGHT_POINT
-    vector: np.ndarray    # (L, 3) float64: unit vector towards the light (directional) or position
-    radiance: np.ndarray  # (L, 3) float64: color * intensity
+# Columns of the material table: albedo (3, linear RGB), ka, kd, ks, shininess (Blinn-Phong
+# exponent n >= 0), specular colour (3), the specular cutoff (specular_cutoffs; -inf: none) and
+# two-sided (1.0 or 0.0).
+MAT_ALBEDO, MAT_KA, MAT_KD, MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_CUTOFF, MAT_TWO_SIDED = (
+    0, 3, 4, 5, 6, 7, 10, 11)
+MAT_COLUMNS = 12
+# Columns of the light table: kind (LIGHT_DIRECTIONAL or LIGHT_POINT), vector (3: the unit vector
+# towards a directional light, a point light's position), radiance (3: colour * intensity).
+LIGHT_KIND, LIGHT_VECTOR, LIGHT_RADIANCE = 0, 1, 4
+LIGHT_COLUMNS = 7
 
 
 def make_materials(rows):
-    """Materials from a list of dicts with keys albedo, ka, kd, ks, shininess, specular_color,
-    two_sided."""
-    def col(key, dtype, shape=()):
-        return np.array([r[key] for r in rows], dtype=dtype).reshape((len(rows),) + shape)
-    return Materials(col("albedo", np.float64, (3,)), col("ka", np.float64), col("kd", np.float64),
-                     col("ks", np.float64), col("shininess", np.float64),
-                     col("specular_color", np.float64, (3,)), col("two_sided", np.bool_))
+    """(M, MAT_COLUMNS) float64 from a list of dicts with keys albedo, ka, kd, ks, shininess,
+    specular_color, two_sided; no specular cutoff."""
+    table = np.zeros((len(rows), MAT_COLUMNS))
+    for i, r in enumerate(rows):
+        table[i, MAT_ALBEDO:MAT_ALBEDO + 3] = r["albedo"]
+        table[i, MAT_KA] = r["ka"]
+        table[i, MAT_KD] = r["kd"]
+        table[i, MAT_KS] = r["ks"]
+        table[i, MAT_SHININESS] = r["shininess"]
+        table[i, MAT_SPECULAR:MAT_SPECULAR + 3] = r["specular_color"]
+        table[i, MAT_CUTOFF] = -np.inf
+        table[i, MAT_TWO_SIDED] = 1.0 if r["two_sided"] else 0.0
+    return table
 
 
 def make_lights(rows):
-    """Lights from a list of dicts with keys kind ('directional'|'point'), vector, radiance.
-    A directional light's vector is the direction it travels; it is stored negated and unit."""
-    n = len(rows)
-    kind = np.zeros(n, np.int32)
-    vector = np.zeros((n, 3), np.float64)
-    radiance = np.zeros((n, 3), np.float64)
+    """(L, LIGHT_COLUMNS) float64 from a list of dicts with keys kind ('directional'|'point'),
+    vector, radiance. A directional light's vector is the direction it travels; it is stored
+    negated and unit."""
+    table = np.zeros((len(rows), LIGHT_COLUMNS))
     for i, r in enumerate(rows):
         v = np.asarray(r["vector"], np.float64)
         if r["kind"] == "directional":
-            kind[i] = LIGHT_DIRECTIONAL
-            vector[i] = -v / np.linalg.norm(v)
+            table[i, LIGHT_KIND] = LIGHT_DIRECTIONAL
+            table[i, LIGHT_VECTOR:LIGHT_VECTOR + 3] = -v / np.linalg.norm(v)
         else:
-            kind[i] = LIGHT_POINT
-            vector[i] = v
-        radiance[i] = r["radiance"]
-    return Lights(kind, vector, radiance)
+            table[i, LIGHT_KIND] = LIGHT_POINT
+            table[i, LIGHT_VECTOR:LIGHT_VECTOR + 3] = v
+        table[i, LIGHT_RADIANCE:LIGHT_RADIANCE + 3] = r["radiance"]
+    return table
 
 
-@njit
-def light_direction(lights, j, px, py, pz):
-    """Unit vector from the point towards light j; (0, 0, 0) if the point sits on a point light."""
-    if lights.kind[j] == LIGHT_DIRECTIONAL:
-        return lights.vector[j, 0], lights.vector[j, 1], lights.vector[j, 2]
-    lx = lights.vector[j, 0] - px
-    ly = lights.vector[j, 1] - py
-    lz = lights.vector[j, 2] - pz
-    d = np.sqrt(lx * lx + ly * ly + lz * lz)
-    if d < 1e-300:  # guarded: on the light itself there is no direction
-        return 0.0, 0.0, 0.0
-    return lx / d, ly / d, lz / d
+# Per-pixel lighting skips the power where max(0, N.H)^n cannot reach this value (in linear
+# pixel units, per light): a 40th of the smallest step of an 8-bit sRGB image (1/255/12.92).
+SPECULAR_FLOOR = 2.0 ** -17
+
+
+def specular_cutoffs(mat, light):
+    """(M,) float64: per material, the cosine below which ks * specular_color * radiance *
+    cos^n < SPECULAR_FLOOR for every light, so lighting may skip the power; -inf where nothing
+    may be skipped (n = 0: cos^0 = 1), 2 where the term is never visible."""
+    peak = (mat[:, MAT_KS] * mat[:, MAT_SPECULAR:MAT_SPECULAR + 3].max(axis=1)
+            * (light[:, LIGHT_RADIANCE:LIGHT_RADIANCE + 3].max() if len(light) else 0.0))
+    out = np.full(len(mat), -np.inf)
+    for m in range(len(out)):
+        n = mat[m, MAT_SHININESS]
+        if n == 0.0:
+            continue
+        out[m] = 2.0 if peak[m] <= SPECULAR_FLOOR else (SPECULAR_FLOOR / peak[m]) ** (1.0 / n)
+    return out
+
+
+def with_specular_cutoffs(mat, light):
+    """A copy of the material table with its MAT_CUTOFF column from specular_cutoffs."""
+    out = np.array(mat, np.float64)
+    out[:, MAT_CUTOFF] = specular_cutoffs(out, light)
+    return out
+
+
+def unit_rows(v, fallback=None):
+    """(N, 3) rows of v scaled to unit length as numpy rounds v / |v|, for stages that run in
+    numpy; rows of zero length take fallback's row, or stay zero. (Kernels normalise with
+    unit3, which rounds differently: unit3_rows.)"""
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    out = np.zeros_like(v) if fallback is None else np.array(fallback, np.float64)
+    ok = n[:, 0] > 0.0
+    out[ok] = v[ok] / n[ok]
+    return out
 
 
 @njit
@@ -95,6 +120,44 @@ def unit3(x, y, z):
     if not (d > 1e-300) or not np.isfinite(d):
         return 0.0, 0.0, 0.0
     return x / d, y / d, z / d
+
+
+@njit_parallel
+def unit3_rows(vectors, out):
+    """out[i] = unit3(vectors[i]) (V, 3) float64: rows normalised with the kernels' rounding."""
+    for i in prange(vectors.shape[0]):
+        x, y, z = unit3(vectors[i, 0], vectors[i, 1], vectors[i, 2])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = z
+
+
+@njit_inline
+def light_direction(light, j, px, py, pz):
+    """L: unit vector from point p towards light j; (0, 0, 0) if p sits on a point light."""
+    if light[j, LIGHT_KIND] == LIGHT_DIRECTIONAL:
+        return light[j, LIGHT_VECTOR], light[j, LIGHT_VECTOR + 1], light[j, LIGHT_VECTOR + 2]
+    return unit3(light[j, LIGHT_VECTOR] - px, light[j, LIGHT_VECTOR + 1] - py,
+                 light[j, LIGHT_VECTOR + 2] - pz)
+
+
+@njit
+def halfway(lx, ly, lz, vx, vy, vz):
+    """H = unit(L + V) for unit L and V; (0, 0, 0) where they cancel."""
+    return unit3(lx + vx, ly + vy, lz + vz)
+
+
+@njit
+def halfway_cosine(nx, ny, nz, lx, ly, lz, vx, vy, vz):
+    """N.H without forming H: N.(L + V) / |L + V| (0 where L and V cancel), one multiply per
+    pixel instead of three. It rounds differently from N.halfway(...) in the last bit; the
+    per-pixel passes use this form, vertex lighting and the split the other."""
+    hx = lx + vx
+    hy = ly + vy
+    hz = lz + vz
+    d = np.sqrt(hx * hx + hy * hy + hz * hz)
+    ih = 1.0 / d if (d > 1e-300 and d < np.inf) else 0.0
+    return (nx * hx + ny * hy + nz * hz) * ih
 
 
 @njit
@@ -109,56 +172,43 @@ def specular_power(cos_nh, shininess):
     return c ** shininess
 
 
-# Per-pixel lighting skips the power where max(0, N.H)^n cannot reach this value (in linear
-# pixel units, per light): a 40th of the smallest step of an 8-bit sRGB image (1/255/12.92).
-SPECULAR_FLOOR = 2.0 ** -17
-
-
-def specular_cutoffs(materials, lights):
-    """(M,) float64: per material, the cosine below which ks * specular_color * radiance *
-    cos^n < SPECULAR_FLOOR for every light, so per-pixel lighting may skip the power; -inf
-    where nothing may be skipped (n = 0: cos^0 = 1), 2 where the term is never visible."""
-    peak = (materials.ks * materials.specular_color.max(axis=1)
-            * (lights.radiance.max() if len(lights.kind) else 0.0))
-    out = np.full(len(materials.ks), -np.inf)
-    for m in range(len(out)):
-        n = materials.shininess[m]
-        if n == 0.0:
-            continue
-        out[m] = 2.0 if peak[m] <= SPECULAR_FLOOR else (SPECULAR_FLOOR / peak[m]) ** (1.0 / n)
-    return out
+@njit_inline
+def specular_scale(mat, light, m, j):
+    """ks * max_rgb(radiance * specular_color) for material m and light j: the largest
+    contribution of the specular term to a pixel channel, at N.H = 1."""
+    s = 0.0
+    for c in range(3):
+        s = max(s, light[j, LIGHT_RADIANCE + c] * mat[m, MAT_SPECULAR + c])
+    return mat[m, MAT_KS] * s
 
 
 @njit_inline
-def blinn_phong_arrays(px, py, pz, nx, ny, nz, m, albedo, ka, kd, ks, shininess, specular_color,
-                       spec_cutoff, light_kind, light_vector, light_radiance, ambient, eye,
-                       terms):
-    """blinn_phong with the Materials and Lights fields passed one by one: the form per-pixel
-    code calls (a tuple's fields read per pixel cost reference counting, see pixels.py).
-    spec_cutoff (M,): specular_cutoffs, or -inf for the exact power everywhere."""
+def blinn_phong(px, py, pz, nx, ny, nz, m, mat, light, ambient, eye, terms):
+    """Linear RGB at point p with unit normal n, material row m of mat, every light of light.
+
+    ambient: (3,) float64 = ambient color * intensity; eye: (3,) float64. terms: TERMS_* mask of
+    the terms to evaluate (the others count as zero). The specular power is skipped where N.H
+    is below the material's MAT_CUTOFF."""
     with_ambient = (terms & TERMS_AMBIENT) != 0
     with_diffuse = (terms & TERMS_DIFFUSE) != 0
     with_specular = (terms & TERMS_SPECULAR) != 0
-    ar = albedo[m, 0]
-    ag = albedo[m, 1]
-    ab = albedo[m, 2]
+    ar = mat[m, MAT_ALBEDO]
+    ag = mat[m, MAT_ALBEDO + 1]
+    ab = mat[m, MAT_ALBEDO + 2]
     r = g = b = 0.0
     if with_ambient:
-        r = ka[m] * ambient[0] * ar
-        g = ka[m] * ambient[1] * ag
-        b = ka[m] * ambient[2] * ab
+        ka = mat[m, MAT_KA]
+        r = ka * ambient[0] * ar
+        g = ka * ambient[1] * ag
+        b = ka * ambient[2] * ab
     if not (with_diffuse or with_specular):
         return r, g, b
-    kd_m = kd[m] if with_diffuse else 0.0
-    ks_m = ks[m]
-    n_exp = shininess[m]
+    kd_m = mat[m, MAT_KD] if with_diffuse else 0.0
+    ks_m = mat[m, MAT_KS]
+    n_exp = mat[m, MAT_SHININESS]
     vx, vy, vz = unit3(eye[0] - px, eye[1] - py, eye[2] - pz)
-    for j in range(light_kind.shape[0]):
-        if light_kind[j] == LIGHT_DIRECTIONAL:
-            lx, ly, lz = light_vector[j, 0], light_vector[j, 1], light_vector[j, 2]
-        else:
-            lx, ly, lz = unit3(light_vector[j, 0] - px, light_vector[j, 1] - py,
-                               light_vector[j, 2] - pz)
+    for j in range(light.shape[0]):
+        lx, ly, lz = light_direction(light, j, px, py, pz)
         ndl = nx * lx + ny * ly + nz * lz
         if ndl <= 0.0:
             continue
@@ -166,26 +216,14 @@ def blinn_phong_arrays(px, py, pz, nx, ny, nz, m, albedo, ka, kd, ks, shininess,
         dr = kd_m * ndl
         sr = 0.0
         if with_specular and ks_m > 0.0:
-            hx, hy, hz = unit3(lx + vx, ly + vy, lz + vz)
+            hx, hy, hz = halfway(lx, ly, lz, vx, vy, vz)
             ndh = nx * hx + ny * hy + nz * hz
-            if ndh >= spec_cutoff[m]:
+            if ndh >= mat[m, MAT_CUTOFF]:
                 sr = ks_m * specular_power(ndh, n_exp)
-        r += light_radiance[j, 0] * (dr * ar + sr * specular_color[m, 0])
-        g += light_radiance[j, 1] * (dr * ag + sr * specular_color[m, 1])
-        b += light_radiance[j, 2] * (dr * ab + sr * specular_color[m, 2])
+        r += light[j, LIGHT_RADIANCE] * (dr * ar + sr * mat[m, MAT_SPECULAR])
+        g += light[j, LIGHT_RADIANCE + 1] * (dr * ag + sr * mat[m, MAT_SPECULAR + 1])
+        b += light[j, LIGHT_RADIANCE + 2] * (dr * ab + sr * mat[m, MAT_SPECULAR + 2])
     return r, g, b
-
-
-@njit
-def blinn_phong(px, py, pz, nx, ny, nz, m, materials, lights, ambient, eye, terms):
-    """Linear RGB at point p with unit normal n, material row m.
-
-    ambient: (3,) float64 = ambient color * intensity; eye: (3,) float64.
-    terms: TERMS_* mask of the terms to evaluate (the others count as zero)."""
-    return blinn_phong_arrays(px, py, pz, nx, ny, nz, m, materials.albedo, materials.ka,
-                              materials.kd, materials.ks, materials.shininess,
-                              materials.specular_color, np.full(materials.ks.shape[0], -np.inf),
-                              lights.kind, lights.vector, lights.radiance, ambient, eye, terms)
 
 
 @njit
@@ -229,50 +267,40 @@ VERTEX_CHUNK = 4096
 
 
 @njit
-def _shade_range(v0, v1, positions, normals, vertex_material, albedo, ka, kd, ks, shininess,
-                 specular_color, exact, light_kind, light_vector, light_radiance, ambient, eye,
-                 terms, sign, out):
+def _shade_range(v0, v1, positions, normals, vertex_material, mat, light, ambient, eye, terms,
+                 sign, out):
     for i in range(v0, v1):
-        r, g, b = blinn_phong_arrays(positions[i, 0], positions[i, 1], positions[i, 2],
-                                     sign * normals[i, 0], sign * normals[i, 1],
-                                     sign * normals[i, 2], vertex_material[i], albedo, ka, kd, ks,
-                                     shininess, specular_color, exact, light_kind, light_vector,
-                                     light_radiance, ambient, eye, terms)
+        r, g, b = blinn_phong(positions[i, 0], positions[i, 1], positions[i, 2],
+                              sign * normals[i, 0], sign * normals[i, 1], sign * normals[i, 2],
+                              vertex_material[i], mat, light, ambient, eye, terms)
         out[i, 0] = r
         out[i, 1] = g
         out[i, 2] = b
 
 
 @njit_parallel
-def _shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye, terms,
+def _shade_vertices(positions, normals, vertex_material, mat, light, ambient, eye, terms,
                     flip_normals, out):
-    # In parallel over chunks of vertices, the Materials and Lights fields passed one by one
-    # (see blinn_phong_arrays): a call per vertex with the tuples cost more than the lighting.
-    # terms is a run-time value (closures specialised per mask were not found in numba's cache
-    # by a new process, so every run recompiled them); the terms a scene does not call for are
-    # still never evaluated.
+    # terms is a run-time value: kernels specialised per mask as closures were not found in
+    # numba's cache by a new process; the terms a scene does not call for are still never
+    # evaluated.
     sign = -1.0 if flip_normals else 1.0
-    exact = np.full(materials.ks.shape[0], -np.inf)
     n = positions.shape[0]
     for chunk in prange((n + VERTEX_CHUNK - 1) // VERTEX_CHUNK):
         _shade_range(chunk * VERTEX_CHUNK, min((chunk + 1) * VERTEX_CHUNK, n), positions,
-                     normals, vertex_material, materials.albedo, materials.ka, materials.kd,
-                     materials.ks, materials.shininess, materials.specular_color, exact,
-                     lights.kind, lights.vector, lights.radiance, ambient, eye, terms, sign, out)
+                     normals, vertex_material, mat, light, ambient, eye, terms, sign, out)
 
 
-def shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
-                   terms, flip_normals, out):
+def shade_vertices(positions, normals, vertex_material, mat, light, ambient, eye, terms,
+                   flip_normals, out):
     """Gouraud's per-vertex lighting. positions, normals: (V, 3) float64; vertex_material: (V,)
-    int32; out: (V, 3) float64. flip_normals lights with -N (the back side of two-sided faces).
-    terms: TERMS_* mask; the terms it leaves out are not evaluated."""
+    int32; mat, light: the material and light tables; out: (V, 3) float64. flip_normals lights
+    with -N (the back side of two-sided faces). terms: TERMS_* mask; the terms it leaves out are
+    not evaluated."""
     if len(positions) <= VERTEX_CHUNK:
         # One chunk: no parallel launch (waking the worker threads costs more than this).
-        _shade_range(0, len(positions), positions, normals, vertex_material, materials.albedo,
-                     materials.ka, materials.kd, materials.ks, materials.shininess,
-                     materials.specular_color, np.full(len(materials.ks), -np.inf), lights.kind,
-                     lights.vector, lights.radiance, ambient, eye, int(terms),
-                     -1.0 if flip_normals else 1.0, out)
+        _shade_range(0, len(positions), positions, normals, vertex_material, mat, light,
+                     ambient, eye, int(terms), -1.0 if flip_normals else 1.0, out)
     else:
-        _shade_vertices(positions, normals, vertex_material, materials, lights, ambient, eye,
+        _shade_vertices(positions, normals, vertex_material, mat, light, ambient, eye,
                         int(terms), bool(flip_normals), out)

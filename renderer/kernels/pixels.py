@@ -1,7 +1,7 @@
 """The colour of visible pixels: what each shading mode interpolates.
 
 Flat takes one colour per face, Gouraud interpolates vertex colours, Phong interpolates position
-and normal and lights every pixel with the Blinn-Phong model the vertices use (shading.py), so
+and normal and lights every pixel with the Blinn-Phong terms the vertices use (lighting.py), so
 the modes differ only in what is interpolated, never in coverage. Hybrid (a benchmark baseline)
 is Gouraud's ambient + diffuse plus the specular term lit per pixel on faces flagged as holding
 a highlight.
@@ -12,7 +12,7 @@ part vectorised) code; the one call that cannot vectorise, the specular power, r
 pass over only the pixels that need it. Small functions with few arrays also matter for a
 numba-specific reason: arrays taken from a tuple or bound to a name in a large per-pixel loop
 are reference-counted per pixel, and on several threads those atomic updates cost more than
-the shading (measured 3-5x).
+the shading.
 """
 from typing import NamedTuple
 
@@ -20,15 +20,9 @@ import numpy as np
 
 from ..jit import njit
 from ..modes import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG  # noqa: F401
-from .lighting import LIGHT_DIRECTIONAL, specular_power
-
-# Columns of the material table (M, MAT_COLUMNS) and the light table (L, LIGHT_COLUMNS): the
-# Materials and Lights fields in one float64 array each.
-MAT_ALBEDO, MAT_KA, MAT_KD, MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_CUTOFF, MAT_TWO_SIDED = (
-    0, 3, 4, 5, 6, 7, 10, 11)
-MAT_COLUMNS = 12
-LIGHT_KIND, LIGHT_VECTOR, LIGHT_RADIANCE = 0, 1, 4
-LIGHT_COLUMNS = 7
+from .lighting import (LIGHT_RADIANCE, MAT_ALBEDO, MAT_CUTOFF, MAT_KA, MAT_KD, MAT_KS,
+                       MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway_cosine,
+                       light_direction, specular_power, unit3)
 
 
 class Surface(NamedTuple):
@@ -44,25 +38,6 @@ class Surface(NamedTuple):
     normals: np.ndarray        # (V, 3) float64
     face_normal: np.ndarray    # (F, 3) float64: flat, and per-pixel lighting's fallback
     face_flag: np.ndarray      # (F,) bool: hybrid's highlight faces
-
-
-def material_table(materials, spec_cutoff):
-    """(M, MAT_COLUMNS) float64 of Materials and shading.specular_cutoffs."""
-    return np.column_stack([materials.albedo, materials.ka, materials.kd, materials.ks,
-                            materials.shininess, materials.specular_color, spec_cutoff,
-                            materials.two_sided.astype(np.float64)]).reshape(-1, MAT_COLUMNS)
-
-
-def light_table(lights):
-    """(L, LIGHT_COLUMNS) float64 of Lights."""
-    return np.column_stack([lights.kind.astype(np.float64), lights.vector,
-                            lights.radiance]).reshape(-1, LIGHT_COLUMNS)
-
-
-@njit
-def _guarded_inverse(d):
-    # 1/d for a vector length d, 0 for a zero or non-finite one (no direction).
-    return 1.0 / d if (d > 1e-300 and d < np.inf) else 0.0
 
 
 @njit
@@ -152,14 +127,15 @@ def interpolate_points(n, fms, bary, faces, positions, eye, view):
     the eye itself)."""
     interpolate(n, fms, bary, faces, positions.reshape((1,) + positions.shape),
                 np.zeros(0, np.bool_), view, 0)
+    view_vectors(n, eye, view)
+
+
+@njit
+def view_vectors(n, eye, view):
+    """view rows 3-5 = V = unit(eye - p) from the positions p in rows 0-2 (0 at the eye)."""
     for k in range(n):
-        vx = eye[0] - view[0, k]
-        vy = eye[1] - view[1, k]
-        vz = eye[2] - view[2, k]
-        iv = _guarded_inverse(np.sqrt(vx * vx + vy * vy + vz * vz))
-        view[3, k] = vx * iv
-        view[4, k] = vy * iv
-        view[5, k] = vz * iv
+        view[3, k], view[4, k], view[5, k] = unit3(eye[0] - view[0, k], eye[1] - view[1, k],
+                                                   eye[2] - view[2, k])
 
 
 @njit
@@ -198,20 +174,10 @@ def add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, fac
     """Light j's diffuse term into rgb; its N.H into ndh_out where the specular term is to be
     added (lit, ks > 0, N.H at or above the material's cutoff, and for hybrid a flagged face),
     -inf elsewhere."""
-    directional = light[j, LIGHT_KIND] == LIGHT_DIRECTIONAL
     for k in range(n):
         m = fms[1, k]
         nx, ny, nz = nrm[0, k], nrm[1, k], nrm[2, k]
-        lx = light[j, LIGHT_VECTOR]
-        ly = light[j, LIGHT_VECTOR + 1]
-        lz = light[j, LIGHT_VECTOR + 2]
-        if not directional:
-            lx -= view[0, k]
-            ly -= view[1, k]
-            lz -= view[2, k]
-            # On the light itself there is no direction (guarded).
-            il = _guarded_inverse(np.sqrt(lx * lx + ly * ly + lz * lz))
-            lx, ly, lz = lx * il, ly * il, lz * il
+        lx, ly, lz = light_direction(light, j, view[0, k], view[1, k], view[2, k])
         ndl = nx * lx + ny * ly + nz * lz
         lit = ndl > 0.0
         ndl = min(ndl, 1.0) if lit else 0.0
@@ -220,11 +186,7 @@ def add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, fac
             for c in range(3):
                 rgb[c, k] += light[j, LIGHT_RADIANCE + c] * dr * mat[m, MAT_ALBEDO + c]
         if with_specular:
-            hx = lx + view[3, k]
-            hy = ly + view[4, k]
-            hz = lz + view[5, k]
-            ih = _guarded_inverse(np.sqrt(hx * hx + hy * hy + hz * hz))
-            ndh = (nx * hx + ny * hy + nz * hz) * ih
+            ndh = halfway_cosine(nx, ny, nz, lx, ly, lz, view[3, k], view[4, k], view[5, k])
             # Below the cutoff the power cannot reach a visible value (specular_cutoffs).
             use = lit and mat[m, MAT_KS] > 0.0 and ndh >= mat[m, MAT_CUTOFF]
             if flagged_only and not face_flag[fms[0, k]]:
@@ -298,11 +260,4 @@ def phong_inputs(n, xy, tri, w_plane, planes, eye, view, nrm):
             nrm[0, k] = planes[t, 6, 0]
             nrm[1, k] = planes[t, 6, 1]
             nrm[2, k] = planes[t, 6, 2]
-    for k in range(n):
-        vx = eye[0] - view[0, k]
-        vy = eye[1] - view[1, k]
-        vz = eye[2] - view[2, k]
-        iv = _guarded_inverse(np.sqrt(vx * vx + vy * vy + vz * vz))
-        view[3, k] = vx * iv
-        view[4, k] = vy * iv
-        view[5, k] = vz * iv
+    view_vectors(n, eye, view)

@@ -10,12 +10,13 @@ from numba import prange
 
 from ..jit import njit, njit_parallel
 from .attributes import colour_planes, phong_planes
-from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_PHONG, add_ambient, add_light,
-                     add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
-                     hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
-                     light_table, material_table, phong_inputs, plane_colours, write_pixels)
+from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
+                       with_specular_cutoffs)
+from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, add_ambient, add_light, add_specular,
+                     barycentrics, compose_clipped, face_of_pixels, flat_colours, hybrid_base,
+                     interpolate_colours, interpolate_normals, interpolate_points, phong_inputs,
+                     plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
-from .lighting import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR, specular_cutoffs
 
 # Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
 # the arrays passed once per call), and chunks handed to a thread at a time.
@@ -62,50 +63,85 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
     return n
 
 
-# One parallel kernel per shading mode (the passes in between are the mode's; terms picks
-# among them at run time): a first run compiles only its mode's kernel. Module-level
-# functions, not closures: a closure capturing compiled functions was not found in numba's
-# cache by a new process, so every run recompiled it.
 CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
 # Attribute planes pay off when a triangle covers this many pixels of the frame on average
 # (building them costs about as much per triangle as vertex look-ups cost per 5 pixels); for
-# denser meshes the pixels read their face's vertices instead (_tiles_*_by_vertices).
+# denser meshes the pixels read their face's vertices instead (the *_VERTICES kernels).
 PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 
+# How a chunk's visible pixels get their colour (render_image picks one per frame).
+PIXELS_FLAT = 0              # the face's colour
+PIXELS_GOURAUD_PLANES = 1    # per-triangle colour planes (attributes.colour_planes)
+PIXELS_GOURAUD_VERTICES = 2  # barycentrics and the face's vertex colours
+PIXELS_PHONG_PLANES = 3      # per-triangle position and normal planes, lit per pixel
+PIXELS_PHONG_VERTICES = 4    # barycentrics and the face's vertices, lit per pixel
+PIXELS_HYBRID = 5            # Gouraud, plus per-pixel specular on flagged faces
+
 
 @njit_parallel
-def _tiles_gouraud(tris, offsets, indices, tiles_x, width, height, planes, background, out,
-                   tile_covered, chunk_bad):
+def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
+           light, ambient, eye, background, out, tile_covered, chunk_bad):
+    """The tile pass: each chunk of tiles rasterized, its visible pixels shaded by `kernel`
+    (PIXELS_*) and written. One module-level kernel with the variant as a run-time int: a
+    closure per variant over compiled functions is not found in numba's disk cache by a new
+    process. chunk_bad (chunks,) int64: non-finite pixels per chunk."""
     for chunk in prange(chunk_bad.shape[0]):
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
         n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
                          tile_covered, xy, tri)
+        chunk_bad[chunk] = 0
         if n:
-            # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
-            rgb = np.empty((3, n))
-            plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
+            rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
+                               ambient, eye)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-        else:
-            chunk_bad[chunk] = 0
 
 
-@njit_parallel
-def _tiles_flat(tris, offsets, indices, tiles_x, width, height, surface, mat, background, out,
-                tile_covered, chunk_bad):
-    for chunk in prange(chunk_bad.shape[0]):
-        xy = np.empty((2, CHUNK_PIXELS), np.int32)
-        tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                         tile_covered, xy, tri)
-        if n:
-            fms = np.empty((3, n), np.int32)
-            rgb = np.empty((3, n))
-            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-            flat_colours(n, fms, surface.face_rgb, rgb)
-            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-        else:
-            chunk_bad[chunk] = 0
+@njit
+def _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+    """(3, n) float64 linear RGB of the visible pixels xy, tri (raster_chunk's list)."""
+    if kernel == PIXELS_GOURAUD_PLANES:
+        # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
+        rgb = np.empty((3, n))
+        plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
+        return rgb
+    fms = np.empty((3, n), np.int32)
+    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+    if kernel == PIXELS_FLAT:
+        rgb = np.empty((3, n))
+        flat_colours(n, fms, surface.face_rgb, rgb)
+        return rgb
+    if kernel == PIXELS_PHONG_PLANES:
+        rgb = np.zeros((3, n))
+        view = np.empty((6, n))
+        nrm = np.empty((3, n))
+        phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
+        _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag, rgb)
+        return rgb
+    bary = np.empty((3, n))
+    barycentrics(n, xy, tri, tris.w_plane, bary)
+    compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
+    if kernel == PIXELS_PHONG_VERTICES:
+        rgb = np.zeros((3, n))
+        view = np.empty((6, n))
+        nrm = np.empty((3, n))
+        interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
+        interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
+                            nrm)
+        _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag, rgb)
+        return rgb
+    rgb = np.empty((3, n))
+    interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+    if kernel == PIXELS_HYBRID:
+        hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
+        if (terms & TERMS_SPECULAR) != 0:
+            view = np.empty((6, n))
+            nrm = np.empty((3, n))
+            interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
+            interpolate_normals(n, fms, bary, surface.faces, surface.normals,
+                                surface.face_normal, nrm)
+            _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag, rgb)
+    return rgb
 
 
 @njit
@@ -132,123 +168,34 @@ def _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, face_flag, rg
     _light_pixels(n, terms, False, fms, nrm, view, mat, light, face_flag, rgb)
 
 
-@njit_parallel
-def _tiles_phong(terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-                 light, ambient, eye, background, out, tile_covered, chunk_bad):
-    for chunk in prange(chunk_bad.shape[0]):
-        xy = np.empty((2, CHUNK_PIXELS), np.int32)
-        tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                         tile_covered, xy, tri)
-        chunk_bad[chunk] = 0
-        if n:
-            fms = np.empty((3, n), np.int32)
-            rgb = np.zeros((3, n))
-            view = np.empty((6, n))
-            nrm = np.empty((3, n))
-            face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-            phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
-            _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag,
-                            rgb)
-            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-
-
-@njit
-def _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary):
-    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    barycentrics(n, xy, tri, tris.w_plane, bary)
-    compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
-
-
-# Gouraud and Phong through each pixel's barycentrics and its face's vertices: for dense
-# meshes, where most triangles cover a pixel or two and per-triangle planes would cost more
-# than they save. Two kernels, so a Gouraud run never compiles the Phong passes.
-@njit_parallel
-def _tiles_gouraud_by_vertices(tris, offsets, indices, tiles_x, width, height, surface, mat,
-                               background, out, tile_covered, chunk_bad):
-    for chunk in prange(chunk_bad.shape[0]):
-        xy = np.empty((2, CHUNK_PIXELS), np.int32)
-        tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                         tile_covered, xy, tri)
-        chunk_bad[chunk] = 0
-        if n:
-            fms = np.empty((3, n), np.int32)
-            rgb = np.empty((3, n))
-            bary = np.empty((3, n))
-            _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary)
-            interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
-            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-
-
-@njit_parallel
-def _tiles_phong_by_vertices(terms, tris, offsets, indices, tiles_x, width, height, surface, mat,
-                             light, ambient, eye, background, out, tile_covered, chunk_bad):
-    for chunk in prange(chunk_bad.shape[0]):
-        xy = np.empty((2, CHUNK_PIXELS), np.int32)
-        tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                         tile_covered, xy, tri)
-        chunk_bad[chunk] = 0
-        if n:
-            fms = np.empty((3, n), np.int32)
-            rgb = np.zeros((3, n))
-            bary = np.empty((3, n))
-            view = np.empty((6, n))
-            nrm = np.empty((3, n))
-            _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary)
-            interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
-            interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
-                                nrm)
-            _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag,
-                            rgb)
-            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-
-
-@njit_parallel
-def _tiles_hybrid(terms, tris, offsets, indices, tiles_x, width, height, surface, mat, light,
-                  eye, background, out, tile_covered, chunk_bad):
-    # Hybrid (a benchmark baseline): through the face's barycentrics.
-    for chunk in prange(chunk_bad.shape[0]):
-        xy = np.empty((2, CHUNK_PIXELS), np.int32)
-        tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                         tile_covered, xy, tri)
-        chunk_bad[chunk] = 0
-        if n:
-            fms = np.empty((3, n), np.int32)
-            rgb = np.empty((3, n))
-            bary = np.empty((3, n))
-            view = np.empty((6, n))
-            nrm = np.empty((3, n))
-            _bary_of_pixels(n, tri, xy, tris, surface, mat, fms, bary)
-            interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
-            hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
-            if (terms & TERMS_SPECULAR) != 0:
-                interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
-                interpolate_normals(n, fms, bary, surface.faces, surface.normals,
-                                    surface.face_normal, nrm)
-                _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag,
-                              rgb)
-            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-
-
-def _planes(mode, tris, surface, materials):
-    """The attribute planes the mode's pixels read (attributes.py); empty for the others."""
+def _pixel_kernel(mode, dense, tris, surface, mat):
+    """(PIXELS_* kernel, the attribute planes it reads (attributes.py), empty for the others)
+    for shading mode `mode` (MODE_*); dense: the mesh is dense enough for the vertex path."""
+    none = np.zeros((0, 3, 3))
+    if mode == MODE_FLAT:
+        return PIXELS_FLAT, none
+    if mode == MODE_HYBRID:
+        return PIXELS_HYBRID, none
+    two_sided = mat[:, MAT_TWO_SIDED] != 0.0
     if mode == MODE_GOURAUD:
-        return colour_planes(tris, surface.faces, surface.face_material, materials.two_sided,
-                             surface.vertex_rgb)
-    if mode == MODE_PHONG:
-        return phong_planes(tris, surface.faces, surface.face_material, materials.two_sided,
-                            surface.positions, surface.normals, surface.face_normal)
-    return np.zeros((0, 3, 3))
+        if dense:
+            return PIXELS_GOURAUD_VERTICES, none
+        return PIXELS_GOURAUD_PLANES, colour_planes(tris, surface.faces, surface.face_material,
+                                                    two_sided, surface.vertex_rgb)
+    if dense:
+        return PIXELS_PHONG_VERTICES, none
+    return PIXELS_PHONG_PLANES, phong_planes(tris, surface.faces, surface.face_material,
+                                             two_sided, surface.positions, surface.normals,
+                                             surface.face_normal)
 
 
 def render_image(mode, tris, width, height, surface, materials, lights, ambient, eye, terms,
                  background, bins=None, out=None):
-    """((H, W, 3) float32 linear RGB, covered pixel count, non-finite pixel count). out: an
-    (H, W, 3) float32 C-contiguous array to render into (a frame buffer reused across frames
-    saves the page faults of a new one: 4 ms at 1920x1080, 16 ms at 3840x2160 here)."""
+    """((H, W, 3) float32 linear RGB, covered pixel count, non-finite pixel count).
+
+    mode: pixels.MODE_*; materials, lights: lighting.py's tables (the specular cutoffs are
+    filled here); out: an (H, W, 3) float32 C-contiguous array to render into (a frame buffer
+    reused across frames saves the page faults of a new one)."""
     if bins is None:
         bins = bin_triangles(tris, width, height)
     offsets, indices = bins
@@ -261,25 +208,13 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
     try:
-        mat = material_table(materials, specular_cutoffs(materials, lights))
-        light = light_table(lights)
-        bg = np.asarray(background, np.float64)
-        common = (tris, offsets, indices, tiles_x, width, height)
+        mat = with_specular_cutoffs(materials, lights)
         dense = len(tris.face) * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
-        if dense and mode == MODE_GOURAUD:
-            _tiles_gouraud_by_vertices(*common, surface, mat, bg, out, covered, bad)
-        elif dense and mode == MODE_PHONG:
-            _tiles_phong_by_vertices(int(terms), *common, surface, mat, light, ambient, eye, bg,
-                                     out, covered, bad)
-        elif mode == MODE_GOURAUD:
-            _tiles_gouraud(*common, _planes(mode, tris, surface, materials), bg, out, covered, bad)
-        elif mode == MODE_FLAT:
-            _tiles_flat(*common, surface, mat, bg, out, covered, bad)
-        elif mode == MODE_PHONG:
-            _tiles_phong(int(terms), *common, surface, _planes(mode, tris, surface, materials),
-                         mat, light, ambient, eye, bg, out, covered, bad)
-        else:
-            _tiles_hybrid(int(terms), *common, surface, mat, light, eye, bg, out, covered, bad)
+        kernel, planes = _pixel_kernel(mode, dense, tris, surface, mat)
+        _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
+               planes, mat, np.ascontiguousarray(lights, np.float64),
+               np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
+               np.asarray(background, np.float64), out, covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())

@@ -1,0 +1,35 @@
+"""Compile (or load from numba's cache) every split kernel before a render is timed."""
+import numpy as np
+
+from ..geometry.edges import mesh_edges
+from ..kernels.lighting import make_lights, make_materials
+from .common import DEFAULT_MAX_DEPTH
+from .paper import split_paper
+from .split import split_adaptive
+
+
+def warm_up_splits():
+    """Run both methods once on a small mesh that splits every way (edge and interior peaks,
+    several passes). A scene's own one-triangle warm-up does not do: the pre-filters dismiss it,
+    and the decision kernels would compile inside the first timed render.
+    """
+    # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
+    # and seen from straight ahead: the highlight sits on the shared edges and inside.
+    positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
+                          [0.0, -1.0, 0.0]])
+    tilt = np.sin(np.radians(50.0))
+    normals = np.array([[0.0, 0.0, 1.0]] + [[x * tilt, y * tilt, np.cos(np.radians(50.0))]
+                                            for x, y in ((1, 0), (0, 1), (-1, 0), (0, -1))])
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]], np.int32)
+    materials = make_materials([dict(albedo=(0.8, 0.8, 0.8), ka=0.1, kd=0.7, ks=1.0,
+                                     shininess=200.0, specular_color=(1.0, 1.0, 1.0),
+                                     two_sided=False)])
+    lights = make_lights([dict(kind="directional", vector=(0.3, 0.2, -1.0),
+                               radiance=(1.0, 1.0, 1.0)),
+                          dict(kind="point", vector=(0.2, 0.1, 3.0), radiance=(1.0, 1.0, 1.0))])
+    eye = np.array([0.0, 0.0, 3.0])
+    args = (positions, normals, np.zeros(5, np.int32), faces, np.zeros(4, np.int32), materials,
+            lights, eye)
+    split_paper(*args, 0.001)
+    split_adaptive(*args, 0.001, DEFAULT_MAX_DEPTH, edges=mesh_edges(faces, len(positions)))
+    split_adaptive(*args, 0.001, DEFAULT_MAX_DEPTH)
