@@ -12,7 +12,7 @@ from .modes import REFERENCE
 from .outputs import extra_outputs, needs_visibility
 from .plan import plan_effects
 from .stats import render_stats
-from .surface import light_surface, shade_pixels, split_surface
+from .surface import light_surface, shade_pixels, split_surface, split_warnings
 from .types import RenderResult, WorldMesh  # noqa: F401  (WorldMesh: importable from here)
 from .world import clip_positions, frame_camera, load_world, scene_arrays
 
@@ -44,6 +44,7 @@ def render(scene, world=None, keep_visibility=False, out=None):
     if plan.split_objects:
         with _stage(timings, "split"):
             world, split = split_surface(plan, source, arrays, eye, settings)
+        warnings += split_warnings(split)
     with _stage(timings, "prepare"):
         lighting = light_surface(plan, world, arrays, eye, settings)
         check_fits(width, height, len(world.faces), len(world.positions), scene.source)

@@ -23,9 +23,10 @@ def split_surface(plan, world, arrays, eye, settings):
     if plan.mode.split == SPLIT_PAPER:
         result = highlight.split_paper(*args, settings.q)
     else:
-        depth = highlight.DEFAULT_MAX_DEPTH if settings.max_depth is None else settings.max_depth
-        result = highlight.split_adaptive(*args, settings.q, depth,
-                                          edges=world.edges if every else None)
+        depth = (highlight.DEFAULT_REFINE_DEPTH if settings.max_depth is None
+                 else settings.max_depth)
+        result = highlight.split_refine(*args, settings.q, depth,
+                                        tables=world.edges if every else None)
     if not every:
         # Reattach the faces that were not classified, as unsplit pieces of themselves.
         chosen_index = np.flatnonzero(chosen).astype(np.int32)
@@ -40,14 +41,22 @@ def split_surface(plan, world, arrays, eye, settings):
     return split_world, result
 
 
+def split_warnings(split):
+    """Warning lines about a split (a refinement stopped by its triangle budget)."""
+    from .highlight import cap_warning
+
+    line = cap_warning(split.stats)
+    return [line] if line else []
+
+
 def highlight_faces(world, materials, lights, eye, settings):
     """(F,) bool: faces the robust classifier says hold a highlight (the hybrid baseline's
     test), from one level of adaptive classification."""
     from . import highlight
 
-    result = highlight.split_adaptive(world.positions, world.normals, world.vertex_material,
-                                      world.faces, world.face_material, materials, lights, eye,
-                                      settings.q, 1, edges=world.edges)
+    result = highlight.split_refine(world.positions, world.normals, world.vertex_material,
+                                    world.faces, world.face_material, materials, lights, eye,
+                                    settings.q, 1, tables=world.edges)
     flags = np.zeros(len(world.faces), np.bool_)
     flags[result.face_parent[result.face_class > 0]] = True
     return flags

@@ -42,10 +42,11 @@ def load_world(scene, warnings):
 
 
 def with_edge_table(world):
-    """The world with its edge table (view-independent preprocessing, done at load)."""
-    from .highlight import mesh_edges
+    """The world with the adaptive refinement's tables (welded position ids and geometric
+    edges): view-independent, so built once at load."""
+    from .highlight import refine_tables
 
-    return world._replace(edges=mesh_edges(world.faces, len(world.positions)))
+    return world._replace(edges=refine_tables(world.positions, world.faces))
 
 
 def scene_arrays(scene, active_lights=None):

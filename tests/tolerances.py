@@ -225,3 +225,22 @@ HL_SYMMETRIC_PEAK_T_ATOL = 1e-6
 # Splitting a copy scaled by 1e-6 or 1e6 and scaling back: the same faces (asserted exactly)
 # and points equal up to rounding of the interpolation at the other scale.
 HL_SCALE_INVARIANCE_ATOL = 1e-9
+
+# ---- Conforming highlight refinement (renderer/highlight/refine.py, tests/test_refine.py) ---
+
+# The estimate is a sample of the error function, so it may exceed the dense twin's maximum
+# (a 200-step lattice, then 20x finer around its best point) only by what lies between the
+# twin's points: at shininess <= 1000 on normals up to ~150 degrees apart, a few percent.
+RF_ESTIMATE_ATOL = 0.05
+# The estimate samples about a dozen points (peaks and the lattice of thirds); it must find at
+# least this share of the dense maximum wherever the rejection test lets a face through.
+RF_ESTIMATE_RATIO = 0.4
+# The bar: the largest specular error against Phong over covered pixels away from
+# silhouettes is at most 2 q.
+RF_MAX_ERROR_IN_Q = 2.0
+# ... with fewer than 8x the input triangles, or at most a few hundred for tiny inputs.
+RF_TRIANGLE_FACTOR = 8
+RF_TINY_INPUT_TRIANGLES = 400
+# The bar for a flat floor under a point light: 90% of Phong's peak, <= 2,000 triangles.
+RF_FLOOR_PEAK = 0.9
+RF_FLOOR_TRIANGLES = 2000

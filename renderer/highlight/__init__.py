@@ -10,3 +10,5 @@ from .common import CLASS_INTERIOR, CLASS_UNSPLIT, DEFAULT_MAX_DEPTH  # noqa: F4
 from .paper import split_paper  # noqa: F401
 from .split import split_adaptive  # noqa: F401
 from .warmup import warm_up_splits  # noqa: F401
+from .refine import (DEFAULT_REFINE_DEPTH, cap_warning, refine_tables,  # noqa: F401
+                     split_refine)

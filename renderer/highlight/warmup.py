@@ -5,6 +5,7 @@ from ..geometry.edges import mesh_edges
 from ..kernels.lighting import make_lights, make_materials
 from .common import DEFAULT_MAX_DEPTH
 from .paper import split_paper
+from .refine import refine_tables, split_refine
 from .split import split_adaptive
 
 
@@ -33,3 +34,4 @@ def warm_up_splits():
     split_paper(*args, 0.001)
     split_adaptive(*args, 0.001, DEFAULT_MAX_DEPTH, edges=mesh_edges(faces, len(positions)))
     split_adaptive(*args, 0.001, DEFAULT_MAX_DEPTH)
+    split_refine(*args, 0.001, 3, tables=refine_tables(positions, faces))

@@ -1,0 +1,565 @@
+"""Gouraud's specular error over a whole face, estimated for the refinement (refine.py).
+
+Conventions
+-----------
+- A face is three vertices with positions p_k and *Phong normals* nt_k: the unnormalised normal
+  Phong interpolates at that point of the original (input) face. Input vertices have their unit
+  normals; a vertex at the midpoint of a and b has nt = (nt_a + nt_b) / 2, so the interpolation
+  of nt over any piece is exactly the interpolation over its input face, and a vertex's
+  shading normal is unit(nt).
+- For light j and material m: scale s = ks * max_rgb(radiance_j * specular_color_m). At
+  barycentric b, Phong's value is s * max(0, unit(N(b)).H(p(b)))^n (0 where N.L <= 0) with
+  N(b) = sum b_k nt_k, Gouraud's the b-mix of the three vertex values (each with its own H),
+  error = |Phong - Gouraud|, summed over the lights; two-sided materials also with -N (the
+  back side), the larger side counting.
+- The estimate is the largest error over fixed samples: the highlight's peak inside the face
+  (where unit(N(b)) is parallel to H(p(b)): the closed-form solution for H at the centroid,
+  then for H at that point; for a flat face the mirror point of its plane, which is where H
+  varying across the face puts a point light's or a local viewer's highlight), the peak
+  along each edge (closed form likewise), and the barycentric lattice of thirds (the six
+  edge points and the centroid).
+- Before any sampling, a conservative bound rejects (light, side) pairs where no highlight can
+  be: N.H over the face is at most cos(theta - alpha - beta), theta the angle from the
+  normals' mean axis to H at the centroid, alpha the normals' cone half-angle, beta a bound on
+  how far H turns over the face (its radius against the distances to the eye and a point
+  light); below c_thr = (q / s)^(1/n) the error cannot exceed q. Every unbounded case
+  (wide cones, grazing L + V, the eye or a light near the face) counts as a candidate.
+"""
+import numpy as np
+
+from ..jit import njit, njit_inline
+from ..kernels.lighting import (LIGHT_DIRECTIONAL, LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR,
+                                MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway,
+                                specular_power, unit3)
+
+LATTICE = 3
+# Peak searches: the closed-form peak for H at a first guess, then once more with H where
+# that put it (H turns little across a face that is a candidate at all).
+PEAK_ITERATIONS = 2
+# ... settled when the second iteration moved it by less than SETTLED_MOVE (barycentric, |du| +
+# |dv|); else (H turning about as fast across the face as the normals) Gauss-Newton
+# (GN_ITERATIONS steps, finite differences of FD_STEP in barycentric units) takes over.
+SETTLED_MOVE = 0.02
+# An edge whose Phong normals are this close to parallel (sin^2 of their angle) has its peak
+# set by H varying along it: a 1D search instead of the closed form.
+FLAT_EDGE = 1e-6
+GN_ITERATIONS = 5
+FD_STEP = 1e-6
+# Lights whose (light, side) rejection fits a bit mask; any further light is always sampled.
+MASK_LIGHTS = 31
+
+
+# ---------------------------------------------------------------------------------------------
+# The lighting layout, in one place (kernels.lighting's material and light tables)
+# ---------------------------------------------------------------------------------------------
+
+def lighting_arrays(materials, lights, q):
+    """The arrays the refinement kernels take, from the material and light tables
+    (kernels.lighting MAT_* / LIGHT_* columns): (light_kind (L,) int32, light_vector (L, 3)
+    float64, shininess (M,) float64, two_sided (M,) bool, scale (M, L) float64, cos_threshold
+    (M, L) float64). cos_threshold: N.H below it keeps the light's error under q; +inf where
+    scale <= q (the error is at most scale), -inf where n < 1e-6."""
+    kind = np.ascontiguousarray(lights[:, LIGHT_KIND], np.int32)
+    vector = np.ascontiguousarray(lights[:, LIGHT_VECTOR:LIGHT_VECTOR + 3], np.float64)
+    radiance = lights[:, LIGHT_RADIANCE:LIGHT_RADIANCE + 3]
+    shininess = np.ascontiguousarray(materials[:, MAT_SHININESS], np.float64)
+    two_sided = np.ascontiguousarray(materials[:, MAT_TWO_SIDED] != 0.0)
+    spec = materials[:, MAT_SPECULAR:MAT_SPECULAR + 3]
+    ks = materials[:, MAT_KS]
+    scale = ks[:, None] * (radiance[None, :, :] * spec[:, None, :]).max(axis=2, initial=0.0)
+    scale = np.ascontiguousarray(scale)
+    n = np.maximum(shininess, 1e-6)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        cos_thr = (q / scale) ** (1.0 / n) * (1.0 - 1e-9)
+    cos_thr = np.where(shininess[:, None] < 1e-6, -np.inf, cos_thr)
+    cos_thr = np.ascontiguousarray(np.where(~(scale > q), np.inf, cos_thr))
+    return kind, vector, shininess, two_sided, scale, cos_thr
+
+
+@njit
+def _halfway(S, E, px, py, pz):
+    """(H, L) at p, as blinn_phong forms them."""
+    if S[0] == LIGHT_DIRECTIONAL:
+        lx, ly, lz = S[1], S[2], S[3]
+    else:
+        lx, ly, lz = unit3(S[1] - px, S[2] - py, S[3] - pz)
+    vx, vy, vz = unit3(E[0] - px, E[1] - py, E[2] - pz)
+    hx, hy, hz = halfway(lx, ly, lz, vx, vy, vz)
+    return hx, hy, hz, lx, ly, lz
+
+
+@njit
+def _spec(scale, n_exp, nx, ny, nz, hx, hy, hz, lx, ly, lz):
+    """S for unit normal n (0 where N.L <= 0), as blinn_phong lights it."""
+    if nx * lx + ny * ly + nz * lz <= 0.0:
+        return 0.0
+    return scale * specular_power(nx * hx + ny * hy + nz * hz, n_exp)
+
+
+# ---------------------------------------------------------------------------------------------
+# Rejection
+# ---------------------------------------------------------------------------------------------
+
+@njit_inline
+def candidate_mask(p, nt, i0, i1, i2, m, light_kind, light_vector, two_sided, cos_thr, eye):
+    """Bit 2 j + side set where (light j, side) may hold an error above q on the face (side 1:
+    the back of a two-sided material); lights j >= MASK_LIGHTS are not in the mask (always
+    candidates). Returns (mask, any_candidate)."""
+    n_l = light_kind.shape[0]
+    n_sides = 2 if two_sided[m] else 1
+    u0x, u0y, u0z = unit3(nt[i0, 0], nt[i0, 1], nt[i0, 2])
+    u1x, u1y, u1z = unit3(nt[i1, 0], nt[i1, 1], nt[i1, 2])
+    u2x, u2y, u2z = unit3(nt[i2, 0], nt[i2, 1], nt[i2, 2])
+    ax, ay, az = unit3(u0x + u1x + u2x, u0y + u1y + u2y, u0z + u1z + u2z)
+    cos_a = min(u0x * ax + u0y * ay + u0z * az,
+                min(u1x * ax + u1y * ay + u1z * az, u2x * ax + u2y * ay + u2z * az))
+    # Cone half-angle alpha (rounding of the unit vectors: 1e-12 widens it).
+    cos_a = cos_a - 1e-12
+    sin_a = np.sqrt(max(0.0, 1.0 - cos_a * cos_a))
+    cx = (p[i0, 0] + p[i1, 0] + p[i2, 0]) / 3.0
+    cy = (p[i0, 1] + p[i1, 1] + p[i2, 1]) / 3.0
+    cz = (p[i0, 2] + p[i1, 2] + p[i2, 2]) / 3.0
+    r2 = 0.0
+    for i in (i0, i1, i2):
+        dx = p[i, 0] - cx
+        dy = p[i, 1] - cy
+        dz = p[i, 2] - cz
+        r2 = max(r2, dx * dx + dy * dy + dz * dz)
+    r = np.sqrt(r2) * (1.0 + 1e-9) + 1e-300
+    vx = eye[0] - cx
+    vy = eye[1] - cy
+    vz = eye[2] - cz
+    de = np.sqrt(vx * vx + vy * vy + vz * vz)
+    mask = 0
+    everything = (1 << (2 * min(n_l, MASK_LIGHTS))) - 1
+    if not (cos_a > 0.05 and de > 2.0 * r and de < np.inf):
+        return everything, n_l > 0
+    vx, vy, vz = vx / de, vy / de, vz / de
+    dv = 2.0 * r / de  # |unit(eye - p) - unit(eye - c)| <= 2 |p - c| / |eye - c|
+    for j in range(min(n_l, MASK_LIGHTS)):
+        if cos_thr[m, j] == np.inf:
+            continue  # scale <= q: never above q
+        bits = 3 if n_sides == 2 else 1
+        if light_kind[j] == LIGHT_DIRECTIONAL:
+            lx, ly, lz = light_vector[j, 0], light_vector[j, 1], light_vector[j, 2]
+            dl = 0.0
+        else:
+            lx = light_vector[j, 0] - cx
+            ly = light_vector[j, 1] - cy
+            lz = light_vector[j, 2] - cz
+            d = np.sqrt(lx * lx + ly * ly + lz * lz)
+            if not (d > 2.0 * r and d < np.inf):
+                mask |= bits << (2 * j)
+                continue
+            lx, ly, lz = lx / d, ly / d, lz / d
+            dl = 2.0 * r / d
+        sx = lx + vx
+        sy = ly + vy
+        sz = lz + vz
+        ds = np.sqrt(sx * sx + sy * sy + sz * sz)
+        # |H(p) - H(c)| <= 2 |dS| / |S(c)| (chord); grazing L + V ~ 0 leaves it unbounded.
+        eps = 2.0 * (dl + dv) / ds * (1.0 + 1e-9) + 1e-12 if ds > 1e-3 else 2.0
+        if not (eps < 1.0):
+            mask |= bits << (2 * j)
+            continue
+        cos_b = 1.0 - 0.5 * eps * eps
+        sin_b = eps * np.sqrt(1.0 - 0.25 * eps * eps)
+        cos_g = cos_a * cos_b - sin_a * sin_b
+        sin_g = sin_a * cos_b + cos_a * sin_b
+        if not (cos_g > 0.0):
+            mask |= bits << (2 * j)
+            continue
+        theta = (ax * sx + ay * sy + az * sz) / ds
+        for side in range(n_sides):
+            ct = theta if side == 0 else -theta
+            if ct >= cos_g:
+                mask |= 1 << (2 * j + side)
+                continue
+            bound = ct * cos_g + np.sqrt(max(0.0, 1.0 - ct * ct)) * sin_g
+            if not (bound + 1e-9 < cos_thr[m, j]):
+                mask |= 1 << (2 * j + side)
+    return mask, mask != 0 or n_l > MASK_LIGHTS
+
+
+# ---------------------------------------------------------------------------------------------
+# Sampling
+# ---------------------------------------------------------------------------------------------
+
+# The face, the eye and a light travel as tuples of floats (values: no reference counting on
+# the many small calls): P = (p0, p1, p2) and T = (nt0, nt1, nt2) flattened to 9 floats,
+# E = the eye (3), S = (kind, vector) of one light (4).
+
+@njit
+def _point(P, T, u, v):
+    """Position and unnormalised Phong normal at barycentric (1 - u - v, u, v)."""
+    w = 1.0 - u - v
+    return (w * P[0] + u * P[3] + v * P[6], w * P[1] + u * P[4] + v * P[7],
+            w * P[2] + u * P[5] + v * P[8], w * T[0] + u * T[3] + v * T[6],
+            w * T[1] + u * T[4] + v * T[7], w * T[2] + u * T[5] + v * T[8])
+
+
+@njit
+def _solve_peak(T, hx, hy, hz):
+    """(u, v, ok): barycentrics, inside the face or not, where the interpolated Phong normal is
+    parallel to H (Cramer: H = sum beta_k nt_k, b = beta / sum beta); ok is False where the
+    normals are too close to coplanar to say, or for the minimum (-H)."""
+    c12x = T[4] * T[8] - T[5] * T[7]
+    c12y = T[5] * T[6] - T[3] * T[8]
+    c12z = T[3] * T[7] - T[4] * T[6]
+    c20x = T[7] * T[2] - T[8] * T[1]
+    c20y = T[8] * T[0] - T[6] * T[2]
+    c20z = T[6] * T[1] - T[7] * T[0]
+    c01x = T[1] * T[5] - T[2] * T[4]
+    c01y = T[2] * T[3] - T[0] * T[5]
+    c01z = T[0] * T[4] - T[1] * T[3]
+    det = T[0] * c12x + T[1] * c12y + T[2] * c12z
+    size = (np.sqrt(T[0] * T[0] + T[1] * T[1] + T[2] * T[2])
+            * np.sqrt(T[3] * T[3] + T[4] * T[4] + T[5] * T[5])
+            * np.sqrt(T[6] * T[6] + T[7] * T[7] + T[8] * T[8]))
+    if not (abs(det) > 1e-9 * size):
+        return -1.0, -1.0, False
+    b0 = (hx * c12x + hy * c12y + hz * c12z) / det
+    b1 = (hx * c20x + hy * c20y + hz * c20z) / det
+    b2 = (hx * c01x + hy * c01y + hz * c01z) / det
+    total = b0 + b1 + b2
+    if not (total > 0.0 and total < np.inf):
+        return -1.0, -1.0, False
+    return b1 / total, b2 / total, True
+
+
+@njit
+def _mirror_peak(P, T, E, S, sg):
+    """Barycentric (u, v) of a flat face's mirror point (H parallel to the plane's normal:
+    the eye reflected in the plane, joined to a point light; for a directional light the
+    point whose view direction mirrors L), or (-1, -1) outside the face or where the light and
+    the eye are not both on the lit side."""
+    ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
+    vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
+    nx, ny, nz = unit3(uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+    if sg * (nx * (T[0] + T[3] + T[6]) + ny * (T[1] + T[4] + T[7])
+             + nz * (T[2] + T[5] + T[8])) < 0.0:
+        nx, ny, nz = -nx, -ny, -nz
+    d_eye = (E[0] - P[0]) * nx + (E[1] - P[1]) * ny + (E[2] - P[2]) * nz
+    if S[0] == LIGHT_DIRECTIONAL:
+        d_l = S[1] * nx + S[2] * ny + S[3] * nz
+        if not (d_l > 0.0 and d_eye > 0.0):
+            return -1.0, -1.0
+        k = d_eye / d_l
+        qx = E[0] - k * (2.0 * d_l * nx - S[1])
+        qy = E[1] - k * (2.0 * d_l * ny - S[2])
+        qz = E[2] - k * (2.0 * d_l * nz - S[3])
+    else:
+        d_l = (S[1] - P[0]) * nx + (S[2] - P[1]) * ny + (S[3] - P[2]) * nz
+        if not (d_l > 0.0 and d_eye > 0.0):
+            return -1.0, -1.0
+        k = d_l / (d_l + d_eye)
+        qx = S[1] + k * (E[0] - 2.0 * d_eye * nx - S[1])
+        qy = S[2] + k * (E[1] - 2.0 * d_eye * ny - S[2])
+        qz = S[3] + k * (E[2] - 2.0 * d_eye * nz - S[3])
+    # Barycentrics of q in the plane (2 x 2 Gram system).
+    wx, wy, wz = qx - P[0], qy - P[1], qz - P[2]
+    g11 = ux * ux + uy * uy + uz * uz
+    g12 = ux * vx + uy * vy + uz * vz
+    g22 = vx * vx + vy * vy + vz * vz
+    r1 = wx * ux + wy * uy + wz * uz
+    r2 = wx * vx + wy * vy + wz * vz
+    det = g11 * g22 - g12 * g12
+    if not (det > 0.0):
+        return -1.0, -1.0
+    u = (g22 * r1 - g12 * r2) / det
+    v = (g11 * r2 - g12 * r1) / det
+    if u >= 0.0 and v >= 0.0 and u + v <= 1.0:
+        return u, v
+    return -1.0, -1.0
+
+
+@njit
+def _mismatch(P, T, E, S, sg, u, v):
+    """unit(N(b)) - sg H(p(b)): zero at the highlight's peak."""
+    px, py, pz, nx, ny, nz = _point(P, T, u, v)
+    hx, hy, hz, _, _, _ = _halfway(S, E, px, py, pz)
+    nx, ny, nz = unit3(nx, ny, nz)
+    return nx - sg * hx, ny - sg * hy, nz - sg * hz
+
+
+@njit
+def _gauss_newton_peak(P, T, E, S, sg):
+    """The peak as the zero of _mismatch, by Gauss-Newton on finite differences, steps limited
+    to the face's size: for faces where H turns about as fast across the face as the normals
+    do, and the closed form alone does not settle. A close point light or eye can give
+    _mismatch several stationary points, so it starts from the centroid and from the middle
+    of each corner's third and keeps the point where N.H is largest."""
+    best_u, best_v, best_c = -1.0, -1.0, -np.inf
+    for start in range(4):
+        u0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 2 else 1.0 / 6.0)
+        v0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 3 else 1.0 / 6.0)
+        u, v = _gauss_newton_from(P, T, E, S, sg, u0, v0)
+        if u >= 0.0:
+            c = _cos_nh(P, T, E, S, sg, u, v)
+            if c > best_c:
+                best_u, best_v, best_c = u, v, c
+    return best_u, best_v
+
+
+@njit
+def _gauss_newton_from(P, T, E, S, sg, u, v):
+    """_gauss_newton_peak's iteration from (u, v): the point inside the face or (-1, -1)."""
+    for _ in range(GN_ITERATIONS):
+        fx, fy, fz = _mismatch(P, T, E, S, sg, u, v)
+        ax, ay, az = _mismatch(P, T, E, S, sg, u + FD_STEP, v)
+        bx, by, bz = _mismatch(P, T, E, S, sg, u, v + FD_STEP)
+        ax, ay, az = (ax - fx) / FD_STEP, (ay - fy) / FD_STEP, (az - fz) / FD_STEP
+        bx, by, bz = (bx - fx) / FD_STEP, (by - fy) / FD_STEP, (bz - fz) / FD_STEP
+        j11 = ax * ax + ay * ay + az * az
+        j12 = ax * bx + ay * by + az * bz
+        j22 = bx * bx + by * by + bz * bz
+        g1 = ax * fx + ay * fy + az * fz
+        g2 = bx * fx + by * fy + bz * fz
+        det = j11 * j22 - j12 * j12
+        if not (det > 1e-24 * (j11 + j22) * (j11 + j22) and det < np.inf):
+            break
+        du = -(j22 * g1 - j12 * g2) / det
+        dv = -(j11 * g2 - j12 * g1) / det
+        step = abs(du) + abs(dv)
+        if step > 1.0:
+            du, dv = du / step, dv / step
+        u += du
+        v += dv
+        if not (abs(u) + abs(v) < 4.0):
+            break
+    if u >= 0.0 and v >= 0.0 and u + v <= 1.0:
+        return u, v
+    return -1.0, -1.0
+
+
+@njit
+def _interior_peak(P, T, E, S, sg):
+    """(u, v) of the highlight's peak inside the face for one light and side sg, or (-1, -1):
+    the Cramer solution with H at the centroid, then with H at that point; where that does not
+    settle (H turning fast across the face), Gauss-Newton; where the normals are (nearly)
+    coplanar, the mirror point of the face's plane."""
+    u = 1.0 / 3.0
+    v = 1.0 / 3.0
+    moved = 0.0
+    for _ in range(PEAK_ITERATIONS):
+        px, py, pz, _, _, _ = _point(P, T, u, v)
+        hx, hy, hz, _, _, _ = _halfway(S, E, px, py, pz)
+        u_new, v_new, ok = _solve_peak(T, sg * hx, sg * hy, sg * hz)
+        if not ok:
+            # (Nearly) equal normals: H varying makes the peak. The mirror point is exact where
+            # the normal is the plane's; Gauss-Newton covers normals tilted from it.
+            # Where the shading normal is not the plane's, the mirror point is only a start:
+            # keep whichever of it and Gauss-Newton's point has the larger N.H.
+            u, v = _mirror_peak(P, T, E, S, sg)
+            gu, gv = _gauss_newton_peak(P, T, E, S, sg)
+            if u < 0.0 or (gu >= 0.0 and _cos_nh(P, T, E, S, sg, gu, gv)
+                           > _cos_nh(P, T, E, S, sg, u, v)):
+                return gu, gv
+            return u, v
+        moved = abs(u_new - u) + abs(v_new - v)
+        u = u_new
+        v = v_new
+    inside = u >= 0.0 and v >= 0.0 and u + v <= 1.0
+    if moved < SETTLED_MOVE:
+        # H changes too little across the face to move the peak much: where the closed form
+        # put it is the answer (outside, the edges and the lattice cover the face).
+        return (u, v) if inside else (-1.0, -1.0)
+    return _gauss_newton_peak(P, T, E, S, sg)
+
+
+@njit
+def _edge_peak(P, T, E, S, sg, k):
+    """Parameter t in (0, 1) of the largest N.H along edge k (v_k -> v_{k+1}) for one light and
+    side, or -1: the projection of H on the plane of the two Phong normals A, B lies between
+    them (x, y > 0 in H ~ x A + y B), t = y / (x + y), else at the end it passes; H at the
+    midpoint, then twice at the point found."""
+    k1 = (k + 1) % 3
+    ax, ay, az = T[3 * k], T[3 * k + 1], T[3 * k + 2]
+    bx, by, bz = T[3 * k1], T[3 * k1 + 1], T[3 * k1 + 2]
+    aa = ax * ax + ay * ay + az * az
+    bb = bx * bx + by * by + bz * bz
+    ab = ax * bx + ay * by + az * bz
+    t = 0.5
+    t_old = 0.5
+    for _ in range(PEAK_ITERATIONS + 1):
+        px = P[3 * k] + t * (P[3 * k1] - P[3 * k])
+        py = P[3 * k + 1] + t * (P[3 * k1 + 1] - P[3 * k + 1])
+        pz = P[3 * k + 2] + t * (P[3 * k1 + 2] - P[3 * k + 2])
+        hx, hy, hz, _, _, _ = _halfway(S, E, px, py, pz)
+        h_a = sg * (ax * hx + ay * hy + az * hz)
+        h_b = sg * (bx * hx + by * hy + bz * hz)
+        x = bb * h_a - ab * h_b
+        y = aa * h_b - ab * h_a
+        if aa * bb - ab * ab < FLAT_EDGE * aa * bb:
+            return _edge_search(P, T, E, S, sg, k)
+        # Beyond an end (x or y <= 0) the peak for this H is that end; H there may move it
+        # back inside.
+        t_old = t
+        t = 1.0 if not (x > 0.0) else (0.0 if not (y > 0.0) else y / (x + y))
+    if abs(t - t_old) > 1e-2:
+        return _edge_search(P, T, E, S, sg, k)  # H turns too fast along the edge to settle
+    return t if 0.0 < t < 1.0 else -1.0
+
+
+@njit
+def _cos_nh(P, T, E, S, sg, u, v):
+    """sg unit(N).H at (u, v): what the peak searches maximise."""
+    px, py, pz, nx, ny, nz = _point(P, T, u, v)
+    hx, hy, hz, _, _, _ = _halfway(S, E, px, py, pz)
+    nx, ny, nz = unit3(nx, ny, nz)
+    return sg * (nx * hx + ny * hy + nz * hz)
+
+
+@njit
+def _edge_search(P, T, E, S, sg, k):
+    """t of the largest N.H along edge k where H varying along it makes the peak (normals
+    (nearly) equal, or H turning faster than they do): the best of t = 1/4, 1/2, 3/4, then Newton steps on finite
+    differences."""
+    k1 = (k + 1) % 3
+    ua = 1.0 if k == 1 else 0.0
+    va = 1.0 if k == 2 else 0.0
+    ub = 1.0 if k1 == 1 else 0.0
+    vb = 1.0 if k1 == 2 else 0.0
+    t = 0.5
+    best = -np.inf
+    for i in range(1, 4):
+        s = 0.25 * i
+        f = _cos_nh(P, T, E, S, sg, ua + s * (ub - ua), va + s * (vb - va))
+        if f > best:
+            best = f
+            t = s
+    h = 1e-4
+    for _ in range(3):
+        f0 = _cos_nh(P, T, E, S, sg, ua + t * (ub - ua), va + t * (vb - va))
+        fp = _cos_nh(P, T, E, S, sg, ua + (t + h) * (ub - ua), va + (t + h) * (vb - va))
+        fm = _cos_nh(P, T, E, S, sg, ua + (t - h) * (ub - ua), va + (t - h) * (vb - va))
+        d2 = (fp - 2.0 * f0 + fm) / (h * h)
+        if not (d2 < 0.0):
+            break
+        t = min(max(t - (fp - fm) / (2.0 * h) / d2, 0.0), 1.0)
+    return t
+
+
+@njit_inline
+def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
+               cos_thr, eye, stop):
+    """Estimated largest |Phong - Gouraud| of the specular term over face (i0, i1, i2) of
+    material m (module docstring); returns as soon as the estimate exceeds `stop` (inf: the
+    full estimate). 0 where the rejection test rules every light out. (The rejection is
+    inlined into the caller's loop; the sampling, for the few faces left, is a call.)"""
+    mask, any_candidate = candidate_mask(p, nt, i0, i1, i2, m, light_kind, light_vector,
+                                         two_sided, cos_thr, eye)
+    if not any_candidate:
+        return 0.0
+    return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
+                     two_sided, scale, eye, stop)
+
+
+@njit
+def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, two_sided,
+              scale, eye, stop):
+    """face_error's samples, for the (light, side) pairs in mask: the peaks first (where the
+    error is likeliest to exceed stop), then the lattice."""
+    n_l = light_kind.shape[0]
+    n_sides = 2 if two_sided[m] else 1
+    P = (p[i0, 0], p[i0, 1], p[i0, 2], p[i1, 0], p[i1, 1], p[i1, 2], p[i2, 0], p[i2, 1],
+         p[i2, 2])
+    T = (nt[i0, 0], nt[i0, 1], nt[i0, 2], nt[i1, 0], nt[i1, 1], nt[i1, 2], nt[i2, 0],
+         nt[i2, 1], nt[i2, 2])
+    E = (eye[0], eye[1], eye[2])
+    n_exp = shininess[m]
+
+    # Vertex values, as Gouraud lights them (unit normals, H at each vertex).
+    vertex_s = np.zeros(6 * n_l)
+    for k in range(3):
+        nx, ny, nz = unit3(T[3 * k], T[3 * k + 1], T[3 * k + 2])
+        for j in range(n_l):
+            S = (float(light_kind[j]), light_vector[j, 0], light_vector[j, 1],
+                 light_vector[j, 2])
+            hx, hy, hz, lx, ly, lz = _halfway(S, E, P[3 * k], P[3 * k + 1], P[3 * k + 2])
+            for side in range(n_sides):
+                sg = 1.0 if side == 0 else -1.0
+                vertex_s[6 * j + 3 * side + k] = _spec(scale[m, j], n_exp, sg * nx, sg * ny,
+                                                       sg * nz, hx, hy, hz, lx, ly, lz)
+
+    # Sample points: per candidate (light, side) its interior peak and three edge peaks, then
+    # the lattice (vertices excluded: the error is 0 there) and the centroid.
+    n_lattice = (LATTICE + 1) * (LATTICE + 2) // 2 - 3 + 1
+    su = np.empty(8 * n_l + n_lattice)  # 4 peaks per (light, side)
+    sv = np.empty(8 * n_l + n_lattice)
+    n_s = 0
+    for j in range(n_l):
+        S = (float(light_kind[j]), light_vector[j, 0], light_vector[j, 1], light_vector[j, 2])
+        for side in range(n_sides):
+            if j < MASK_LIGHTS and not (mask >> (2 * j + side)) & 1:
+                continue
+            sg = 1.0 if side == 0 else -1.0
+            u, v = _interior_peak(P, T, E, S, sg)
+            if u >= 0.0:
+                su[n_s] = u
+                sv[n_s] = v
+                n_s += 1
+            for k in range(3):
+                t = _edge_peak(P, T, E, S, sg, k)
+                if t >= 0.0:
+                    # Vertex k at (u, v) = (0, 0), (1, 0), (0, 1) for k = 0, 1, 2.
+                    k1 = (k + 1) % 3
+                    su[n_s] = (1.0 - t) * (k == 1) + t * (k1 == 1)
+                    sv[n_s] = (1.0 - t) * (k == 2) + t * (k1 == 2)
+                    n_s += 1
+    for a in range(LATTICE + 1):
+        for b in range(LATTICE + 1 - a):
+            if not ((a == 0 and b == 0) or a == LATTICE or b == LATTICE):
+                su[n_s] = a / LATTICE
+                sv[n_s] = b / LATTICE
+                n_s += 1
+    if LATTICE % 3 != 0:
+        su[n_s] = 1.0 / 3.0
+        sv[n_s] = 1.0 / 3.0
+        n_s += 1
+
+    # The error at each: per side the sum over candidate lights of |Phong - Gouraud|.
+    best = 0.0
+    for i in range(n_s):
+        u = su[i]
+        v = sv[i]
+        w = 1.0 - u - v
+        px, py, pz, nx, ny, nz = _point(P, T, u, v)
+        nx, ny, nz = unit3(nx, ny, nz)
+        for side in range(n_sides):
+            sg = 1.0 if side == 0 else -1.0
+            total = 0.0
+            for j in range(n_l):
+                if j < MASK_LIGHTS and not (mask >> (2 * j + side)) & 1:
+                    continue
+                S = (float(light_kind[j]), light_vector[j, 0], light_vector[j, 1],
+                     light_vector[j, 2])
+                hx, hy, hz, lx, ly, lz = _halfway(S, E, px, py, pz)
+                phong = _spec(scale[m, j], n_exp, sg * nx, sg * ny, sg * nz, hx, hy, hz, lx,
+                              ly, lz)
+                o = 6 * j + 3 * side
+                total += abs(phong - (w * vertex_s[o] + u * vertex_s[o + 1]
+                                      + v * vertex_s[o + 2]))
+            best = max(best, total)
+        if best > stop:
+            return best
+    return best
+
+
+@njit
+def face_errors(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
+                scale, cos_thr, eye, stop, out):
+    """out (F,) float64: face_error of every face (the tests' entry point)."""
+    for f in range(faces.shape[0]):
+        out[f] = face_error(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
+                            light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye,
+                            stop)
+
+
+@njit
+def face_masks(p, nt, faces, face_material, light_kind, light_vector, two_sided, cos_thr, eye,
+               out):
+    """out (F,) int64: candidate_mask of every face (the tests' entry point)."""
+    for f in range(faces.shape[0]):
+        out[f] = candidate_mask(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
+                                light_kind, light_vector, two_sided, cos_thr, eye)[0]

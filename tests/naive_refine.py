@@ -1,0 +1,143 @@
+"""Slow float64 numpy twins of gouraud.highlight.refine and refine_error: the largest Gouraud
+specular error over a face by dense sampling, and the conforming refinement written with
+dictionaries keyed by position tuples.
+
+Conventions as in renderer/highlight/refine_error.py: a vertex carries a Phong normal nt
+(unnormalised; unit(nt) is its shading normal), Phong's normal at barycentric b is
+unit(sum b_k nt_k), errors are |Phong - Gouraud| of the specular term summed over lights, the
+larger side of a two-sided material counting.
+"""
+import numpy as np
+
+from gouraud.kernels.lighting import MAT_SHININESS, MAT_TWO_SIDED
+from tests.naive_highlight import halfway, spec_scale, specular, unit
+
+
+def dense_barycentrics(level):
+    """(K, 3) barycentric points i/level, j/level, k/level of a triangle, vertices included."""
+    i, j = np.meshgrid(np.arange(level + 1), np.arange(level + 1), indexing="ij")
+    keep = i + j <= level
+    u, v = i[keep] / level, j[keep] / level
+    return np.stack([1.0 - u - v, u, v], axis=1)
+
+
+def face_error_dense(p3, nt3, m, materials, lights, eye, level=200, zoom=20):
+    """Largest |Phong - Gouraud| over the dense lattice of face (p3, nt3) (3, 3), material m,
+    then over a lattice `zoom` times finer around its best point (narrow peaks at high
+    shininess fall between the coarse points)."""
+    b = dense_barycentrics(level)
+    e = _errors_at(b, p3, nt3, m, materials, lights, eye)
+    best = b[int(np.argmax(e))]
+    step = np.arange(-zoom, zoom + 1) / (level * zoom)
+    du, dv = np.meshgrid(step, step, indexing="ij")
+    u = best[1] + du.ravel()
+    v = best[2] + dv.ravel()
+    keep = (u >= 0) & (v >= 0) & (u + v <= 1)
+    fine = np.stack([1.0 - u[keep] - v[keep], u[keep], v[keep]], axis=1)
+    return float(max(e.max(), _errors_at(fine, p3, nt3, m, materials, lights, eye).max()))
+
+
+def _errors_at(b, p3, nt3, m, materials, lights, eye):
+    """|Phong - Gouraud| at barycentric points b (K, 3)."""
+    x = b @ p3
+    n = unit(b @ nt3)
+    vertex_n = unit(nt3)
+    worst = np.zeros(len(b))
+    for sg in ((1.0, -1.0) if materials[m, MAT_TWO_SIDED] != 0.0 else (1.0,)):
+        total = np.zeros(len(b))
+        for j in range(lights.shape[0]):
+            scale = spec_scale(materials, lights, m, j)
+            if not scale > 0:
+                continue
+            h, l = halfway(lights, j, x, eye)
+            hv, lv = halfway(lights, j, p3, eye)
+            phong = specular(scale, materials[m, MAT_SHININESS], sg * n, h, l)
+            gouraud = b @ specular(scale, materials[m, MAT_SHININESS], sg * vertex_n, hv, lv)
+            total += np.abs(phong - gouraud)
+        worst = np.maximum(worst, total)
+    return worst
+
+
+def refine(positions, unit_normals, faces, max_depth, budget, requests):
+    """The conforming refinement, brute force, from the kernel's unit normals (so the Phong
+    normals of new vertices, sums and halvings of them, are the same bits). requests(face_positions (A, 3, 3),
+    face_phong_normals (A, 3, 3), face_index (A,)) -> (A,) bool decides which faces of a pass
+    request their edges. Returns a list of pieces, each ((p0, p1, p2), (nt0, nt1, nt2), input
+    face) as tuples of floats, grouped by input face, and whether the budget stopped it."""
+    def key(p):
+        return tuple(float(c) + 0.0 for c in p)
+
+    pieces = [[(tuple(map(tuple, positions[f])), tuple(map(tuple, unit_normals[f])), i)]
+              for i, f in enumerate(faces)]
+    new = [pc for group in pieces for pc in group]
+    leaves = len(faces)
+    capped = False
+    for _ in range(max_depth):
+        if not new:
+            break
+        asked = requests(np.array([pc[0] for pc in new]), np.array([pc[1] for pc in new]),
+                         np.array([pc[2] for pc in new]))
+        split = set()
+        for pc, r in zip(new, asked):
+            if r:
+                for k in range(3):
+                    split.add(frozenset((key(pc[0][k]), key(pc[0][(k + 1) % 3]))))
+        if not split:
+            break
+        count = sum(sum(frozenset((key(p[k]), key(p[(k + 1) % 3]))) in split for k in range(3))
+                    for group in pieces for p, _, _ in group)
+        if leaves + count > budget:
+            capped = True
+            break
+        leaves += count
+        new = []
+        for g, group in enumerate(pieces):
+            out = []
+            for pc in group:
+                made = split_face(pc, split, key)
+                out += made
+                if len(made) > 1:
+                    new += made
+            pieces[g] = out
+    return [pc for group in pieces for pc in group], capped
+
+
+def split_face(piece, split, key):
+    """The pieces of one face for the set of split edges (frozensets of position keys)."""
+    (p, nt, root) = piece
+    mid = []
+    for k in range(3):
+        k1 = (k + 1) % 3
+        if frozenset((key(p[k]), key(p[k1]))) in split:
+            mid.append((tuple(0.5 * (np.array(p[k]) + np.array(p[k1]))),
+                        tuple(0.5 * (np.array(nt[k]) + np.array(nt[k1])))))
+        else:
+            mid.append(None)
+    corner = [(p[k], nt[k]) for k in range(3)]
+    n_split = sum(m is not None for m in mid)
+    if n_split == 0:
+        return [piece]
+
+    def tri(a, b, c):
+        return ((a[0], b[0], c[0]), (a[1], b[1], c[1]), root)
+    if n_split == 3:
+        v0, v1, v2 = corner
+        m0, m1, m2 = mid
+        return [tri(v0, m0, m2), tri(m0, v1, m1), tri(m2, m1, v2), tri(m0, m1, m2)]
+    if n_split == 1:
+        k = [m is not None for m in mid].index(True)
+        a, b, c = corner[k], corner[(k + 1) % 3], corner[(k + 2) % 3]
+        return [tri(a, mid[k], c), tri(mid[k], b, c)]
+    missing = [m is None for m in mid].index(True)
+    k = (missing + 1) % 3
+    a, b, c = corner[k], corner[(k + 1) % 3], corner[(k + 2) % 3]
+    pm, r = mid[k], mid[(k + 1) % 3]
+
+    def d2(x, y):
+        return float(np.sum((np.array(x[0]) - np.array(y[0])) ** 2))
+    out = [tri(pm, b, r)]
+    if d2(pm, c) <= d2(a, r):
+        out += [tri(a, pm, c), tri(pm, r, c)]
+    else:
+        out += [tri(a, pm, r), tri(a, r, c)]
+    return out

@@ -1,0 +1,336 @@
+"""The conforming highlight refinement (renderer/highlight/refine.py, refine_error.py) against
+its twins in tests/naive_refine.py, its hard cases, and through the renderer against Phong."""
+import numba
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from gouraud.highlight import refine as rf
+from gouraud.highlight import refine_error as re_
+from gouraud.kernels.lighting import make_lights, make_materials
+from gouraud.types import (Camera, Light, Material, RenderSettings, Scene, SceneObject,
+                           WorldMesh)
+from tests import naive_refine as naive
+from tests.naive_highlight import icosphere, unit
+from tests.tolerances import (RF_ESTIMATE_ATOL, RF_ESTIMATE_RATIO, RF_FLOOR_PEAK,
+                              RF_FLOOR_TRIANGLES, RF_MAX_ERROR_IN_Q, RF_TRIANGLE_FACTOR,
+                              RF_TINY_INPUT_TRIANGLES)
+
+seeds = st.integers(0, 2**32 - 1)
+
+
+def material(shininess=100.0, ks=1.0, two_sided=False):
+    return make_materials([dict(albedo=(1, 1, 1), ka=0.0, kd=0.0, ks=ks, shininess=shininess,
+                                specular_color=(1.0, 1.0, 1.0), two_sided=two_sided)])
+
+
+def lights_of(rows):
+    return make_lights([dict(kind=k, vector=v, radiance=(1.0, 1.0, 1.0)) for k, v in rows])
+
+
+def errors(positions, nt, faces, materials, lights, eye, q, stop=np.inf):
+    kind, vector, shin, two, scale, cthr = re_.lighting_arrays(materials, lights, q)
+    out = np.empty(len(faces))
+    re_.face_errors(positions, nt, np.asarray(faces, np.int32), np.zeros(len(faces), np.int32),
+                    kind, vector, shin, two, scale, cthr, np.asarray(eye, np.float64), stop, out)
+    masks = np.empty(len(faces), np.int64)
+    re_.face_masks(positions, nt, np.asarray(faces, np.int32), np.zeros(len(faces), np.int32),
+                   kind, vector, two, cthr, np.asarray(eye, np.float64), masks)
+    return out, masks
+
+
+def random_face(rng, kind):
+    """A triangle, Phong normals and a light/eye set-up drawn to cover generic, nearly flat,
+    wide-cone and adversarial cases (a light or the eye on a vertex, grazing L + V)."""
+    scale = 10.0 ** rng.uniform(-3, 3)
+    p = rng.normal(size=(3, 3)) * scale
+    base = unit(rng.normal(size=3))
+    spread = {"flat": 0.0, "near_flat": 1e-4, "generic": 0.3, "wide": 1.5}.get(kind, 0.3)
+    nt = unit(base + spread * rng.normal(size=(3, 3)))
+    if kind == "antiparallel":
+        nt[1] = unit(-nt[0] + 1e-3 * rng.normal(size=3))
+    centre = p.mean(axis=0)
+    eye = centre + base * scale * rng.uniform(1.0, 20.0) + rng.normal(size=3) * scale
+    light = ("point", centre + unit(base + rng.normal(size=3) * 0.5) * scale * rng.uniform(0.5, 10))
+    if rng.uniform() < 0.4:
+        light = ("directional", -unit(base + rng.normal(size=3) * 0.5))
+    if kind == "light_on_vertex":
+        light = ("point", p[0].copy())
+    if kind == "eye_on_vertex":
+        eye = p[1].copy()
+    if kind == "grazing" and light[0] == "point":
+        eye = 2 * centre - light[1]  # L + V ~ 0 near the centre
+    return p, nt, lights_of([light]), eye
+
+
+FACE_KINDS = ["generic", "flat", "near_flat", "wide", "antiparallel", "light_on_vertex",
+              "eye_on_vertex", "grazing"]
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.sampled_from(FACE_KINDS), st.sampled_from([10.0, 100.0, 1000.0]),
+       st.booleans(), st.sampled_from([0.005, 0.02, 0.1]))
+def test_estimate_matches_dense_twin(seed, kind, shininess, two_sided, q):
+    rng = np.random.default_rng(seed)
+    p, nt, lights, eye = random_face(rng, kind)
+    materials = material(shininess, two_sided=two_sided)
+    est, mask = errors(p, nt, [[0, 1, 2]], materials, lights, eye, q)
+    dense = naive.face_error_dense(p, nt, 0, materials, lights, eye)
+    assert np.isfinite(est[0])
+    if mask[0] == 0:
+        assert dense <= q, "the rejection test dropped a face whose error exceeds q"
+    if kind in ("antiparallel", "eye_on_vertex", "light_on_vertex", "grazing"):
+        # Near antiparallel normals, where H is undefined at a vertex and where L + V passes
+        # through 0, the error has jumps and spikes narrower than any lattice: only
+        # finiteness and the rejection are checked.
+        return
+    # A sample of the error function cannot exceed its maximum (the dense lattice is itself
+    # sampled: RF_ESTIMATE_ATOL covers the gap between its points).
+    assert est[0] <= dense * (1 + RF_ESTIMATE_ATOL) + 1e-12
+    if dense > q / RF_ESTIMATE_RATIO:
+        assert est[0] > q, "a face with an error well above q would not be split"
+    if dense > q:
+        # Where the error exceeds q, the estimate must see a good share of it.
+        assert est[0] >= RF_ESTIMATE_RATIO * dense, (est[0], dense)
+
+
+@pytest.mark.parametrize("kind", ["light_on_vertex", "eye_on_vertex"])
+def test_halfway_guard_does_not_depend_on_vertex_order(kind):
+    # Issue 12, bug 1: the old filter divided by |L + V| before checking it, and the NaN rows
+    # let the order in which a face lists its vertices decide whether an interior peak is
+    # found. Here a light (or the eye) sits on one vertex of a face whose highlight is inside.
+    p = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    nt = unit(np.array([[-0.3, -0.2, 1.0], [0.3, -0.2, 1.0], [0.0, 0.35, 1.0]]))
+    eye = np.array([0.0, 0.0, 50.0])
+    light = ("directional", (0.0, 0.0, -1.0))
+    if kind == "light_on_vertex":
+        light = ("point", tuple(p[0]))
+    else:
+        eye = p[0].copy()
+    lights = lights_of([light])
+    materials = material(400.0)
+    found = []
+    for order in ([0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1]):
+        est, _ = errors(p, nt, [order], materials, lights, eye, 0.01)
+        assert np.isfinite(est[0])
+        found.append(est[0] > 0.01)
+        r = rf.split_refine(p, nt, np.zeros(3, np.int32), np.array([order], np.int32),
+                            np.zeros(1, np.int32), materials, lights, eye, 0.01, 3)
+        assert np.isfinite(r.positions).all() and np.isfinite(r.normals).all()
+    assert len(set(found)) == 1
+
+
+# ---------------------------------------------------------------------------------------------
+# The refinement against its twin
+# ---------------------------------------------------------------------------------------------
+
+def sphere_mesh(subdivisions=1, crease=False):
+    """Icosphere; with crease=True every vertex with x > 0 is duplicated for the faces with
+    centroid x > 0 and given a tilted normal there (a crease along a meridian band)."""
+    p, f = icosphere(subdivisions)
+    n = p.copy()
+    if crease:
+        p = np.concatenate([p, p])
+        n = np.concatenate([n, unit(n + np.array([0.3, 0.0, 0.0]))])
+        f = f.copy()
+        right = p[f].mean(axis=1)[:, 0] > 0
+        f[right] += len(n) // 2
+    return p, n, f
+
+
+def kernel_pieces(result):
+    return [(tuple(map(tuple, result.positions[f])), result.normals[f], int(parent))
+            for f, parent in zip(result.faces, result.face_parent)]
+
+
+def twin_requests(materials, lights, eye, q, face_material):
+    def requests(fp, fnt, root):
+        pos = fp.reshape(-1, 3)
+        nt = fnt.reshape(-1, 3)
+        faces = np.arange(len(pos), dtype=np.int32).reshape(-1, 3)
+        kind, vector, shin, two, scale, cthr = re_.lighting_arrays(materials, lights, q)
+        out = np.empty(len(faces))
+        re_.face_errors(pos, nt, faces, face_material[root].astype(np.int32), kind, vector,
+                        shin, two, scale, cthr, eye, q, out)
+        return out > q
+    return requests
+
+
+@pytest.mark.parametrize("crease", [False, True])
+@pytest.mark.parametrize("q, depth", [(0.02, 4), (0.002, 3), (0.0, 2)])
+def test_refinement_matches_twin(crease, q, depth):
+    p, n, f = sphere_mesh(1, crease)
+    materials = material(200.0)
+    lights = lights_of([("directional", (-0.3, -0.2, -1.0)), ("point", (0.5, 0.4, 2.0))])
+    eye = np.array([0.2, 0.1, 4.0])
+    vm, fm = np.zeros(len(p), np.int32), np.zeros(len(f), np.int32)
+    r = rf.split_refine(p, n, vm, f, fm, materials, lights, eye, q, depth)
+    want, capped = naive.refine(p, rf._unit_normals(n), f, depth, rf.budget_triangles(len(f)),
+                                twin_requests(materials, lights, eye, q, fm))
+    # Within an input face, pieces come in creation order (kernel) or in place (twin).
+    got = sorted(kernel_pieces(r), key=lambda pc: (pc[2], pc[0]))
+    want = sorted(want, key=lambda pc: (pc[2], pc[0]))
+    assert r.stats["split_capped"] == capped
+    assert len(got) == len(want)
+    for (gp, gn, gr), (wp, wnt, wr) in zip(got, want):
+        assert gr == wr and gp == wp
+        np.testing.assert_allclose(gn, unit(np.array(wnt)), atol=1e-12)
+    assert r.stats["triangles_out"] > len(f)
+
+
+@pytest.mark.parametrize("crease", [False, True])
+def test_closed_mesh_stays_closed(crease):
+    # Every edge of a closed mesh, keyed by its end positions, is used by exactly two faces
+    # after refinement: no T-junction, creases included (both sides split together).
+    p, n, f = sphere_mesh(1, crease)
+    lights = lights_of([("directional", (-0.3, -0.2, -1.0))])
+    r = rf.split_refine(p, n, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32),
+                        material(300.0), lights, np.array([0.0, 0.0, 4.0]), 0.002, 5)
+    assert r.stats["triangles_out"] > 2 * len(f)
+    counts = {}
+    for face in r.faces:
+        for k in range(3):
+            a = tuple(r.positions[face[k]])
+            b = tuple(r.positions[face[(k + 1) % 3]])
+            e = (min(a, b), max(a, b))
+            counts[e] = counts.get(e, 0) + 1
+    assert set(counts.values()) == {2}
+
+
+def test_same_output_for_any_thread_count():
+    p, f = icosphere(4)  # 5,120 faces; the q makes the first pass's faces all candidates
+    lights = lights_of([("point", (0.5, 0.4, 3.0))])
+    args = (p, p, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32), material(50.0),
+            lights, np.array([0.0, 0.0, 4.0]), 0.001, 3)
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = rf.split_refine(*args)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = rf.split_refine(*args)
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(one[:-1], two[:-1]):
+        assert np.array_equal(a, b)
+    assert one.stats == two.stats
+
+
+def test_budget_caps_a_runaway_refinement():
+    # Issue 12, bug 2: q = 0 grows 4x per pass; depth 16 must stop at the budget, promptly.
+    p, f = icosphere(1)  # 80 faces
+    lights = lights_of([("directional", (0.0, 0.0, -1.0))])
+    r = rf.split_refine(p, p, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32),
+                        material(10.0), lights, np.array([0.0, 0.0, 4.0]), 0.0, 16)
+    assert r.stats["split_capped"] is True
+    assert len(r.faces) <= rf.budget_triangles(len(f))
+    assert r.stats["depth_reached"] < 16
+    assert "budget" in rf.cap_warning(r.stats)
+    assert rf.cap_warning(dict(r.stats, split_capped=False)) is None
+
+
+def test_tables_given_or_not_and_mismatch():
+    p, n, f = sphere_mesh(1, True)
+    args = (p, n, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32), material(200.0),
+            lights_of([("directional", (-0.3, -0.2, -1.0))]), np.array([0.0, 0.0, 4.0]), 0.01,
+            3)
+    a = rf.split_refine(*args)
+    b = rf.split_refine(*args, tables=rf.refine_tables(p, f))
+    for x, y in zip(a[:-1], b[:-1]):
+        assert np.array_equal(x, y)
+    bad = rf.refine_tables(p, f[::-1].copy())
+    with pytest.raises(ValueError):
+        rf.split_refine(*args, tables=bad)
+
+
+def test_no_specular_or_depth_zero_never_splits():
+    p, f = icosphere(1)
+    args = (p, p, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32))
+    lights = lights_of([("directional", (0.0, 0.0, -1.0))])
+    eye = np.array([0.0, 0.0, 4.0])
+    for mats, depth in ((material(100.0, ks=0.0), 4), (material(100.0), 0)):
+        r = rf.split_refine(*args, mats, lights, eye, 0.0, depth)
+        assert len(r.faces) == len(f) and r.stats["depth_reached"] == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Through the renderer, against Phong (image comparisons)
+# ---------------------------------------------------------------------------------------------
+
+def spec_scene(source, shininess, camera, light, q=0.02, size=320):
+    return Scene(source=source, width=size, height=size, background=(0.0, 0.0, 0.0),
+                 camera=camera, ambient=(0.0, 0.0, 0.0), lights=(light,),
+                 objects=(SceneObject(source, material=Material(ka=0.0, kd=0.0, ks=1.0,
+                                                                shininess=shininess)),),
+                 render=RenderSettings(q=q))
+
+
+def refined_against_phong(scene, world, max_depth):
+    """(max |refined Gouraud - Phong| over covered pixels 2 px from any silhouette or
+    background, refined triangle count, Phong peak, refined peak)."""
+    from dataclasses import replace
+
+    from gouraud import pipeline
+    from tests.render_helpers import render
+
+    materials, lights, _ = pipeline.scene_arrays(scene)
+    r = rf.split_refine(world.positions, world.normals, world.vertex_material, world.faces,
+                        world.face_material, materials, lights, np.asarray(scene.camera.eye),
+                        scene.render.q, max_depth)
+    split = WorldMesh(r.positions, r.normals, r.faces, r.vertex_material,
+                      world.face_material[r.face_parent])
+    phong = render(replace(scene, render=replace(scene.render, shading="phong")), world=world)
+    gour = render(replace(scene, render=replace(scene.render, shading="gouraud")), world=split)
+    covered = (phong.extras["vis"].face >= 0) & (gour.extras["vis"].face >= 0)
+    inner = covered.copy()
+    for axis in (0, 1):
+        for shift in (-2, -1, 1, 2):
+            inner &= np.roll(covered, shift, axis=axis)
+    diff = np.abs(gour.image.astype(np.float64) - phong.image).max(axis=2)
+    return float(diff[inner].max()), len(r.faces), float(phong.image.max()), float(
+        gour.image.max())
+
+
+def lowpoly_sphere_world():
+    from gouraud.io.mesh_file import load_mesh
+    from tests.conftest import SCENES
+
+    mesh, _ = load_mesh(f"{SCENES}/meshes/sphere_lowpoly.obj")
+    return WorldMesh(mesh.positions, mesh.normals, mesh.faces,
+                     np.zeros(len(mesh.positions), np.int32), np.zeros(len(mesh.faces), np.int32))
+
+
+@pytest.mark.parametrize("shininess", [80.0, 400.0])
+def test_error_is_bounded_over_whole_faces_on_a_lowpoly_sphere(shininess):
+    world = lowpoly_sphere_world()
+    camera = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 40.0, 0.5, 20.0)
+    light = Light("directional", (-0.466, -0.483, -0.741))
+    scene = spec_scene("<sphere>", shininess, camera, light)
+    err, n_tri, _, _ = refined_against_phong(scene, world, rf.DEFAULT_REFINE_DEPTH)
+    assert err <= RF_MAX_ERROR_IN_Q * scene.render.q, (err / scene.render.q, n_tri)
+    assert n_tri < RF_TRIANGLE_FACTOR * len(world.faces) or n_tri <= RF_TINY_INPUT_TRIANGLES
+
+
+def test_error_is_bounded_on_a_triangle_with_an_interior_peak():
+    pos = np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    nrm = unit(np.array([[-0.3, -0.2, 1.0], [0.3, -0.2, 1.0], [0.0, 0.35, 1.0]]))
+    world = WorldMesh(pos, nrm, np.array([[0, 1, 2]], np.int32), np.zeros(3, np.int32),
+                      np.zeros(1, np.int32))
+    camera = Camera((0.0, 0.0, 50.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 3.0, 1.0, 100.0)
+    scene = spec_scene("<peak>", 400.0, camera, Light("directional", (0.0, 0.0, -1.0)))
+    err, n_tri, _, _ = refined_against_phong(scene, world, rf.DEFAULT_REFINE_DEPTH)
+    assert err <= RF_MAX_ERROR_IN_Q * scene.render.q, (err / scene.render.q, n_tri)
+    assert n_tri <= RF_TINY_INPUT_TRIANGLES
+
+
+def test_flat_floor_under_a_point_light_shows_its_highlight():
+    # Equal normals: the highlight comes only from H varying across the faces.
+    pos = np.array([[-5.0, 0.0, -5.0], [5.0, 0.0, -5.0], [5.0, 0.0, 5.0], [-5.0, 0.0, 5.0]])
+    world = WorldMesh(pos, np.tile([0.0, 1.0, 0.0], (4, 1)),
+                      np.array([[0, 2, 1], [0, 3, 2]], np.int32), np.zeros(4, np.int32),
+                      np.zeros(2, np.int32))
+    camera = Camera((0.0, 3.0, 7.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 50.0)
+    scene = spec_scene("<floor>", 100.0, camera, Light("point", (0.5, 1.5, 0.5)))
+    _, n_tri, phong_peak, peak = refined_against_phong(scene, world, rf.DEFAULT_REFINE_DEPTH)
+    assert phong_peak > 0.9
+    assert peak >= RF_FLOOR_PEAK * phong_peak, (peak, phong_peak, n_tri)
+    assert n_tri <= RF_FLOOR_TRIANGLES
