@@ -45,6 +45,8 @@ SETTLED_MOVE = 0.02
 FLAT_EDGE = 1e-6
 GN_ITERATIONS = 5
 FD_STEP = 1e-6
+# |unit(N) - H|^2 below which Gauss-Newton has reached the peak (N and H agree to ~1e-5 rad).
+PEAK_MISMATCH2 = 1e-10
 # Lights whose (light, side) rejection fits a bit mask; any further light is always sampled.
 MASK_LIGHTS = 31
 
@@ -287,14 +289,20 @@ def _gauss_newton_peak(P, T, E, S, sg):
     """The peak as the zero of _mismatch, by Gauss-Newton on finite differences, steps limited
     to the face's size: for faces where H turns about as fast across the face as the normals
     do, and the closed form alone does not settle. A close point light or eye can give
-    _mismatch several stationary points, so it starts from the centroid and from the middle
-    of each corner's third and keeps the point where N.H is largest."""
+    _mismatch several stationary points: where the start from the centroid ends inside the face
+    but off a zero of the mismatch, it also starts from the middle of each corner's third and keeps the point
+    where N.H is largest."""
     best_u, best_v, best_c = -1.0, -1.0, -np.inf
     for start in range(4):
         u0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 2 else 1.0 / 6.0)
         v0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 3 else 1.0 / 6.0)
         u, v = _gauss_newton_from(P, T, E, S, sg, u0, v0)
+        if start == 0 and u < 0.0:
+            return u, v  # the iteration left the face: the peak lies outside it
         if u >= 0.0:
+            fx, fy, fz = _mismatch(P, T, E, S, sg, u, v)
+            if start == 0 and fx * fx + fy * fy + fz * fz < PEAK_MISMATCH2:
+                return u, v  # a zero of the mismatch: the peak
             c = _cos_nh(P, T, E, S, sg, u, v)
             if c > best_c:
                 best_u, best_v, best_c = u, v, c
