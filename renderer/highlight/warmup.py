@@ -1,19 +1,17 @@
 """Compile (or load from numba's cache) every split kernel before a render is timed."""
 import numpy as np
 
-from ..geometry.edges import mesh_edges
 from ..kernels.lighting import make_lights, make_materials
-from .common import DEFAULT_MAX_DEPTH
 from .paper import split_paper
 from .refine import refine_tables, split_refine
-from .split import split_adaptive
 
 
 def warm_up_splits():
-    """Run both methods once on a small mesh that splits every way (edge and interior peaks,
-    several passes). A scene's own one-triangle warm-up does not do: the pre-filters dismiss it,
-    and the decision kernels would compile inside the first timed render.
-    """
+    """Run the paper's split and the adaptive refinement once on a small mesh that splits every
+    way (edge and interior peaks, several passes). A scene's own one-triangle warm-up does not
+    do: the rejection tests dismiss it, and the estimate kernels would compile inside the first
+    timed render. (highlight/split.py's per-edge split_adaptive, which the pipeline no longer
+    calls, is not warmed.)"""
     # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
     # and seen from straight ahead: the highlight sits on the shared edges and inside.
     positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
@@ -32,6 +30,4 @@ def warm_up_splits():
     args = (positions, normals, np.zeros(5, np.int32), faces, np.zeros(4, np.int32), materials,
             lights, eye)
     split_paper(*args, 0.001)
-    split_adaptive(*args, 0.001, DEFAULT_MAX_DEPTH, edges=mesh_edges(faces, len(positions)))
-    split_adaptive(*args, 0.001, DEFAULT_MAX_DEPTH)
     split_refine(*args, 0.001, 3, tables=refine_tables(positions, faces))
