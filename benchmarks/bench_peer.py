@@ -65,6 +65,7 @@ for _path in (PROJECT, HERE, os.path.join(PROJECT, "scenes")):
 
 import peer_gl  # noqa: E402
 from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
+from bench_split import cpu_model  # noqa: E402
 from generate_meshes import torus  # noqa: E402
 from gouraud.geometry import camera as cam  # noqa: E402
 from gouraud.io.atomic import write_text  # noqa: E402
@@ -331,17 +332,6 @@ def _jsonable(value):
 
 
 # ---- The run and its report -----------------------------------------------------------------
-
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or None
-
 
 def header(config, argv, load_before, gl_info, color_format):
     import moderngl
