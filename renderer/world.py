@@ -46,7 +46,7 @@ def with_edge_table(world):
     edges): view-independent, so built once at load."""
     from .highlight import refine_tables
 
-    return world._replace(edges=refine_tables(world.positions, world.faces))
+    return world._replace(edges=refine_tables(world.positions, world.faces, world.normals))
 
 
 def scene_arrays(scene, active_lights=None):

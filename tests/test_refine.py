@@ -94,6 +94,98 @@ def test_estimate_matches_dense_twin(seed, kind, shininess, two_sided, q):
         assert est[0] >= RF_ESTIMATE_RATIO * dense, (est[0], dense)
 
 
+def small_face(rng):
+    """A face small against its highlight, placed on or near it: the pieces deep passes see,
+    where refine_bound's curvature bound and the quick estimate do the work."""
+    scale = 10.0 ** rng.uniform(-2, 2)
+    base = unit(rng.normal(size=3))
+    p = rng.normal(size=(3, 3)) * scale * 10.0 ** rng.uniform(-3, -0.5)
+    nt = unit(base + 10.0 ** rng.uniform(-3.5, -0.7) * rng.normal(size=(3, 3)))
+    if rng.uniform() < 0.5:  # a deep piece's Phong normals are means, shorter than 1
+        nt = nt * rng.uniform(0.9, 1.0, size=(3, 1))
+    centre = p.mean(axis=0)
+    eye = centre + unit(base + rng.normal(size=3) * 0.3) * scale * rng.uniform(1.0, 20.0)
+    view = unit(eye - centre)
+    aim = unit(base + rng.normal(size=3) * 10.0 ** rng.uniform(-3, -0.5))
+    towards = unit(2 * np.dot(aim, view) * aim - view)  # L whose H is `aim` at the centre
+    light = (("directional", -towards) if rng.uniform() < 0.5
+             else ("point", centre + towards * scale * rng.uniform(0.5, 10)))
+    return p, nt, lights_of([light]), eye
+
+
+def bounds_of(p, nt, materials, lights, eye, q):
+    kind, vector, shin, two, scale, cthr = re_.lighting_arrays(materials, lights, q)
+    out = [np.zeros(1, np.int64), np.zeros(1), np.zeros(1, np.bool_), np.zeros(1, np.bool_)]
+    re_.face_bounds(p, nt, np.array([[0, 1, 2]], np.int32), np.zeros(1, np.int32), kind,
+                    vector, shin, two, scale, cthr, np.asarray(eye, np.float64), *out, q)
+    return [x[0] for x in out]
+
+
+@settings(max_examples=150, deadline=None)
+@given(seeds, st.sampled_from(FACE_KINDS + ["small"] * 4),
+       st.sampled_from([2.0, 10.0, 100.0, 1000.0]), st.booleans(),
+       st.sampled_from([0.005, 0.02, 0.1]))
+def test_bound_is_above_the_dense_error(seed, kind, shininess, two_sided, q):
+    # refine_bound's bound must hold wherever it is finite: a face it accepts (bound <= q) is
+    # never above q, and face_over agrees with the bound and the estimate.
+    rng = np.random.default_rng(seed)
+    p, nt, lights, eye = small_face(rng) if kind == "small" else random_face(rng, kind)
+    materials = material(shininess, two_sided=two_sided)
+    mask, bound, quadratic, over = bounds_of(p, nt, materials, lights, eye, q)
+    dense = naive.face_error_dense(p, nt, 0, materials, lights, eye)
+    assert not np.isnan(bound)
+    if mask == 0:
+        assert dense <= q  # no candidate: the range bound alone rules the light out
+    elif np.isfinite(bound):
+        assert dense <= bound * (1 + RF_ESTIMATE_ATOL) + 1e-12, (dense, bound)
+    if bound <= q:
+        assert not over
+    est, _ = errors(p, nt, [[0, 1, 2]], materials, lights, eye, q)
+    assert over == (bound > q and est[0] > q)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seeds, st.sampled_from([2.0, 10.0, 100.0, 1000.0]), st.booleans(),
+       st.sampled_from([0.005, 0.02, 0.1]))
+def test_quick_estimate_on_small_faces_matches_dense_twin(seed, shininess, two_sided, q):
+    # Where refine_bound calls a face small against its highlight, face_error samples only the
+    # edge midpoints (the quadratic bump): it must still see a good share of the error, and
+    # no more than there is.
+    rng = np.random.default_rng(seed)
+    p, nt, lights, eye = small_face(rng)
+    materials = material(shininess, two_sided=two_sided)
+    _, _, quadratic, _ = bounds_of(p, nt, materials, lights, eye, q)
+    est, mask = errors(p, nt, [[0, 1, 2]], materials, lights, eye, q)
+    dense = naive.face_error_dense(p, nt, 0, materials, lights, eye)
+    assert np.isfinite(est[0])
+    if mask[0] == 0:
+        assert dense <= q
+        return
+    assert est[0] <= dense * (1 + RF_ESTIMATE_ATOL) + 1e-12
+    if dense > q:
+        assert est[0] >= RF_ESTIMATE_RATIO * dense, (est[0], dense, quadratic)
+
+
+def test_small_faces_are_often_quadratic():
+    # The quick path is exercised: most small faces near their highlight qualify.
+    rng = np.random.default_rng(7)
+    hits = []
+    for _ in range(200):
+        p, nt, lights, eye = small_face(rng)
+        hits.append(bounds_of(p, nt, material(100.0), lights, eye, 0.02)[2])
+    assert 0.2 < np.mean(hits) < 1.0
+
+
+def test_edge_faces_lists_the_faces_beside_each_edge():
+    from gouraud.geometry.edges import edge_faces
+    _, f = icosphere(1)
+    t = rf.refine_tables(*icosphere(1))
+    start, faces = edge_faces(t[3], len(t[1]))
+    for e in range(len(t[1])):
+        want = sorted(i for i in range(len(f)) for k in range(3) if t[3][i, k] == e)
+        assert sorted(faces[start[e]:start[e + 1]]) == want
+
+
 @pytest.mark.parametrize("kind", ["light_on_vertex", "eye_on_vertex"])
 def test_halfway_guard_does_not_depend_on_vertex_order(kind):
     # Issue 12, bug 1: the old filter divided by |L + V| before checking it, and the NaN rows
@@ -237,9 +329,18 @@ def test_tables_given_or_not_and_mismatch():
     b = rf.split_refine(*args, tables=rf.refine_tables(p, f))
     for x, y in zip(a[:-1], b[:-1]):
         assert np.array_equal(x, y)
+    c = rf.split_refine(*args, tables=rf.refine_tables(p, f, n))
+    for x, y in zip(a[:-1], c[:-1]):
+        assert np.array_equal(x, y)
     bad = rf.refine_tables(p, f[::-1].copy())
     with pytest.raises(ValueError):
         rf.split_refine(*args, tables=bad)
+    # A forged face list beside the edges is refused too.
+    forged = list(rf.refine_tables(p, f))
+    forged[5] = forged[5][::-1].copy()
+    forged[5][0] = (forged[5][0] + 1) % len(f)
+    with pytest.raises(ValueError):
+        rf.split_refine(*args, tables=tuple(forged))
 
 
 def test_no_specular_or_depth_zero_never_splits():

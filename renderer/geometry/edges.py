@@ -167,3 +167,14 @@ def _edges_mismatch(faces, n_vertices, edge_lo, edge_hi, face_edge):
             if edge_lo[e] != min(a, b) or edge_hi[e] != max(a, b):
                 return 2
     return 0
+
+
+def edge_faces(face_edge, n_edges):
+    """(start (E + 1,) int32, faces (3F,) int32): the faces beside each edge of face_edge
+    (F, 3), as compressed rows: edge e's faces are faces[start[e]:start[e + 1]], in face order
+    (a face using an edge twice is listed twice)."""
+    flat = np.ascontiguousarray(face_edge, np.int32).reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    start = np.zeros(int(n_edges) + 1, np.int64)
+    np.cumsum(np.bincount(flat, minlength=int(n_edges)), out=start[1:])
+    return start.astype(np.int32), (order // 3).astype(np.int32)

@@ -23,8 +23,9 @@ from numba import prange
 
 from ..jit import njit, njit_inline, njit_parallel
 from ..kernels.lighting import unit3
-from .refine_error import face_error, lighting_arrays
-from ..geometry.edges import mesh_edges
+from .refine_bound import CONE_COLUMNS, cone_bound, face_cone
+from .refine_error import estimate_over, face_over, lighting_arrays
+from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
 from .common import coerce_inputs
 
@@ -64,56 +65,97 @@ def cap_warning(stats):
 # ---------------------------------------------------------------------------------------------
 
 class RefineTables(tuple):
-    """refine_tables' result: the tuple (position_id, edge_p0, edge_p1, face_edge), remembering
-    the faces array it was built from, so a split given the same array skips the O(F) check."""
+    """refine_tables' result: the tuple (position_id, edge_p0, edge_p1, face_edge,
+    edge_face_start, edge_face), remembering the arrays it was built from (so a split given the
+    same arrays skips the O(F) check) and, where normals were given, the input faces' cones
+    (refine_bound CONE_* rows) and unit normals."""
 
-    def __new__(cls, arrays, faces):
+    def __new__(cls, arrays, faces, normals=None, unit_normals=None, cones=None):
         self = super().__new__(cls, arrays)
         self.faces = faces
+        self.normals = normals
+        self.unit_normals = unit_normals
+        self.cones = cones
         return self
 
 
-def refine_tables(positions, faces):
-    """(position_id (V,) int32, edge_p0 (E,) int32, edge_p1 (E,) int32, face_edge (F, 3) int32):
-    vertices with equal positions share a position id; the geometric edges are mesh_edges of
-    the faces in position ids (edge k of face f joins the ids of v_k and v_{k+1})."""
+def refine_tables(positions, faces, normals=None):
+    """(position_id (V,) int32, edge_p0 (E,) int32, edge_p1 (E,) int32, face_edge (F, 3) int32,
+    edge_face_start (E + 1,) int32, edge_face (3F,) int32): vertices with equal positions share
+    a position id; the geometric edges are mesh_edges of the faces in position ids (edge k of
+    face f joins the ids of v_k and v_{k+1}); edge_faces lists the faces beside each. With
+    normals, also the faces' cones, so a split of these arrays starts without an O(F) pass."""
     source = faces
     positions = np.ascontiguousarray(positions, np.float64).reshape(-1, 3)
     faces = np.ascontiguousarray(faces, np.int32).reshape(-1, 3)
     if len(positions) == 0:
-        return RefineTables((np.zeros(0, np.int32),) + mesh_edges(faces, 0), source)
-    # + 0.0 turns -0.0 into 0.0, so equal values weld whatever their sign bit.
-    _, position_id = np.unique(positions + 0.0, axis=0, return_inverse=True)
-    position_id = np.ascontiguousarray(position_id.reshape(-1), np.int32)
-    edge_p0, edge_p1, face_edge = mesh_edges(position_id[faces], int(position_id.max()) + 1)
-    return RefineTables((position_id, edge_p0, edge_p1, face_edge), source)
+        edge_p0, edge_p1, face_edge = mesh_edges(faces, 0)
+        position_id = np.zeros(0, np.int32)
+    else:
+        # + 0.0 turns -0.0 into 0.0, so equal values weld whatever their sign bit.
+        _, position_id = np.unique(positions + 0.0, axis=0, return_inverse=True)
+        position_id = np.ascontiguousarray(position_id.reshape(-1), np.int32)
+        edge_p0, edge_p1, face_edge = mesh_edges(position_id[faces],
+                                                 int(position_id.max()) + 1)
+    arrays = (position_id, edge_p0, edge_p1, face_edge) + edge_faces(face_edge, len(edge_p0))
+    if normals is None:
+        return RefineTables(arrays, source)
+    unit = _unit_normals(np.ascontiguousarray(normals, np.float64).reshape(-1, 3))
+    cones = np.empty((len(faces), CONE_COLUMNS))
+    _face_cones(positions, unit, faces, cones)
+    return RefineTables(arrays, source, normals, unit, cones)
+
+
+@njit_parallel
+def _face_cones(positions, unit_normals, faces, out):
+    """out[f] = refine_bound.face_cone of input face f."""
+    for f in prange(faces.shape[0]):
+        row = face_cone(positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2])
+        for c in range(CONE_COLUMNS):
+            out[f, c] = row[c]
 
 
 def _checked_tables(tables, positions, faces, source_faces=None):
     """The tables as int32 arrays, checked against positions and faces (source_faces: the faces
     argument as given; the face check is skipped where the tables were built from it)."""
     try:
-        position_id, edge_p0, edge_p1, face_edge = (np.ascontiguousarray(x, np.int32)
-                                                    for x in tables)
+        (position_id, edge_p0, edge_p1, face_edge, edge_face_start,
+         edge_face) = (np.ascontiguousarray(x, np.int32) for x in tables)
     except (TypeError, ValueError):
         raise ValueError("tables must be refine_tables(positions, faces)") from None
     n_e = len(edge_p0)
     if (position_id.shape != (len(positions),) or edge_p1.shape != (n_e,)
-            or face_edge.shape != (len(faces), 3)):
+            or face_edge.shape != (len(faces), 3) or edge_face_start.shape != (n_e + 1,)
+            or edge_face.shape != (3 * len(faces),)):
         raise ValueError("tables do not belong to these positions and faces")
     built_from_these = source_faces is not None and getattr(tables, "faces", None) is source_faces
     if not built_from_these and _tables_mismatch(faces, position_id, edge_p0, edge_p1,
-                                                 face_edge):
+                                                 face_edge, edge_face_start, edge_face):
         raise ValueError("tables do not belong to these faces (not refine_tables(positions, "
                          "faces))")
-    return position_id, edge_p0, edge_p1, face_edge
+    return position_id, edge_p0, edge_p1, face_edge, edge_face_start, edge_face
 
 
 @njit
-def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge):
-    """True unless every face's edge k joins the position ids of v_k and v_{k+1}."""
+def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge, edge_face_start,
+                     edge_face):
+    """True unless every face's edge k joins the position ids of v_k and v_{k+1}, and
+    edge_face lists, per edge, the faces that use it."""
     n_e = edge_p0.shape[0]
     n_v = position_id.shape[0]
+    n_f = faces.shape[0]
+    if edge_face_start[0] != 0 or edge_face_start[n_e] != 3 * n_f:
+        return True
+    for e in range(n_e):
+        lo = edge_face_start[e]
+        hi = edge_face_start[e + 1]
+        if hi < lo:
+            return True
+        for i in range(lo, hi):
+            f = edge_face[i]
+            if not (0 <= f < n_f) or not (face_edge[f, 0] == e or face_edge[f, 1] == e
+                                          or face_edge[f, 2] == e):
+                return True
     for f in range(faces.shape[0]):
         for k in range(3):
             a = faces[f, k]
@@ -134,20 +176,54 @@ def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge):
 # ---------------------------------------------------------------------------------------------
 
 @njit
+def _first_range(lo, hi, cones, positions, unit_normals, faces, face_material, light_kind,
+                 light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+    """out[lo:hi]: whether input face f requests its edges, from its cone (built at load): the
+    bound first, the estimate only where the bound exceeds q."""
+    for f in range(lo, hi):
+        mask, bound, quadratic = cone_bound(
+            cones[f, 0], cones[f, 1], cones[f, 2], cones[f, 3], cones[f, 4], cones[f, 5],
+            cones[f, 6], cones[f, 7], cones[f, 8], cones[f, 9], face_material[f], light_kind,
+            light_vector, shininess, two_sided, scale, cos_thr, eye)
+        out[f] = bound > q and estimate_over(
+            positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
+            mask, quadratic, light_kind, light_vector, shininess, two_sided, scale, eye, q)
+
+
+@njit_parallel
+def _first_requests(cones, positions, unit_normals, faces, face_material, light_kind,
+                    light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+    """_first_range over every input face, in parallel chunks (one call per chunk: passing the
+    arrays per face would count references on every call)."""
+    n = faces.shape[0]
+    for c in prange((n + REQUEST_CHUNK - 1) // REQUEST_CHUNK):
+        start = c * REQUEST_CHUNK
+        _first_range(start, min(start + REQUEST_CHUNK, n), cones, positions, unit_normals,
+                     faces, face_material, light_kind, light_vector, shininess, two_sided,
+                     scale, cos_thr, eye, q, out)
+
+
+@njit
+def _first_serial(cones, positions, unit_normals, faces, face_material, light_kind,
+                  light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+    _first_range(0, faces.shape[0], cones, positions, unit_normals, faces, face_material,
+                 light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out)
+
+
+@njit
 def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
                    shininess, two_sided, scale, cos_thr, eye, q, out):
     """out[lo:hi]: whether face record f requests its edges (estimated error > q)."""
     for f in range(lo, hi):
-        out[f] = face_error(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], face_material[froot[f]],
-                            light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                            eye, q) > q
+        out[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], face_material[froot[f]],
+                           light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                           eye, q)
 
 
 @njit_parallel
 def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
                        shininess, two_sided, scale, cos_thr, eye, q, out):
-    """_request_range in parallel over chunks of faces (one call per chunk: passing the arrays
-    per face would count references on every call)."""
+    """_request_range in parallel over chunks of face records."""
     n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
     for c in prange(n_chunks):
         start = lo + c * REQUEST_CHUNK
@@ -170,93 +246,146 @@ def _dist2(vp, a, b):
 
 @njit
 def _refine(positions, unit_normals, vertex_material, faces, face_material, position_id,
-            edge_p0, edge_p1, face_edge, light_kind, light_vector, shininess, two_sided, scale,
-            cos_thr, eye, q, max_depth, budget):
-    """The whole multi-pass refinement (module docstring) in arrays grown before each pass.
-    Returns the vertex arrays, the leaf faces grouped by input face, their class and depth,
+            edge_p0, edge_p1, face_edge, edge_face_start, edge_face, first_request,
+            light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, max_depth,
+            budget):
+    """The whole multi-pass refinement (module docstring), level 1 decided by first_request.
+    Only the faces it touches become records (a working set: requested faces, and the faces
+    beside an edge some record splits), with their own vertex copies; the other input faces
+    pass through. Returns the new vertices (positions, unnormalised Phong normals, material),
+    the leaf faces in global vertex ids grouped by input face, their class and depth,
     depth_reached and whether the budget stopped it."""
     n_v0 = positions.shape[0]
     n_f0 = faces.shape[0]
     n_e0 = edge_p0.shape[0]
-    # Arrays start at the input's size and grow before a pass to what it can make (a pass of
-    # A new triangles from D dying faces over S split edges adds <= A vertices, A + D face
-    # records and 2 S + A edges): memory and page faults in proportion to the output, not
-    # the budget.
-    cap_v = n_v0 + 16
-    cap_f = n_f0 + 16
-    cap_e = n_e0 + 16
-    # Vertices: position, Phong normal, material, position id.
-    vp = np.empty((cap_v, 3))
-    vn = np.empty((cap_v, 3))
-    vm = np.empty(cap_v, np.int32)
-    vid = np.empty(cap_v, np.int32)
-    vfall = np.empty(cap_v, np.int32)  # where a cancelling Phong normal takes its normal from
+    # Arrays start small and grow before a pass to what it can make (a pass of A new
+    # triangles from D dying faces over S split edges adds <= A vertices, A + D face records
+    # and 2 S + A edges): memory in proportion to the output, not the mesh.
+    cap = 64
+    # Working vertices: position, Phong normal, material, position id, ordering key (the
+    # global id of an input vertex, n_v0 + creation index of a new one), global id or -1.
+    vp = np.empty((cap, 3))
+    vn = np.empty((cap, 3))
+    vm = np.empty(cap, np.int32)
+    vid = np.empty(cap, np.int32)
+    vkey = np.empty(cap, np.int64)
+    vglob = np.empty(cap, np.int32)
+    vfall = np.empty(cap, np.int32)  # where a cancelling Phong normal takes its normal from
+    local = np.full(n_v0, -1, np.int32)
+    n_v = 0
+    n_new = 0
     n_pid = 0
     for v in range(n_v0):
-        for c in range(3):
-            vp[v, c] = positions[v, c]
-            vn[v, c] = unit_normals[v, c]
-        vm[v] = vertex_material[v]
-        vid[v] = position_id[v]
         n_pid = max(n_pid, position_id[v] + 1)
-    n_v = n_v0
     # Face records: vertices, geometric edges, input face, class, depth, replaced by pieces.
-    fv = np.empty((cap_f, 3), np.int32)
-    fe = np.empty((cap_f, 3), np.int32)
-    froot = np.empty(cap_f, np.int32)
-    fcls = np.empty(cap_f, np.int8)
-    fdep = np.empty(cap_f, np.int8)
-    dead = np.empty(cap_f, np.bool_)
-    request = np.empty(cap_f, np.bool_)
-    for f in range(n_f0):
-        for k in range(3):
-            fv[f, k] = faces[f, k]
-            fe[f, k] = face_edge[f, k]
-        froot[f] = f
-        fcls[f] = 0
-        fdep[f] = 0
-        dead[f] = False
-    n_f = n_f0
-    # Geometric edges: end ids, split state (0 whole, 1 requested, 2 split), midpoint id,
-    # halves at the p0 and p1 ends, and two slots (lower vertex, higher vertex, midpoint
-    # vertex) so the faces on one side of a crease share their midpoint vertex.
+    fv = np.empty((cap, 3), np.int32)
+    fe = np.empty((cap, 3), np.int32)
+    froot = np.empty(cap, np.int32)
+    fcls = np.empty(cap, np.int8)
+    fdep = np.empty(cap, np.int8)
+    dead = np.empty(cap, np.bool_)
+    request = np.empty(cap, np.bool_)
+    in_set = np.zeros(n_f0, np.bool_)
+    n_f = 0
+    # Geometric edges (the input's first): end ids, split state (0 whole, 1 requested,
+    # 2 split), midpoint id, halves at the p0 and p1 ends, and two slots (lower vertex, higher
+    # vertex, midpoint vertex) so the faces on one side of a crease share their midpoint
+    # vertex.
+    cap_e = n_e0 + cap
     e0 = np.empty(cap_e, np.int32)
     e1 = np.empty(cap_e, np.int32)
+    for e in range(n_e0):
+        e0[e] = edge_p0[e]
+        e1[e] = edge_p1[e]
     esplit = np.zeros(cap_e, np.int8)
     emid = np.empty(cap_e, np.int32)
     ehalf = np.empty((cap_e, 2), np.int32)
     eslot = np.empty((cap_e, 6), np.int32)
-    for e in range(n_e0):
-        e0[e] = edge_p0[e]
-        e1[e] = edge_p1[e]
     n_e = n_e0
+
+    # Level 1's records: the requested input faces and the faces beside their edges.
+    n_req = 0
+    n_touch = 0
+    first_split_edges = 0
+    for f in range(n_f0):
+        if first_request[f]:
+            n_req += 1
+            for k in range(3):
+                e = face_edge[f, k]
+                if esplit[e] == 0:
+                    esplit[e] = 1
+                    first_split_edges += 1
+                    n_touch += edge_face_start[e + 1] - edge_face_start[e]
+    need = n_touch + n_req
+    fv, fe, froot, fcls, fdep, dead, request = _grown_faces(fv, fe, froot, fcls, fdep, dead,
+                                                            request, need, n_f)
+    vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall,
+                                                          3 * need, n_v)
+    for f in range(n_f0):
+        if first_request[f]:
+            for k in range(3):
+                e = face_edge[f, k]
+                for i in range(edge_face_start[e], edge_face_start[e + 1]):
+                    g = edge_face[i]
+                    if not in_set[g]:
+                        n_f, n_v = _add_face(g, faces, face_edge, positions, unit_normals,
+                                             vertex_material, position_id, in_set, local, fv,
+                                             fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
+                                             vkey, vglob, n_f, n_v)
+    for f in range(n_f):
+        request[f] = first_request[froot[f]]
 
     mids = np.empty(3, np.int32)    # per split face: vertex on edge k, or -1
     half_a = np.empty(3, np.int32)  # half of edge k at v_k
     half_b = np.empty(3, np.int32)  # half of edge k at v_{k+1}
     leaves = n_f0
     lo = 0
-    hi = n_f0
+    hi = n_f
     depth_reached = 0
     capped = False
     for level in range(1, max_depth + 1):
-        # Decide: which faces of the last pass request their edges.
-        if hi - lo >= PARALLEL_MIN_FACES:
-            _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
+        n_split_edges = 0
+        if level == 1:
+            n_split_edges = first_split_edges
+        else:
+            # Decide: which faces of the last pass request their edges.
+            if hi - lo >= PARALLEL_MIN_FACES:
+                _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
+                                   light_vector, shininess, two_sided, scale, cos_thr, eye, q,
+                                   request)
+            else:
+                _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
                                request)
-        else:
-            _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
-                           light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                           request)
-        n_split_edges = 0
-        for f in range(lo, hi):
-            if request[f]:
-                for k in range(3):
-                    e = fe[f, k]
-                    if esplit[e] == 0:
-                        esplit[e] = 1
-                        n_split_edges += 1
+            # An input edge requested for the first time brings the input faces beside it.
+            n_touch = 0
+            for f in range(lo, hi):
+                if request[f]:
+                    for k in range(3):
+                        e = fe[f, k]
+                        if esplit[e] == 0:
+                            esplit[e] = 1
+                            n_split_edges += 1
+                            if e < n_e0:
+                                n_touch += edge_face_start[e + 1] - edge_face_start[e]
+            if n_touch > 0:
+                fv, fe, froot, fcls, fdep, dead, request = _grown_faces(
+                    fv, fe, froot, fcls, fdep, dead, request, n_f + n_touch, n_f)
+                vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(
+                    vp, vn, vm, vid, vkey, vglob, vfall, n_v + 3 * n_touch, n_v)
+                for f in range(lo, hi):
+                    if request[f]:
+                        for k in range(3):
+                            e = fe[f, k]
+                            if e < n_e0:
+                                for i in range(edge_face_start[e], edge_face_start[e + 1]):
+                                    g = edge_face[i]
+                                    if not in_set[g]:
+                                        n_f, n_v = _add_face(
+                                            g, faces, face_edge, positions, unit_normals,
+                                            vertex_material, position_id, in_set, local, fv,
+                                            fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
+                                            vkey, vglob, n_f, n_v)
         if n_split_edges == 0:
             break
 
@@ -273,20 +402,10 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
             capped = True
             break
         leaves += added
-        need_v = n_v + added
-        vp = _grown2(vp, need_v, n_v)
-        vn = _grown2(vn, need_v, n_v)
-        vm = _grown1(vm, need_v, n_v)
-        vid = _grown1(vid, need_v, n_v)
-        vfall = _grown1(vfall, need_v, n_v)
-        need_f = n_f + added + dying
-        fv = _grown2(fv, need_f, n_f)
-        fe = _grown2(fe, need_f, n_f)
-        froot = _grown1(froot, need_f, n_f)
-        fcls = _grown1(fcls, need_f, n_f)
-        fdep = _grown1(fdep, need_f, n_f)
-        dead = _grown1(dead, need_f, n_f)
-        request = _grown1(request, need_f, n_f)
+        vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob,
+                                                              vfall, n_v + added, n_v)
+        fv, fe, froot, fcls, fdep, dead, request = _grown_faces(
+            fv, fe, froot, fcls, fdep, dead, request, n_f + added + dying, n_f)
         need_e = n_e + 2 * n_split_edges + added
         e0 = _grown1(e0, need_e, n_e)
         e1 = _grown1(e1, need_e, n_e)
@@ -295,9 +414,9 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
         ehalf = _grown2(ehalf, need_e, n_e)
         eslot = _grown2(eslot, need_e, n_e)
 
-        # Split the requested edges: a midpoint id and two halves each, in face order.
-        for f in range(lo, hi):
-            if not request[f]:
+        # Split the requested edges: a midpoint id and two halves each, in record order.
+        for f in range(n_f):
+            if dead[f]:
                 continue
             for k in range(3):
                 e = fe[f, k]
@@ -318,7 +437,7 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                 eslot[e, 2] = -1
                 eslot[e, 5] = -1
 
-        # Replace every face with a split edge by its pieces.
+        # Replace every record with a split edge by its pieces.
         n_f_before = n_f
         for f in range(n_f_before):
             if dead[f]:
@@ -335,8 +454,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                     continue
                 a = fv[f, k]
                 b = fv[f, (k + 1) % 3]
-                small = min(a, b)
-                large = max(a, b)
+                small = a if vkey[a] < vkey[b] else b
+                large = b if small == a else a
                 mid = -1
                 for s in range(2):
                     if (eslot[e, 3 * s + 2] >= 0 and eslot[e, 3 * s] == small
@@ -351,6 +470,9 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                     vm[mid] = vm[small]
                     vfall[mid] = small
                     vid[mid] = emid[e]
+                    vkey[mid] = n_v0 + n_new
+                    vglob[mid] = -1
+                    n_new += 1
                     for s in range(2):
                         if eslot[e, 3 * s + 2] < 0:
                             eslot[e, 3 * s] = small
@@ -361,7 +483,7 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                 # Which half touches a; a zero-length edge (equal ends) orders by vertex.
                 at_a = 0 if vid[a] == e0[e] else 1
                 if e0[e] == e1[e]:
-                    at_a = 0 if a < b else 1
+                    at_a = 0 if vkey[a] < vkey[b] else 1
                 half_a[k] = ehalf[e, at_a]
                 half_b[k] = ehalf[e, 1 - at_a]
             n_split = (mids[0] >= 0) + (mids[1] >= 0) + (mids[2] >= 0)
@@ -379,8 +501,51 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
         hi = n_f
         depth_reached = level
 
-    # Leaves, grouped by input face in order (a counting sort keeps creation order within).
+    return _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_new, fv,
+                   froot, fcls, fdep, dead, in_set, n_f, depth_reached, capped)
+
+
+@njit
+def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, position_id,
+              in_set, local, fv, fe, froot, fcls, fdep, dead, vp, vn, vm, vid, vkey, vglob,
+              n_f, n_v):
+    """Input face g as a new whole record (room for it and its vertices made by the caller);
+    returns (n_f, n_v)."""
+    in_set[g] = True
+    for k in range(3):
+        v = faces[g, k]
+        w = local[v]
+        if w < 0:
+            w = n_v
+            n_v += 1
+            local[v] = w
+            for c in range(3):
+                vp[w, c] = positions[v, c]
+                vn[w, c] = unit_normals[v, c]
+            vm[w] = vertex_material[v]
+            vid[w] = position_id[v]
+            vkey[w] = v
+            vglob[w] = v
+        fv[n_f, k] = w
+        fe[n_f, k] = face_edge[g, k]
+    froot[n_f] = g
+    fcls[n_f] = 0
+    fdep[n_f] = 0
+    dead[n_f] = False
+    return n_f + 1, n_v
+
+
+@njit
+def _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_new, fv, froot,
+            fcls, fdep, dead, in_set, n_f, depth_reached, capped):
+    """refine's outputs: new vertices numbered n_v0 + creation order; the leaves grouped by
+    input face in order (an input face no record touched as itself; a counting sort keeps
+    creation order within)."""
+    n_f0 = faces.shape[0]
     start = np.zeros(n_f0 + 1, np.int64)
+    for f in range(n_f0):
+        if not in_set[f]:
+            start[f + 1] = 1
     for f in range(n_f):
         if not dead[f]:
             start[froot[f] + 1] += 1
@@ -389,36 +554,67 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
     n_out = start[n_f0]
     out_faces = np.empty((n_out, 3), np.int32)
     out_parent = np.empty(n_out, np.int32)
-    out_class = np.empty(n_out, np.int8)
-    out_depth = np.empty(n_out, np.int8)
+    out_class = np.zeros(n_out, np.int8)
+    out_depth = np.zeros(n_out, np.int8)
+    for f in range(n_f0):
+        if not in_set[f]:
+            o = start[f]
+            start[f] += 1
+            out_faces[o, 0] = faces[f, 0]
+            out_faces[o, 1] = faces[f, 1]
+            out_faces[o, 2] = faces[f, 2]
+            out_parent[o] = f
     for f in range(n_f):
         if dead[f]:
             continue
         o = start[froot[f]]
         start[froot[f]] += 1
-        out_faces[o, 0] = fv[f, 0]
-        out_faces[o, 1] = fv[f, 1]
-        out_faces[o, 2] = fv[f, 2]
+        for k in range(3):
+            w = fv[f, k]
+            out_faces[o, k] = vglob[w] if vglob[w] >= 0 else vkey[w]
         out_parent[o] = froot[f]
         out_class[o] = fcls[f]
         out_depth[o] = fdep[f]
-    # Shading normals of the new vertices: unit(nt); where nt cancels (antiparallel ends),
+    # The new vertices; shading normals unit(nt), and where nt cancels (antiparallel ends)
     # the lower endpoint's.
-    out_normals = np.empty((n_v - n_v0, 3))
-    for v in range(n_v0, n_v):
-        x, y, z = unit3(vn[v, 0], vn[v, 1], vn[v, 2])
+    new_p = np.empty((n_new, 3))
+    new_m = np.empty(n_new, np.int32)
+    new_n = np.empty((n_new, 3))
+    for w in range(n_v):
+        if vglob[w] >= 0:
+            continue
+        i = vkey[w] - n_v0
+        new_m[i] = vm[w]
+        for c in range(3):
+            new_p[i, c] = vp[w, c]
+        x, y, z = unit3(vn[w, 0], vn[w, 1], vn[w, 2])
         if x == 0.0 and y == 0.0 and z == 0.0:
-            w = vfall[v]
-            if w < n_v0:
-                x, y, z = unit_normals[w, 0], unit_normals[w, 1], unit_normals[w, 2]
+            u = vfall[w]
+            if vglob[u] >= 0:
+                x, y, z = (unit_normals[vglob[u], 0], unit_normals[vglob[u], 1],
+                           unit_normals[vglob[u], 2])
             else:
-                w -= n_v0
-                x, y, z = out_normals[w, 0], out_normals[w, 1], out_normals[w, 2]
-        out_normals[v - n_v0, 0] = x
-        out_normals[v - n_v0, 1] = y
-        out_normals[v - n_v0, 2] = z
-    return (vp[:n_v].copy(), out_normals, vm[:n_v].copy(), out_faces, out_parent, out_class,
-            out_depth, depth_reached, capped)
+                j = vkey[u] - n_v0
+                x, y, z = new_n[j, 0], new_n[j, 1], new_n[j, 2]
+        new_n[i, 0] = x
+        new_n[i, 1] = y
+        new_n[i, 2] = z
+    return (new_p, new_n, new_m, out_faces, out_parent, out_class, out_depth, depth_reached,
+            capped)
+
+
+@njit
+def _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall, need, used):
+    return (_grown2(vp, need, used), _grown2(vn, need, used), _grown1(vm, need, used),
+            _grown1(vid, need, used), _grown1(vkey, need, used), _grown1(vglob, need, used),
+            _grown1(vfall, need, used))
+
+
+@njit
+def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, need, used):
+    return (_grown2(fv, need, used), _grown2(fe, need, used), _grown1(froot, need, used),
+            _grown1(fcls, need, used), _grown1(fdep, need, used), _grown1(dead, need, used),
+            _grown1(request, need, used))
 
 
 @njit
@@ -523,31 +719,57 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
                  eye, q, max_depth=DEFAULT_REFINE_DEPTH, *, edges=None, tables=None) -> SplitResult:
     """Conforming refinement where Gouraud's specular error over a face exceeds q (module
     docstring); the same inputs and SplitResult as split_adaptive. tables: refine_tables(
-    positions, faces) if already known (view-independent); checked, a mismatch raises
-    ValueError. edges: accepted for split_adaptive's signature and not used (the refinement
-    keys edges by welded positions, which tables holds). stats adds split_capped and
-    split_budget (cap_warning words a capped run)."""
-    source_faces = faces
+    positions, faces[, normals]) if already known (view-independent; with the normals given
+    here, the faces' cones are reused too); checked, a mismatch raises ValueError. edges:
+    accepted for split_adaptive's signature and not used (the refinement keys edges by welded
+    positions, which tables holds). stats adds split_capped and split_budget (cap_warning words
+    a capped run)."""
+    source_faces, source_normals = faces, normals
     (positions, normals, vertex_material, faces, face_material, materials, lights, eye,
-     q) = coerce_inputs(positions, normals, vertex_material, faces, face_material, materials, lights,
-                  eye, q)
+     q) = coerce_inputs(positions, normals, vertex_material, faces, face_material, materials,
+                        lights, eye, q)
     max_depth = int(max_depth)
     if max_depth < 0 or max_depth > 127:
         raise ValueError("max_depth must be in 0..127 (face_depth is int8)")
-    tables = (refine_tables(positions, faces) if tables is None
-              else _checked_tables(tables, positions, faces, source_faces))
+    if tables is None:
+        tables = refine_tables(positions, faces, normals)
+        arrays = tuple(tables)
+    else:
+        arrays = _checked_tables(tables, positions, faces, source_faces)
+    cones = getattr(tables, "cones", None)
+    if (cones is not None and getattr(tables, "normals", None) is source_normals
+            and getattr(tables, "faces", None) is source_faces):
+        unit = tables.unit_normals
+    else:
+        unit = _unit_normals(normals)
+        cones = np.empty((len(faces), CONE_COLUMNS))
+        _face_cones(positions, unit, faces, cones)
     n_v0, n_f0 = positions.shape[0], faces.shape[0]
     budget = budget_triangles(n_f0)
-    unit = _unit_normals(normals)
     kind, vector, shininess, two_sided, scale, cos_thr = lighting_arrays(materials, lights, q)
-    (vp, vn, vm, out_faces, parent, cls, depth, depth_reached, capped) = _refine(
-        positions, unit, vertex_material, faces, face_material, *tables, kind, vector,
-        shininess, two_sided, scale, cos_thr, eye, q, np.int64(max_depth), np.int64(budget))
-    out_normals = np.concatenate([normals, vn])
+    first_request = np.zeros(n_f0, np.bool_)
+    if max_depth > 0 and len(kind):
+        decide = _first_requests if n_f0 >= PARALLEL_MIN_FACES else _first_serial
+        decide(cones, positions, unit, faces, face_material, kind, vector, shininess,
+               two_sided, scale, cos_thr, eye, q, first_request)
+    if not first_request.any():
+        # Nothing to refine: the input as it is.
+        stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,
+                     vertices_added=0, triangles_out=n_f0, split_capped=False,
+                     split_budget=budget)
+        return SplitResult(positions, normals, vertex_material, faces,
+                           np.arange(n_f0, dtype=np.int32), np.zeros(n_f0, np.int8),
+                           np.zeros(n_f0, np.int8), stats)
+    (new_p, new_n, new_m, out_faces, parent, cls, depth, depth_reached, capped) = _refine(
+        positions, unit, vertex_material, faces, face_material, *arrays, first_request, kind,
+        vector, shininess, two_sided, scale, cos_thr, eye, q, np.int64(max_depth),
+        np.int64(budget))
     first = np.zeros(n_f0, np.int8)
     first[parent] = cls
     counts = np.bincount(first, minlength=5)
     stats = dict(split_2=int(counts[2]), split_3=int(counts[3]), split_4=int(counts[4]),
-                 interior=0, depth_reached=int(depth_reached), vertices_added=len(vp) - n_v0,
+                 interior=0, depth_reached=int(depth_reached), vertices_added=len(new_p),
                  triangles_out=len(out_faces), split_capped=bool(capped), split_budget=budget)
-    return SplitResult(vp, out_normals, vm, out_faces, parent, cls, depth, stats)
+    return SplitResult(np.concatenate([positions, new_p]), np.concatenate([normals, new_n]),
+                       np.concatenate([vertex_material, new_m]), out_faces, parent, cls, depth,
+                       stats)

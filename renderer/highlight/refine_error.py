@@ -31,6 +31,7 @@ from ..jit import njit, njit_inline
 from ..kernels.lighting import (LIGHT_DIRECTIONAL, LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR,
                                 MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway,
                                 specular_power, unit3)
+from .refine_bound import MASK_LIGHTS, face_bound
 
 LATTICE = 3
 # Peak searches: the closed-form peak for H at a first guess, then once more with H where
@@ -47,8 +48,6 @@ GN_ITERATIONS = 5
 FD_STEP = 1e-6
 # |unit(N) - H|^2 below which Gauss-Newton has reached the peak (N and H agree to ~1e-5 rad).
 PEAK_MISMATCH2 = 1e-10
-# Lights whose (light, side) rejection fits a bit mask; any further light is always sampled.
-MASK_LIGHTS = 31
 
 
 # ---------------------------------------------------------------------------------------------
@@ -96,91 +95,6 @@ def _spec(scale, n_exp, nx, ny, nz, hx, hy, hz, lx, ly, lz):
     if nx * lx + ny * ly + nz * lz <= 0.0:
         return 0.0
     return scale * specular_power(nx * hx + ny * hy + nz * hz, n_exp)
-
-
-# ---------------------------------------------------------------------------------------------
-# Rejection
-# ---------------------------------------------------------------------------------------------
-
-@njit_inline
-def candidate_mask(p, nt, i0, i1, i2, m, light_kind, light_vector, two_sided, cos_thr, eye):
-    """Bit 2 j + side set where (light j, side) may hold an error above q on the face (side 1:
-    the back of a two-sided material); lights j >= MASK_LIGHTS are not in the mask (always
-    candidates). Returns (mask, any_candidate)."""
-    n_l = light_kind.shape[0]
-    n_sides = 2 if two_sided[m] else 1
-    u0x, u0y, u0z = unit3(nt[i0, 0], nt[i0, 1], nt[i0, 2])
-    u1x, u1y, u1z = unit3(nt[i1, 0], nt[i1, 1], nt[i1, 2])
-    u2x, u2y, u2z = unit3(nt[i2, 0], nt[i2, 1], nt[i2, 2])
-    ax, ay, az = unit3(u0x + u1x + u2x, u0y + u1y + u2y, u0z + u1z + u2z)
-    cos_a = min(u0x * ax + u0y * ay + u0z * az,
-                min(u1x * ax + u1y * ay + u1z * az, u2x * ax + u2y * ay + u2z * az))
-    # Cone half-angle alpha (rounding of the unit vectors: 1e-12 widens it).
-    cos_a = cos_a - 1e-12
-    sin_a = np.sqrt(max(0.0, 1.0 - cos_a * cos_a))
-    cx = (p[i0, 0] + p[i1, 0] + p[i2, 0]) / 3.0
-    cy = (p[i0, 1] + p[i1, 1] + p[i2, 1]) / 3.0
-    cz = (p[i0, 2] + p[i1, 2] + p[i2, 2]) / 3.0
-    r2 = 0.0
-    for i in (i0, i1, i2):
-        dx = p[i, 0] - cx
-        dy = p[i, 1] - cy
-        dz = p[i, 2] - cz
-        r2 = max(r2, dx * dx + dy * dy + dz * dz)
-    r = np.sqrt(r2) * (1.0 + 1e-9) + 1e-300
-    vx = eye[0] - cx
-    vy = eye[1] - cy
-    vz = eye[2] - cz
-    de = np.sqrt(vx * vx + vy * vy + vz * vz)
-    mask = 0
-    everything = (1 << (2 * min(n_l, MASK_LIGHTS))) - 1
-    if not (cos_a > 0.05 and de > 2.0 * r and de < np.inf):
-        return everything, n_l > 0
-    vx, vy, vz = vx / de, vy / de, vz / de
-    dv = 2.0 * r / de  # |unit(eye - p) - unit(eye - c)| <= 2 |p - c| / |eye - c|
-    for j in range(min(n_l, MASK_LIGHTS)):
-        if cos_thr[m, j] == np.inf:
-            continue  # scale <= q: never above q
-        bits = 3 if n_sides == 2 else 1
-        if light_kind[j] == LIGHT_DIRECTIONAL:
-            lx, ly, lz = light_vector[j, 0], light_vector[j, 1], light_vector[j, 2]
-            dl = 0.0
-        else:
-            lx = light_vector[j, 0] - cx
-            ly = light_vector[j, 1] - cy
-            lz = light_vector[j, 2] - cz
-            d = np.sqrt(lx * lx + ly * ly + lz * lz)
-            if not (d > 2.0 * r and d < np.inf):
-                mask |= bits << (2 * j)
-                continue
-            lx, ly, lz = lx / d, ly / d, lz / d
-            dl = 2.0 * r / d
-        sx = lx + vx
-        sy = ly + vy
-        sz = lz + vz
-        ds = np.sqrt(sx * sx + sy * sy + sz * sz)
-        # |H(p) - H(c)| <= 2 |dS| / |S(c)| (chord); grazing L + V ~ 0 leaves it unbounded.
-        eps = 2.0 * (dl + dv) / ds * (1.0 + 1e-9) + 1e-12 if ds > 1e-3 else 2.0
-        if not (eps < 1.0):
-            mask |= bits << (2 * j)
-            continue
-        cos_b = 1.0 - 0.5 * eps * eps
-        sin_b = eps * np.sqrt(1.0 - 0.25 * eps * eps)
-        cos_g = cos_a * cos_b - sin_a * sin_b
-        sin_g = sin_a * cos_b + cos_a * sin_b
-        if not (cos_g > 0.0):
-            mask |= bits << (2 * j)
-            continue
-        theta = (ax * sx + ay * sy + az * sz) / ds
-        for side in range(n_sides):
-            ct = theta if side == 0 else -theta
-            if ct >= cos_g:
-                mask |= 1 << (2 * j + side)
-                continue
-            bound = ct * cos_g + np.sqrt(max(0.0, 1.0 - ct * ct)) * sin_g
-            if not (bound + 1e-9 < cos_thr[m, j]):
-                mask |= 1 << (2 * j + side)
-    return mask, mask != 0 or n_l > MASK_LIGHTS
 
 
 # ---------------------------------------------------------------------------------------------
@@ -453,14 +367,39 @@ def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_si
                cos_thr, eye, stop):
     """Estimated largest |Phong - Gouraud| of the specular term over face (i0, i1, i2) of
     material m (module docstring); returns as soon as the estimate exceeds `stop` (inf: the
-    full estimate). 0 where the rejection test rules every light out. (The rejection is
-    inlined into the caller's loop; the sampling, for the few faces left, is a call.)"""
-    mask, any_candidate = candidate_mask(p, nt, i0, i1, i2, m, light_kind, light_vector,
-                                         two_sided, cos_thr, eye)
-    if not any_candidate:
+    full estimate). 0 where the rejection test rules every light out."""
+    mask, _, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess,
+                                    two_sided, scale, cos_thr, eye)
+    if mask == 0 and light_kind.shape[0] <= MASK_LIGHTS:
         return 0.0
+    if quadratic:
+        return _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
+                               two_sided, scale, eye)
     return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
                      two_sided, scale, eye, stop)
+
+
+@njit_inline
+def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
+              cos_thr, eye, q):
+    """Whether face (i0, i1, i2)'s estimated error exceeds q, the refinement's decision: never
+    where refine_bound's bound is <= q, else estimate_over. (Inlined into the caller's loop;
+    the sampling, for the faces left, is a call.)"""
+    mask, bound, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector,
+                                        shininess, two_sided, scale, cos_thr, eye)
+    return bound > q and estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind,
+                                       light_vector, shininess, two_sided, scale, eye, q)
+
+
+@njit
+def estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector, shininess,
+                  two_sided, scale, eye, q):
+    """Whether face_error's estimate exceeds q, given face_bound's mask and quadratic."""
+    if quadratic:
+        return _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
+                               two_sided, scale, eye) > q
+    return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
+                     two_sided, scale, eye, q) > q
 
 
 @njit
@@ -555,6 +494,71 @@ def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, t
 
 
 @njit
+def _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
+                    two_sided, scale, eye):
+    """face_error for a face small against its highlight (refine_bound's `quadratic`): Phong's
+    value is nearly quadratic over it, so Gouraud's error is the quadratic bump that vanishes at
+    the vertices, fixed by its values e_k at the edge midpoints; its largest magnitude over the
+    face (_bump_max), summed over the candidate lights, the larger side counting."""
+    n_l = light_kind.shape[0]
+    n_sides = 2 if two_sided[m] else 1
+    P = (p[i0, 0], p[i0, 1], p[i0, 2], p[i1, 0], p[i1, 1], p[i1, 2], p[i2, 0], p[i2, 1],
+         p[i2, 2])
+    T = (nt[i0, 0], nt[i0, 1], nt[i0, 2], nt[i1, 0], nt[i1, 1], nt[i1, 2], nt[i2, 0],
+         nt[i2, 1], nt[i2, 2])
+    E = (eye[0], eye[1], eye[2])
+    n_exp = shininess[m]
+    best = 0.0
+    for side in range(n_sides):
+        sg = 1.0 if side == 0 else -1.0
+        total = 0.0
+        for j in range(n_l):
+            if j < MASK_LIGHTS and not (mask >> (2 * j + side)) & 1:
+                continue
+            S = (float(light_kind[j]), light_vector[j, 0], light_vector[j, 1],
+                 light_vector[j, 2])
+            s = scale[m, j]
+            f0 = _value(P, T, E, S, s, n_exp, sg, 0.0, 0.0)
+            f1 = _value(P, T, E, S, s, n_exp, sg, 1.0, 0.0)
+            f2 = _value(P, T, E, S, s, n_exp, sg, 0.0, 1.0)
+            e01 = _value(P, T, E, S, s, n_exp, sg, 0.5, 0.0) - 0.5 * (f0 + f1)
+            e12 = _value(P, T, E, S, s, n_exp, sg, 0.5, 0.5) - 0.5 * (f1 + f2)
+            e20 = _value(P, T, E, S, s, n_exp, sg, 0.0, 0.5) - 0.5 * (f2 + f0)
+            total += _bump_max(e01, e12, e20)
+        best = max(best, total)
+    return best
+
+
+@njit_inline
+def _value(P, T, E, S, s, n_exp, sg, u, v):
+    """Phong's specular value at barycentric (1 - u - v, u, v) for one light and side (at a
+    vertex: Gouraud's value there)."""
+    px, py, pz, nx, ny, nz = _point(P, T, u, v)
+    nx, ny, nz = unit3(nx, ny, nz)
+    hx, hy, hz, lx, ly, lz = _halfway(S, E, px, py, pz)
+    return _spec(s, n_exp, sg * nx, sg * ny, sg * nz, hx, hy, hz, lx, ly, lz)
+
+
+@njit_inline
+def _bump_max(e01, e12, e20):
+    """max |Q| over the face of Q(b) = 4 (e01 b0 b1 + e12 b1 b2 + e20 b2 b0), the quadratic
+    that vanishes at the vertices and is e_k at edge k's midpoint: the largest |e_k|, or the
+    stationary point of Q on the face where it lies inside (Q = b^T A b, A b = mu 1 there,
+    b_k = w_k / W and Q = D / W with x, y, z = 2 e01, 2 e12, 2 e20, D = 2 x y z)."""
+    x = 2.0 * e01
+    y = 2.0 * e12
+    z = 2.0 * e20
+    best = max(abs(e01), max(abs(e12), abs(e20)))
+    w0 = y * (x + z - y)
+    w1 = z * (x + y - z)
+    w2 = x * (y + z - x)
+    total = w0 + w1 + w2
+    if total != 0.0 and w0 * total > 0.0 and w1 * total > 0.0 and w2 * total > 0.0:
+        best = max(best, abs(2.0 * x * y * z / total))
+    return best
+
+
+@njit
 def face_errors(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
                 scale, cos_thr, eye, stop, out):
     """out (F,) float64: face_error of every face (the tests' entry point)."""
@@ -565,9 +569,26 @@ def face_errors(p, nt, faces, face_material, light_kind, light_vector, shininess
 
 
 @njit
+def face_bounds(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
+                scale, cos_thr, eye, masks, bounds, quadratic, over, q):
+    """Per face: refine_bound.face_bound (mask, bound, quadratic) and face_over (the tests'
+    entry point)."""
+    for f in range(faces.shape[0]):
+        masks[f], bounds[f], quadratic[f] = face_bound(
+            p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f], light_kind,
+            light_vector, shininess, two_sided, scale, cos_thr, eye)
+        over[f] = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
+                            light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                            eye, q)
+
+
+@njit
 def face_masks(p, nt, faces, face_material, light_kind, light_vector, two_sided, cos_thr, eye,
                out):
-    """out (F,) int64: candidate_mask of every face (the tests' entry point)."""
+    """out (F,) int64: face_bound's candidate mask of every face (the tests' entry point)."""
+    shininess = np.ones(cos_thr.shape[0])
+    scale = np.ones(cos_thr.shape)
     for f in range(faces.shape[0]):
-        out[f] = candidate_mask(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
-                                light_kind, light_vector, two_sided, cos_thr, eye)[0]
+        out[f] = face_bound(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
+                            light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                            eye)[0]
