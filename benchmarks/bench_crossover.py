@@ -479,11 +479,10 @@ def main(quick, lights_text, res_text, names, repeats, threads, q_text, out_dir,
     repeats = repeats or (3 if quick else 5)
     with tempfile.TemporaryDirectory() as tmp:
         generated = write_generated(tmp)
-        shared = [] if quick else common.shared_meshes()
-        if not quick:
-            # The shared meshes the issue names (the rest are tiny or repeat the bunny).
-            shared = [(n, p) for n, p in shared
-                      if n in ("suzanne", "teapot", "spot", "stanford-bunny")]
+        # The shared meshes the issue names (the rest are tiny or repeat the bunny), or their
+        # generated stand-ins.
+        shared = [] if quick else common.shared_meshes(
+            only=("suzanne", "teapot", "spot", "stanford-bunny"))
         pool = generated + [m for m in common.shared_meshes() if m not in generated]
         chosen = [m for m in generated if not quick or m[0] in QUICK_MESHES] + shared
         if names:

@@ -26,8 +26,8 @@ from gouraud.pipeline import load_world, render  # noqa: E402
 from gouraud.warmup import warm_up  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.io.scene import (Camera, Light, Material, Scene, SceneObject,  # noqa: E402
-                            load_scene, scene_for_mesh, with_overrides)
-from tests.real_meshes import mesh_path  # noqa: E402
+                            scene_for_mesh, with_overrides)
+from tests.mesh_generators import mesh_or_stand_in  # noqa: E402
 
 
 def with_ks(scene, ks_of):
@@ -59,9 +59,8 @@ def many_objects(n_side, width, height):
                                                        "effects.jsonl"), show_default=True)
 def main(repeats, width, height, out_path):
     configs = []  # (group, label, scene)
-    bunny = mesh_path("stanford-bunny.obj")  # GOURAUD_TEST_MESHES
-    base = (scene_for_mesh(bunny) if bunny
-            else load_scene(os.path.join(PROJECT, "scenes", "shapes.toml")))
+    # GOURAUD_TEST_MESHES's bunny, else its generated stand-in (a dense noisy scan).
+    base = scene_for_mesh(mesh_or_stand_in("stanford-bunny.obj")[0])
     base = with_overrides(base, width=width, height=height)
     for mode in ("gouraud", "adaptive", "phong"):
         configs.append((f"specular vs diffuse-only [{mode}]", "with specular",

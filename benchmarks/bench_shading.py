@@ -61,6 +61,7 @@ from gouraud.modes import SHADING_MODES  # noqa: E402
 from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.geometry.subdivide import uniform_subdivide  # noqa: E402
 from gouraud.io.atomic import write_bytes, write_text  # noqa: E402
+from tests.mesh_generators import STAND_IN_FOR, mesh_or_stand_in  # noqa: E402
 from tests.real_meshes import mesh_path, meshes_dir  # noqa: E402
 
 SCENES = os.path.join(PROJECT, "scenes")
@@ -134,7 +135,9 @@ def base_methods(*extra):
 
 
 def _shared(name):
-    return mesh_path(name)
+    """The shared mesh `name` (GOURAUD_TEST_MESHES), else its generated stand-in
+    (tests/mesh_generators.py), so every target is measured on a lone clone too."""
+    return mesh_or_stand_in(name)[0]
 
 
 def _scene_file(name):
@@ -150,8 +153,8 @@ def _spheres(levels, width, height, methods, sweep="triangles"):
 
 
 def _shared_cases(sweep, width, height, methods, names=SHARED_MESH_FILES, **kw):
-    return [Case(sweep, os.path.splitext(n)[0], _shared(n), width, height, methods, **kw)
-            for n in names if _shared(n)]
+    return [Case(sweep, os.path.splitext(n)[0] if mesh_path(n) else STAND_IN_FOR[n], _shared(n),
+                 width, height, methods, **kw) for n in names]
 
 
 def config_tiny():
@@ -262,7 +265,9 @@ def _method_scene(scene, method):
 def _mesh_origin(case):
     if case.sphere_levels is not None:
         return "generated"
-    return "shared" if case.source.startswith(SHARED_MESHES) else "repo"
+    if case.source.startswith(SHARED_MESHES):
+        return "shared"
+    return "repo" if case.source.startswith(PROJECT) else "stand-in"
 
 
 def _shininess(scene):
@@ -532,11 +537,13 @@ def target_report(records):
     cases = _by_case(records)
 
     lines.append(f"1. adaptive total <= {TARGET_ADAPTIVE_VS_GOURAUD} x gouraud at 1920x1080 on "
-                 "every shared mesh:")
+                 "every shared mesh (its generated stand-in where GOURAUD_TEST_MESHES is "
+                 "absent):")
     verdicts = []
     for key, by_method in cases.items():
         g, a = by_method.get("gouraud"), by_method.get("adaptive")
-        if not (g and a) or g["sweep"] != "meshes" or g["mesh_origin"] != "shared" \
+        if not (g and a) or g["sweep"] != "meshes" \
+                or g["mesh_origin"] not in ("shared", "stand-in") \
                 or (g["width"], g["height"]) != (1920, 1080):
             continue
         ratio = _total(a) / _total(g)
@@ -545,7 +552,7 @@ def target_report(records):
         lines.append(f"   {g['mesh']:<18} {g['triangles_in']:>8} tris: adaptive {_total(a):8.1f} ms"
                      f" / gouraud {_total(g):7.1f} ms = {ratio:5.2f}x  {'PASS' if ok else 'FAIL'}")
     lines.append(_overall(verdicts, "no shared mesh at 1920x1080 in this run "
-                                    "(GOURAUD_TEST_MESHES absent?)"))
+                                    "(--tiny?)"))
 
     lines.append(f"2. phong / adaptive >= {TARGET_PHONG_OVER_ADAPTIVE} at >= 1920x1080 on meshes "
                  f"< {TARGET_SMALL_MESH} triangles, with adaptive highlight RMSE <= "
@@ -788,8 +795,8 @@ def main(full, tiny, out_dir, repeats, flip_max_pixels, omp_wait_policy, sweeps,
                                      f"({', '.join(known)})", param_hint="--only")
         config["cases"] = [c for c in config["cases"] if c.sweep in sweeps]
     if not tiny and not os.path.isdir(SHARED_MESHES):
-        click.echo(f"note: GOURAUD_TEST_MESHES={SHARED_MESHES} not found; shared meshes are "
-                   "left out", err=True)
+        click.echo(f"note: GOURAUD_TEST_MESHES={SHARED_MESHES} not found; generated stand-ins "
+                   "(tests/mesh_generators.py) are measured instead", err=True)
     t = time.perf_counter()
     run_benchmark(config, out_dir, argv=[sys.argv[0]] + sys.argv[1:], plots=not no_plots)
     click.echo(f"wrote {out_dir}/results.jsonl, results.md, plots/ in "

@@ -69,13 +69,18 @@ QUICK_LEVELS = (1, 2, 3)             # 80 .. 1,280 faces
 
 # ---- The run's context (shared with bench_crossover.py) -------------------------------------
 
-def shared_meshes(folder=None):
+def shared_meshes(folder=None, only=None):
     """[(name, path)] of every .obj / .ply in the shared folder (tests/real_meshes.py:
-    GOURAUD_TEST_MESHES), none if it is absent."""
+    GOURAUD_TEST_MESHES); where it is absent, the generated stand-ins for them
+    (tests/mesh_generators.py), named by what they are. only: file stems to keep."""
     folder = meshes_dir() if folder is None else folder
     if not os.path.isdir(folder):
-        return []
-    names = sorted(n for n in os.listdir(folder) if n.lower().endswith((".obj", ".ply")))
+        from tests.mesh_generators import STAND_IN_FOR, stand_in_path
+
+        return [(STAND_IN_FOR[n], stand_in_path(n)) for n in sorted(STAND_IN_FOR)
+                if only is None or os.path.splitext(n)[0] in only]
+    names = sorted(n for n in os.listdir(folder) if n.lower().endswith((".obj", ".ply"))
+                   and (only is None or os.path.splitext(n)[0] in only))
     return [(os.path.splitext(n)[0], os.path.join(folder, n)) for n in names]
 
 
@@ -343,14 +348,15 @@ def run(meshes, width, height, threads, repeats, out_dir, argv, progress=True):
 def select_meshes(tmp, quick, names):
     levels = QUICK_LEVELS if quick else FULL_LEVELS
     generated = [(n, p, "generated") for n, p in write_icospheres(tmp, levels)]
-    shared = [] if quick else [(n, p, "shared") for n, p in shared_meshes()]
+    origin = "shared" if os.path.isdir(meshes_dir()) else "stand-in"
+    shared = [] if quick else [(n, p, origin) for n, p in shared_meshes()]
     chosen = shared + generated
     if names:
         # --mesh may also name an icosphere outside this mode's levels, or a shared mesh in
         # --quick mode.
         extra = [(n, p, "generated") for n, p in write_icospheres(tmp, FULL_LEVELS)]
         pool = {n: (n, p, o) for n, p, o in
-                [(n, p, "shared") for n, p in shared_meshes()] + extra + chosen}
+                [(n, p, origin) for n, p in shared_meshes()] + extra + chosen}
         unknown = sorted(set(names) - set(pool))
         if unknown:
             raise click.BadParameter(f"unknown mesh {', '.join(unknown)} (known: "
@@ -374,8 +380,8 @@ def main(quick, repeats, width, height, threads, names, out_dir):
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     repeats = repeats or (3 if quick else 7)
     if not quick and not os.path.isdir(meshes_dir()):
-        click.echo(f"note: GOURAUD_TEST_MESHES={meshes_dir()} not found; shared meshes left "
-                   "out", err=True)
+        click.echo(f"note: GOURAUD_TEST_MESHES={meshes_dir()} not found; generated stand-ins "
+                   "measured instead of the shared meshes", err=True)
     with tempfile.TemporaryDirectory() as tmp:
         meshes = select_meshes(tmp, quick, names)
         _, md = run(meshes, width, height, threads, repeats, out_dir, command_line(__file__))

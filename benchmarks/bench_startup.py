@@ -27,7 +27,7 @@ PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if PROJECT not in sys.path:
     sys.path.insert(0, PROJECT)
 
-from tests.real_meshes import meshes_dir, missing_reason  # noqa: E402
+from tests.real_meshes import meshes_dir  # noqa: E402
 
 DEFAULT_MESH = os.path.join(meshes_dir(), "stanford-bunny.obj")  # GOURAUD_TEST_MESHES
 
@@ -76,9 +76,13 @@ def spread(values):
               help="Cold runs (each compiles every kernel: 15-40 s on 2 cores).")
 @click.option("--top", type=int, default=12, show_default=True, help="Imports listed.")
 def main(mesh, width, height, shading, repeats, cold_repeats, top):
+    if mesh == DEFAULT_MESH and not os.path.isfile(mesh):
+        from tests.mesh_generators import stand_in_path
+
+        mesh = stand_in_path("stanford-bunny.obj")  # its generated stand-in
+        print(f"note: {DEFAULT_MESH} not found (GOURAUD_TEST_MESHES); timing {mesh} instead")
     if not os.path.isfile(mesh):
-        raise SystemExit(missing_reason("stanford-bunny.obj") if mesh == DEFAULT_MESH
-                         else f"{mesh}: not found")
+        raise SystemExit(f"{mesh}: not found")
     work = tempfile.mkdtemp(prefix="bench-startup-")
     cache = os.path.join(work, "numba-cache")
     base = gouraud_command()

@@ -8,12 +8,14 @@ import pytest
 from gouraud.types import WorldMesh
 from tests.render_helpers import render
 from gouraud.io.scene import Camera, Light, Material, Scene, SceneObject, load_scene, scene_for_mesh, with_overrides
-from tests.conftest import SCENES, shared_mesh
+from tests.conftest import GENERATED_NAMES, SCENES, any_mesh
 from tests.tolerances import (ACCURACY_RMSE_RATIO, NEVER_WORSE_RTOL, PEAK_MISSED, PEAK_RECOVERY,
                               VISIBLE_SPECULAR_RMSE, WATERTIGHT_COVERAGE_DIFF)
 
 SHARED_NAMES = ["bunny.ply", "teapot.obj", "suzanne.obj", "spot.obj", "cylinder.obj",
                 "cube_compressed.obj", "stanford-bunny.obj"]
+# Flat normals: nothing to split, rightly.
+FLAT_NORMALS = ("cube_compressed.obj", "flat_cube")
 
 
 def holes(covered):
@@ -33,13 +35,13 @@ def shiny(scene, shininess=120.0, ks=0.6):
         replace(o, material=replace(o.material, ks=ks, shininess=shininess)) for o in scene.objects))
 
 
-@pytest.mark.parametrize("name", SHARED_NAMES)
-def test_adaptive_is_watertight_on_shared_meshes(name):
-    scene = shiny(with_overrides(scene_for_mesh(shared_mesh(name)), width=320, height=240, q=0.005))
+@pytest.mark.parametrize("name", SHARED_NAMES + list(GENERATED_NAMES))
+def test_adaptive_is_watertight_on_meshes(name):
+    scene = shiny(with_overrides(scene_for_mesh(any_mesh(name)), width=320, height=240, q=0.005))
     r = render_modes(scene, ["gouraud", "adaptive"])
     g = r["gouraud"].extras["vis"].face >= 0
     a = r["adaptive"].extras["vis"].face >= 0
-    if name != "cube_compressed.obj":  # flat normals: nothing to split, rightly
+    if name not in FLAT_NORMALS:
         assert r["adaptive"].stats["triangles_out"] > r["adaptive"].stats["triangles_in"]
     assert holes(a) <= holes(g)  # no new holes; any left are the mesh's own
     # Coverage may move only where a new vertex on a silhouette edge snaps to the sub-pixel grid.
@@ -130,6 +132,7 @@ def accuracy_cases():
     cases += [pytest.param(n, id=n) for n in ("suzanne.obj", "teapot.obj", "bunny.ply", "spot.obj",
                                               "cylinder.obj", "cube_compressed.obj",
                                               "stanford-bunny.obj")]
+    cases += [pytest.param(n, id=n) for n in GENERATED_NAMES]
     return cases
 
 
@@ -144,7 +147,7 @@ def test_adaptive_error_is_a_fraction_of_gouraud(case):
     if case.endswith(".toml"):
         scene = with_overrides(load_scene(case), width=320, height=240)
     else:
-        scene = shiny(with_overrides(scene_for_mesh(shared_mesh(case)), width=320, height=240))
+        scene = shiny(with_overrides(scene_for_mesh(any_mesh(case)), width=320, height=240))
     r = render_modes(scene, ["gouraud", "adaptive", "phong"])
     ref = r["phong"].image
     e_g = rmse(r["gouraud"].image, ref)

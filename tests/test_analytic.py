@@ -4,7 +4,7 @@ import pytest
 
 from tests.render_helpers import render
 from gouraud.io.scene import load_scene, with_overrides
-from tests.conftest import shared_mesh
+from tests.conftest import any_mesh
 from tests.render_helpers import quad_scene
 from tests.tolerances import ANALYTIC_ATOL, FLAT_NORMALS_ATOL
 
@@ -32,11 +32,12 @@ def test_quad_with_no_lights_is_ambient_only(tmp_path):
         np.testing.assert_allclose(result.image[covered], expected, atol=ANALYTIC_ATOL)
 
 
-def test_flat_normals_gouraud_equals_phong(tmp_path):
+@pytest.mark.parametrize("name", ["cube_compressed.obj", "flat_cube"])
+def test_flat_normals_gouraud_equals_phong(tmp_path, name):
     # The cube's file normals are flat: with a directional light and no specular (whose H varies
     # across a face under a local viewer), the lighting is constant over each face, so Gouraud,
     # Phong and flat agree up to interpolation rounding.
-    mesh = shared_mesh("cube_compressed.obj")
+    mesh = any_mesh(name)
     path = tmp_path / "cube.toml"
     path.write_text(f"""
 [image]
@@ -64,11 +65,14 @@ ks = 0.0
 
 
 @pytest.mark.parametrize("mode", MODES)
-def test_no_nan_or_inf_on_real_meshes(mode):
+@pytest.mark.parametrize("names", [("bunny.ply", "suzanne.obj", "cylinder.obj"),
+                                   ("scan_with_defects", "uv_sphere_seams", "creased_cylinder")],
+                         ids=["shared", "generated"])
+def test_no_nan_or_inf_on_meshes(mode, names):
     from gouraud.io.scene import scene_for_mesh
 
-    for name in ("bunny.ply", "suzanne.obj", "cylinder.obj"):
-        scene = with_overrides(scene_for_mesh(shared_mesh(name)), width=96, height=72,
+    for name in names:
+        scene = with_overrides(scene_for_mesh(any_mesh(name)), width=96, height=72,
                                shading=mode)
         result = render(scene)
         assert np.isfinite(result.image).all()

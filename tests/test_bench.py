@@ -134,3 +134,21 @@ def test_slope_fit(bench):
 def test_cli_rejects_full_with_tiny(bench):
     result = CliRunner().invoke(bench.main, ["--full", "--tiny"])
     assert result.exit_code == 2 and "exclude" in result.output
+
+
+def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch):
+    # A lone clone: the quick and full configurations still hold a case for every shared mesh's
+    # role, on a generated stand-in that loads, and target 1 counts those cases.
+    from gouraud.io.mesh_file import load_mesh
+    from tests.mesh_generators import STAND_IN_FOR
+
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", "/nonexistent")
+    bench = load_bench()
+    for config in (bench.config_quick(), bench.config_full()):
+        meshes = {c.mesh: c.source for c in config["cases"] if c.sweep == "meshes"}
+        assert set(STAND_IN_FOR.values()) <= set(meshes)
+    for name in STAND_IN_FOR.values():
+        case = [c for c in bench.config_quick()["cases"] if c.mesh == name][0]
+        assert bench._mesh_origin(case) == "stand-in"
+        mesh, _ = load_mesh(case.source)
+        assert len(mesh.faces) >= 12

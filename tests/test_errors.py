@@ -9,7 +9,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from gouraud_cli.main import main
 from gouraud.errors import UserError
 from gouraud.memory import check_fits
-from tests.conftest import shared_mesh
+from tests import mesh_generators as gen
+from tests.conftest import any_mesh
 from tests.real_meshes import mesh_path
 from tests.render_helpers import quad_scene, read_image, write
 
@@ -63,10 +64,14 @@ def test_bad_mesh_files(tmp_path, name, data, fragment):
     assert not out.exists()
 
 
-def test_truncated_real_files(tmp_path):
-    for name in ("bunny.ply", "teapot.obj"):
-        data = open(shared_mesh(name), "rb").read()
-        p = tmp_path / name
+@pytest.mark.parametrize("names", [("bunny.ply", "teapot.obj"),
+                                   ("scan_with_defects", "noisy_bumpy_sphere")],
+                         ids=["shared", "generated"])
+def test_truncated_files(tmp_path, names):
+    for name in names:
+        path = any_mesh(name)
+        data = open(path, "rb").read()
+        p = tmp_path / os.path.basename(path)
         p.write_bytes(data[: len(data) // 50])
         r = run("render", str(p), "-o", str(tmp_path / "o.png"), "--width", "32", "--height", "24")
         # A truncated file either still holds some triangles (rendered, exit 0) or is refused.
@@ -231,6 +236,7 @@ def mutate(data, rng):
     return bytes(data)
 
 
+FUZZ_PLY = gen.ply_bytes(gen.noisy(gen.icosphere(1)), "ascii", normals=False, extra=True)
 SMALL_OBJ = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 0 0 1\nf 1//1 2//1 3//1\nf 1//1 3//1 4//1\n"
 
 
@@ -243,8 +249,11 @@ def test_fuzz_mesh_loading(tmp_path, seed, ext, random_bytes):
         data = rng.integers(0, 256, int(rng.integers(0, 400))).astype(np.uint8).tobytes()
     else:
         base = SMALL_OBJ
-        if ext == "ply" and mesh_path("bunny.ply"):
-            base = open(mesh_path("bunny.ply"), "rb").read()[:4000]
+        if ext == "ply":
+            # A real scan's header and first rows where the shared folder has one, else a
+            # generated PLY of the same kind (ASCII, an extra vertex property).
+            base = (open(mesh_path("bunny.ply"), "rb").read()[:4000] if mesh_path("bunny.ply")
+                    else FUZZ_PLY)
         data = mutate(base, rng)
     p = tmp_path / f"fuzz.{ext}"
     p.write_bytes(data)

@@ -12,7 +12,7 @@ from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, MAT
                                       MAT_TWO_SIDED, make_lights, make_materials, unit3_rows)
 from tests import naive_highlight as naive
 from tests import naive_mesh
-from tests.conftest import shared_mesh
+from tests.conftest import any_mesh
 from tests.tolerances import (FLOAT64_ATOL, HL_ADAPTIVE_MAX_ERROR, HL_AREA_ATOL, HL_AREA_RTOL,
                               HL_BARYCENTRIC_ATOL, HL_CORNER_GAP, HL_DECISION_BAND,
                               HL_DECISION_BAND_ABS, HL_DEGENERATE_AREA, HL_EDGE_SAMPLES,
@@ -872,17 +872,20 @@ def test_split_matches_whole_mesh_passes(seed, n_faces, q, max_depth, spread):
                      want)
 
 
-@pytest.mark.parametrize("name", ["suzanne.obj", "teapot.obj", "bunny.ply"])
+@pytest.mark.parametrize("name", ["suzanne.obj", "teapot.obj", "bunny.ply", "torus",
+                                  "bumpy_sphere", "scan_with_defects", "creased_cylinder"])
 @pytest.mark.parametrize("variant", ["default", "two_lights_two_sided"])
-def test_split_matches_whole_mesh_passes_on_shared_meshes(name, variant):
+def test_split_matches_whole_mesh_passes_on_meshes(name, variant):
     from gouraud.pipeline import frame_camera, load_world, scene_arrays
     from gouraud.io.scene import scene_for_mesh
 
-    scene = scene_for_mesh(shared_mesh(name))
+    scene = scene_for_mesh(any_mesh(name))
     world = load_world(scene, [])
     materials, lights, _ = scene_arrays(scene)
     eye = np.asarray(frame_camera(scene, world).eye, np.float64)
-    q = scene.render.q
+    # The generated meshes are smoother than the scans: a lower q makes the default variant
+    # refine them over several passes too, which is what this test is about.
+    q = scene.render.q if name.endswith((".obj", ".ply")) else 0.004
     if variant == "two_lights_two_sided":
         lights = make_lights([dict(kind="directional", vector=(1.0, -1.0, -1.0), radiance=(1, 1, 1)),
                               dict(kind="point", vector=tuple(eye * 1.2 + [0.3, 0.5, 0.0]),

@@ -8,7 +8,8 @@ from gouraud.errors import UserError
 from gouraud.geometry.mesh import smooth_normals
 from gouraud.io.mesh_file import load_mesh
 from tests import naive_mesh
-from tests.conftest import shared_mesh
+from tests import mesh_generators as gen
+from tests.conftest import generated_mesh, shared_mesh
 from tests.render_helpers import write
 from tests.tolerances import FILE_NORMAL_ATOL, FLOAT64_ATOL
 
@@ -84,6 +85,72 @@ def test_uv_seams_do_not_crease_shading():
     # welded, so no two vertices share a position with different normals.
     mesh, _ = load_mesh(shared_mesh("spot.obj"))
     assert len(mesh.positions) == 2930
+    _, counts = np.unique(mesh.positions, axis=0, return_counts=True)
+    assert counts.max() == 1
+
+
+# ---- The same properties on generated files (a lone clone checks them too) -------------------
+
+def test_file_normals_are_kept_generated(tmp_path):
+    text, _ = gen.polygon_cylinder_obj()
+    path = write(str(tmp_path / "cyl.obj"), text)
+    mesh, report = load_mesh(path)
+    assert report.had_file_normals
+    vn = np.array([list(map(float, l.split()[1:4])) for l in text.splitlines()
+                   if l.startswith("vn ")])
+    d = np.abs(mesh.normals[:, None, :] - vn[None, :, :]).max(axis=2).min(axis=1)
+    assert d.max() < FILE_NORMAL_ATOL
+    # Hard cap edges: each rim position carries a side normal and a cap normal, kept apart.
+    _, counts = np.unique(mesh.positions, axis=0, return_counts=True)
+    assert counts.max() == 2 and (counts == 2).sum() == 2 * 20
+
+
+def test_flat_file_normals_stay_flat_generated():
+    mesh, _ = load_mesh(generated_mesh("flat_cube"))
+    assert np.allclose(np.abs(mesh.normals).max(axis=1), 1.0, atol=FILE_NORMAL_ATOL)
+    assert len(mesh.positions) == 24 and len(mesh.faces) == 12
+
+
+def test_quads_and_ngons_are_triangulated_generated(tmp_path):
+    text, triangles = gen.polygon_cylinder_obj(20, 10)
+    mesh, _ = load_mesh(write(str(tmp_path / "cyl.obj"), text))
+    assert len(mesh.faces) == triangles == 436 and mesh.faces.shape[1] == 3
+    # Quads split along a diagonal keep the area: the side is 2 pi r h for a 20-gon's perimeter.
+    tri = mesh.positions[mesh.faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    side = 20 * 2 * 0.5 * np.sin(np.pi / 20) * 2.0
+    cap = 20 * 0.5 * 0.5 ** 2 * np.sin(2 * np.pi / 20)
+    np.testing.assert_allclose(area.sum(), side + 2 * cap, rtol=1e-9)
+
+
+@pytest.mark.parametrize("fmt", gen.PLY_FORMATS)
+def test_ply_defects_and_zero_length_normals_repaired_generated(tmp_path, fmt):
+    messy, defects = gen.with_defects(gen.noisy(gen.icosphere(3), 0.003, seed=4))
+    path = tmp_path / "scan.ply"
+    path.write_bytes(gen.ply_bytes(messy, fmt, extra=True))
+    mesh, report = load_mesh(str(path))
+    assert report.dropped_degenerate_faces == defects.zero_area
+    assert report.dropped_duplicate_faces == defects.duplicates
+    assert report.repaired_normals == defects.fin_vertices
+    assert len(mesh.faces) == len(messy.faces) - defects.zero_area - defects.duplicates
+    assert np.isfinite(mesh.normals).all()
+    np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0, atol=FLOAT64_ATOL)
+
+
+def test_bad_winding_is_reported_and_kept(tmp_path):
+    mesh, flipped = gen.flipped_winding(gen.icosphere(2), 0.25, seed=3)
+    loaded, report = load_mesh(write(str(tmp_path / "w.obj"), gen.obj_text(mesh, normals=False)))
+    assert flipped > 0 and report.inconsistent_winding_edges > 0
+    assert len(loaded.faces) == len(mesh.faces)  # rendered as they are
+
+
+def test_uv_seams_do_not_crease_shading_generated():
+    path = generated_mesh("uv_sphere_seams")
+    vt = sum(1 for l in open(path) if l.startswith("vt "))
+    v = sum(1 for l in open(path) if l.startswith("v "))
+    assert vt > v  # the seam really splits vertices in the file
+    mesh, _ = load_mesh(path)
+    assert len(mesh.positions) == v
     _, counts = np.unique(mesh.positions, axis=0, return_counts=True)
     assert counts.max() == 1
 
@@ -203,6 +270,20 @@ def test_plain_reader_on_shared_meshes(name, plain):
         _same_parts(path)  # the plain files most meshes are: no trimesh, same arrays
     else:
         assert _read_plain(path) is None  # vt / vn / quads: trimesh reads these
+
+
+@pytest.mark.parametrize("name,plain", [("noisy_bumpy_sphere", True), ("bumpy_sphere", True),
+                                        ("scan_with_defects", True), ("torus", False),
+                                        ("uv_sphere_seams", False), ("creased_cylinder", False),
+                                        ("flat_cube", False)])
+def test_plain_reader_on_generated_meshes(name, plain):
+    from gouraud.io.mesh_file import _read_plain
+
+    path = generated_mesh(name)
+    if plain:
+        _same_parts(path)
+    else:
+        assert _read_plain(path) is None
 
 
 @pytest.mark.parametrize("fmt", ["binary_little_endian", "binary_big_endian", "ascii"])
@@ -399,3 +480,37 @@ def test_real_meshes_come_only_from_the_setting(tmp_path, monkeypatch):
         shared_mesh("bunny.ply")
     monkeypatch.setenv("GOURAUD_TEST_MESHES", os.path.relpath(tmp_path, PROJECT))
     assert shared_mesh("here.obj") == str(tmp_path / "here.obj")
+
+
+FORMAT_VARIANTS = {
+    "obj": lambda m: gen.obj_text(m, normals=False),
+    "obj_normals": lambda m: gen.obj_text(m),
+    "obj_negative_indices": lambda m: gen.obj_text(m, negative=True),
+    "obj_uv_seams": lambda m: gen.obj_text(m, normals=False, uv=True),
+    **{f"ply_{fmt}{suffix}": (lambda fmt, n: lambda m: gen.ply_bytes(m, fmt, normals=n))(fmt, n)
+       for fmt in gen.PLY_FORMATS for suffix, n in (("", False), ("_normals", True))},
+    "ply_extra_property": lambda m: gen.ply_bytes(m, "ascii", normals=False, extra=True),
+    "stl_binary": lambda m: gen.stl_bytes(m),
+    "stl_ascii": lambda m: gen.stl_bytes(m, binary=False),
+    "off": gen.off_text,
+}
+
+
+@pytest.mark.parametrize("variant", sorted(FORMAT_VARIANTS))
+def test_every_format_variant_gives_the_same_surface(tmp_path, variant):
+    # One generated sphere written in each variant loads to the same triangles (as sets of
+    # corner positions, float32-exact for the formats that store float32).
+    mesh = gen.sphere(12, 6)
+    ext = variant.split("_")[0]
+    path = gen.write(str(tmp_path / f"m.{ext}"), FORMAT_VARIANTS[variant](mesh))
+    loaded, report = load_mesh(path)
+    assert report.had_file_normals == variant.endswith("_normals") or variant == "obj_negative_indices"
+
+    def corners(positions, faces):
+        out = []
+        for t in np.round(positions[faces].astype(np.float32).astype(np.float64), 5).tolist():
+            k = t.index(min(t))  # the smallest corner first, winding kept
+            out.append(tuple(map(tuple, t[k:] + t[:k])))
+        return sorted(out)
+
+    assert corners(loaded.positions, loaded.faces) == corners(mesh.positions, mesh.faces)
