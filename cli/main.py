@@ -62,6 +62,12 @@ def _fail(message, verbose):
 @click.pass_context
 def main(ctx):
     """Highlight-preserving Gouraud shading against full Phong, on the CPU."""
+    # Numba's OpenMP layer lets idle worker threads spin (libgomp's "active" default). On a
+    # machine shared with other processes a spinning thread takes the core the working one
+    # needs: a 64x48 render on 2 cores with another process busy takes 36 ms so, 0.4 ms with
+    # passive waiting. The command sets it (before numba starts its threads, which the commands
+    # import inside); the user's own setting wins. The library leaves it to its caller.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     if threading.current_thread() is threading.main_thread():  # only it may set handlers
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
         ctx.call_on_close(lambda: signal.signal(signal.SIGTERM, previous))

@@ -1,13 +1,8 @@
 """The Numba presets every kernel uses: one fastmath set, on-disk caching."""
-import os
+import numba
 
-# Numba's OpenMP layer lets idle worker threads spin (libgomp's "active" default). On a machine
-# shared with other processes a spinning thread takes the core the working one needs: a 64x48
-# render on 2 cores with another process busy takes 36 ms so, 0.4 ms with passive waiting. Set
-# before numba starts its threads; the user's own setting wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-import numba  # noqa: E402
+# Numba's OpenMP threads wait actively (spin) by libgomp's default. The `gouraud` command asks
+# for passive waiting (cli/main.py: OMP_WAIT_POLICY); the library sets no process-wide setting.
 
 # Deliberate fastmath set: no 'nnan'/'ninf', so +inf in the z-buffer and NaN guards still behave,
 # and no 'reassoc', so a kernel gives the same bits for the same inputs on every call (the

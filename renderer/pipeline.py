@@ -24,8 +24,9 @@ def _stage(timings, name):
     timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t) * 1e3
 
 
-def render(scene, world=None, keep_visibility=False, out=None):
-    """RenderResult for a validated Scene. `world` may be passed in to skip loading;
+def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
+    """RenderResult for a validated Scene. `world` may be passed in to skip loading; meshes:
+    {object mesh name: (MeshData, LoadReport)} given in code instead of read from files;
     keep_visibility=True also returns the frame's VisBuffer as extras["vis"] (made anyway when
     an output needs it); out: a (H, W, 3) float32 frame buffer to render into and return as
     the image (reused across frames, as a GL framebuffer is)."""
@@ -34,7 +35,7 @@ def render(scene, world=None, keep_visibility=False, out=None):
     warnings = []
     width, height, settings = scene.width, scene.height, scene.render
     with _stage(timings, "load"):
-        source = load_world(scene, warnings) if world is None else world
+        source = load_world(scene, warnings, meshes) if world is None else world
     with _stage(timings, "prepare"):
         plan = plan_effects(scene)
         camera = frame_camera(scene, source)

@@ -11,14 +11,16 @@ from .modes import MODES
 from .types import SceneArrays, WorldMesh
 
 
-def load_world(scene, warnings):
+def load_world(scene, warnings, meshes=None):
     """WorldMesh for the scene's objects; each distinct file is read once. Appends one line per
-    file that needed repairs to `warnings`."""
+    file that needed repairs to `warnings`. meshes: {object mesh name: (MeshData, LoadReport)} already
+    loaded with its LoadReport (arrays given in code), read from no file."""
     cache = {}
     parts = []
     for index, obj in enumerate(scene.objects):
         if obj.mesh not in cache:
-            mesh, report = load_mesh(obj.mesh)
+            mesh, report = (meshes[obj.mesh] if meshes and obj.mesh in meshes
+                            else load_mesh(obj.mesh))
             cache[obj.mesh] = mesh
             if report.warning(obj.mesh):
                 warnings.append(report.warning(obj.mesh))

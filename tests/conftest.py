@@ -6,6 +6,10 @@ import tempfile
 import numpy as np
 import pytest
 
+# The test run asks for passive OpenMP waiting, as the command does (cli/main.py): the library
+# itself sets no process-wide setting. Set before numba starts its threads.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 from tests import mesh_generators
 from tests.real_meshes import PROJECT, mesh_path, missing_reason
 

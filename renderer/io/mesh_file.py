@@ -300,6 +300,32 @@ def load_mesh(path):
     return clean_mesh(path, positions, normals, faces)
 
 
+def trimesh_arrays(mesh):
+    """(positions (V, 3) float64, normals (V, 3) or None, faces (F, 3) int64) of a
+    trimesh.Trimesh: normals only where it holds some (read from its file or set), not the
+    ones trimesh would compute on request."""
+    return (np.asarray(mesh.vertices, np.float64), _file_normals(mesh),
+            np.asarray(mesh.faces, np.int64))
+
+
+def mesh_from_arrays(label, positions, faces, normals=None):
+    """MeshData and LoadReport for arrays given in code (positions (V, 3), faces (F, 3) integer
+    indices, normals (V, 3) or None), checked and repaired as a file's are; errors name label."""
+    try:
+        v = np.array(positions, np.float64, ndmin=2)
+        f = np.asarray(faces)
+        n = None if normals is None else np.array(normals, np.float64, ndmin=2)
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"{label}: not numeric arrays ({exc})") from None
+    if f.size and f.dtype.kind not in "iu":
+        raise UserError(f"{label}: faces must be integer vertex indices, got {f.dtype}")
+    f = f.astype(np.int64).reshape(-1, 3) if f.ndim == 1 and f.size % 3 == 0 else f.astype(np.int64)
+    if n is not None and n.shape != v.shape:
+        raise UserError(f"{label}: normals have shape {n.shape}, positions {v.shape}")
+    positions, normals, faces = _concatenate(label, [(v, n, f)])
+    return clean_mesh(label, positions, normals, faces)
+
+
 def mesh_extensions():
     """File extensions (lower case, no dot) trimesh can load."""
     import trimesh

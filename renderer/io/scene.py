@@ -130,26 +130,7 @@ def parse_scene_text(text, path):
     height = check.integer(image.get("height", scene.height), "image.height", 1, 16384)
     background = check.color(image.get("background", list(scene.background)), "image.background")
 
-    camera = None
-    if "camera" in doc:
-        c = check.table(doc["camera"], "camera", ["eye", "target", "up", "fov_y", "near", "far"])
-        for k in ("eye", "target"):
-            if k not in c:
-                check.fail(f"camera.{k}", "missing (required in [camera])")
-        eye = check.vec3(c["eye"], "camera.eye")
-        target = check.vec3(c["target"], "camera.target")
-        up = _nonzero(check, check.vec3(c.get("up", [0.0, 1.0, 0.0]), "camera.up"), "camera.up")
-        view = np.subtract(target, eye)
-        if np.linalg.norm(view) == 0.0:
-            check.fail("camera.target", "equals camera.eye; the camera has no view direction")
-        if np.linalg.norm(np.cross(view / np.linalg.norm(view), np.asarray(up) / np.linalg.norm(up))) < 1e-9:
-            check.fail("camera.up", "is parallel to the view direction (target - eye)")
-        fov = check.number(c.get("fov_y", 40.0), "camera.fov_y", 0.0, 180.0, True, True)
-        near = check.number(c.get("near", 0.1), "camera.near", 0.0, lo_open=True)
-        far = check.number(c.get("far", 100.0), "camera.far", 0.0, lo_open=True)
-        if near >= far:
-            check.fail("camera.near", f"must be less than camera.far ({near:g} >= {far:g})")
-        camera = Camera(eye, target, up, fov, near, far)
+    camera = _camera(check, doc["camera"]) if "camera" in doc else None
 
     a = check.table(doc.get("ambient", {}), "ambient", ["color", "intensity"])
     ambient_color = check.color(a.get("color", [1.0, 1.0, 1.0]), "ambient.color")
@@ -161,20 +142,7 @@ def parse_scene_text(text, path):
     if not isinstance(raw_lights, list):
         check.fail("lights", "expected an array of tables ([[lights]])")
     for i, raw in enumerate(raw_lights):
-        key = f"lights[{i}]"
-        lt = check.table(raw, key, ["type", "direction", "position", "color", "intensity"])
-        kind = check.choice(lt.get("type", "directional"), f"{key}.type", ["directional", "point"])
-        vec_key = "direction" if kind == "directional" else "position"
-        wrong = "position" if kind == "directional" else "direction"
-        if wrong in lt:
-            check.fail(f"{key}.{wrong}", f"not used by a {kind} light (give {vec_key})")
-        if vec_key not in lt:
-            check.fail(f"{key}.{vec_key}", f"missing (required for a {kind} light)")
-        vec = check.vec3(lt[vec_key], f"{key}.{vec_key}")
-        if kind == "directional":
-            _nonzero(check, vec, f"{key}.direction")
-        lights.append(Light(kind, vec, check.color(lt.get("color", [1.0, 1.0, 1.0]), f"{key}.color"),
-                            check.factor(lt.get("intensity", 1.0), f"{key}.intensity")))
+        lights.append(_light(check, raw, f"lights[{i}]"))
 
     objects = []
     raw_objects = doc.get("objects", [])
@@ -208,6 +176,74 @@ def parse_scene_text(text, path):
     render = _render_settings(check, doc.get("render", {}))
     return Scene(path, width, height, background, camera, ambient, tuple(lights), tuple(objects),
                  render)
+
+
+def _camera(check, raw, key="camera"):
+    """Camera from a [camera] table, checked."""
+    c = check.table(raw, key, ["eye", "target", "up", "fov_y", "near", "far"])
+    for k in ("eye", "target"):
+        if k not in c:
+            check.fail(f"{key}.{k}", f"missing (required in [{key}])")
+    eye = check.vec3(c["eye"], f"{key}.eye")
+    target = check.vec3(c["target"], f"{key}.target")
+    up = _nonzero(check, check.vec3(c.get("up", [0.0, 1.0, 0.0]), f"{key}.up"), f"{key}.up")
+    view = np.subtract(target, eye)
+    if np.linalg.norm(view) == 0.0:
+        check.fail(f"{key}.target", f"equals {key}.eye; the camera has no view direction")
+    if np.linalg.norm(np.cross(view / np.linalg.norm(view), np.asarray(up) / np.linalg.norm(up))) < 1e-9:
+        check.fail(f"{key}.up", "is parallel to the view direction (target - eye)")
+    fov = check.number(c.get("fov_y", 40.0), f"{key}.fov_y", 0.0, 180.0, True, True)
+    near = check.number(c.get("near", 0.1), f"{key}.near", 0.0, lo_open=True)
+    far = check.number(c.get("far", 100.0), f"{key}.far", 0.0, lo_open=True)
+    if near >= far:
+        check.fail(f"{key}.near", f"must be less than {key}.far ({near:g} >= {far:g})")
+    return Camera(eye, target, up, fov, near, far)
+
+
+def _light(check, raw, key):
+    """Light from a [[lights]] table, checked."""
+    lt = check.table(raw, key, ["type", "direction", "position", "color", "intensity"])
+    kind = check.choice(lt.get("type", "directional"), f"{key}.type", ["directional", "point"])
+    vec_key = "direction" if kind == "directional" else "position"
+    wrong = "position" if kind == "directional" else "direction"
+    if wrong in lt:
+        check.fail(f"{key}.{wrong}", f"not used by a {kind} light (give {vec_key})")
+    if vec_key not in lt:
+        check.fail(f"{key}.{vec_key}", f"missing (required for a {kind} light)")
+    vec = check.vec3(lt[vec_key], f"{key}.{vec_key}")
+    if kind == "directional":
+        _nonzero(check, vec, f"{key}.direction")
+    return Light(kind, vec, check.color(lt.get("color", [1.0, 1.0, 1.0]), f"{key}.color"),
+                 check.factor(lt.get("intensity", 1.0), f"{key}.intensity"))
+
+
+def checked_settings(where, camera=None, lights=None, material=None):
+    """(Camera or None, tuple of Light or None, Material or None) from tables given in code
+    (dicts with the scene file's keys, lists or tuples for vectors), checked as a scene file's
+    are; errors name `where` and the key. A Camera, Light or Material passes through."""
+    check = _Checker(where)
+    if camera is not None and not isinstance(camera, Camera):
+        camera = _camera(check, _as_toml(camera), "camera")
+    if lights is not None:
+        if isinstance(lights, (Light, dict)):
+            lights = [lights]
+        lights = tuple(l if isinstance(l, Light) else _light(check, _as_toml(l), f"lights[{i}]")
+                       for i, l in enumerate(lights))
+    if material is not None and not isinstance(material, Material):
+        material = _material(check, _as_toml(material), "material")
+    return camera, lights, material
+
+
+def _as_toml(value):
+    """value with tuples and numpy arrays as lists and numpy scalars as Python numbers, as
+    tomllib would give them."""
+    if isinstance(value, dict):
+        return {k: _as_toml(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_as_toml(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _material(check, raw, key):
