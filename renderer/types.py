@@ -23,6 +23,7 @@ class LoadReport(NamedTuple):
     dropped_duplicate_faces: int = 0
     non_manifold_edges: int = 0
     inconsistent_winding_edges: int = 0
+    ignored: tuple = ()  # materials and textures the file names, none rendered (mesh_file)
 
     def warning(self, path):
         """One line listing what was repaired or noticed, or None."""
@@ -38,6 +39,9 @@ class LoadReport(NamedTuple):
         if self.inconsistent_winding_edges:
             parts.append(f"{self.inconsistent_winding_edges} edges with inconsistent winding "
                          "(rendered as they are; back-face culling may drop faces)")
+        if self.ignored:
+            parts.append("not rendered (the scene's material is used): "
+                         + ", ".join(self.ignored))
         return f"{path}: " + ", ".join(parts) if parts else None
 
 

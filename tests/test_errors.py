@@ -54,7 +54,15 @@ def test_unreadable_file(tmp_path):
     ("short.obj", b"v 0 0 0\nv 1 0 \nv 0 0 1\nvn 0 0 1\nf 1//1 2//1 3//1\nfU\xf5\xcd", "malformed"),
     ("strips.ply", b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
                    b"property float z\nelement tristrips 1\nproperty list int int vertex_indices\n"
-                   b"end_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n4 0 1 2 3\n", "no triangles"),
+                   b"end_header\n0 0 0\n1 0 0\n0 1 0\n1 1 0\n5 0 1 2 3\n", "triangle strips"),
+    ("strips_range.ply", b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\n"
+                         b"property float y\nproperty float z\nelement tristrips 1\n"
+                         b"property list int int vertex_indices\nend_header\n0 0 0\n1 0 0\n"
+                         b"0 1 0\n1 1 0\n4 0 1 2 9\n", "out of range"),
+    ("strips_only_restarts.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                                 b"property float y\nproperty float z\nelement tristrips 1\n"
+                                 b"property list int int vertex_indices\nend_header\n0 0 0\n"
+                                 b"1 0 0\n0 1 0\n4 0 1 -1 2\n", "no triangles"),
 ])
 def test_bad_mesh_files(tmp_path, name, data, fragment):
     p = tmp_path / name

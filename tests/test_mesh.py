@@ -462,7 +462,7 @@ def test_the_memory_benchmark_torus_loads_clean(tmp_path):
         _same_parts(path)
         mesh, report = load_mesh(path)
         assert len(mesh.faces) == len(faces) >= 5000 and len(mesh.positions) == len(pos)
-        assert report == (0, 0, normals, 0, 0, 0)
+        assert report == (0, 0, normals, 0, 0, 0, ())
         if normals:  # the file's analytic normals, welded with their positions
             assert np.abs(np.linalg.norm(mesh.normals, axis=1) - 1).max() < FILE_NORMAL_ATOL
 

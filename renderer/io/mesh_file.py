@@ -1,7 +1,10 @@
 """Read mesh files into arrays and repair them (geometry.mesh.clean_mesh). Plain OBJ and PLY
 files are read with numpy; every other file, including OBJ and PLY files the plain readers do not
 accept, goes through trimesh (the library's only trimesh import)."""
+import logging
 import os
+import re
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -31,11 +34,33 @@ def _parts(path):
     return _parts_trimesh(path)
 
 
-def _parts_trimesh(path):
+@contextmanager
+def _trimesh_log_kept():
+    """Keep trimesh's log records (e.g. a traceback for a texture it cannot find) from reaching
+    the user: with no handler of the program's own, Python prints warnings and their tracebacks
+    to stderr. What the file holds and is not rendered is named by _unused_content instead."""
+    logger = logging.getLogger("trimesh")
+    kept = []
+    handler = logging.Handler()
+    handler.emit = kept.append
+    propagate = logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield kept
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+
+
+def _parts_trimesh(path, notes=None):
+    """_parts for any file trimesh reads; notes (a list, if given) receives the names of the
+    materials and textures its geometry carries."""
     import trimesh
 
     try:
-        loaded = trimesh.load(path, process=False)
+        with _trimesh_log_kept():
+            loaded = trimesh.load(path, process=False)
     except PermissionError:
         raise UserError(f"{path}: permission denied") from None
     except IndexError:
@@ -43,6 +68,10 @@ def _parts_trimesh(path):
     except Exception as exc:  # trimesh raises many types for bad files; all are user input errors
         detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise UserError(f"{path}: cannot read mesh: malformed or truncated file ({detail})") from None
+    if notes is not None:
+        geometries = (loaded.geometry.values() if isinstance(loaded, trimesh.Scene)
+                      else [loaded])
+        notes += [note for g in geometries for note in _visual_notes(g)]
     if isinstance(loaded, trimesh.Scene):
         parts = []
         for node in loaded.graph.nodes_geometry:
@@ -61,6 +90,69 @@ def _parts_trimesh(path):
         return [(np.asarray(loaded.vertices, np.float64), _file_normals(loaded),
                  np.asarray(loaded.faces, np.int64))]
     raise UserError(f"{path}: holds a {type(loaded).__name__} with no triangles, not a mesh")
+
+
+def _visual_notes(geometry):
+    """["material 'name'", "texture"]: what a trimesh geometry's visual carries beyond plain
+    geometry (the renderer uses the scene's material)."""
+    visual = getattr(geometry, "visual", None)
+    material = getattr(visual, "material", None)
+    if getattr(visual, "kind", None) != "texture" or material is None:
+        return []
+    notes = []
+    name = getattr(material, "name", None)
+    if name:
+        notes.append(f"material '{name}'")
+    image = getattr(material, "image", None) or getattr(material, "baseColorTexture", None)
+    if image is not None:
+        notes.append(f"texture of material '{name}'" if name else "a texture")
+    return notes
+
+
+# OBJ material records and PLY texture comments, named in the warning whether or not the file
+# they name exists.
+_OBJ_MATERIAL = re.compile(rb"^[ \t]*(mtllib|usemtl)[ \t]+([^\r\n#]*\S)", re.M)
+_MTL_TEXTURE = re.compile(rb"^[ \t]*(map_\w+|bump|disp|decal|refl)[ \t]+(?:-\S+[ \t]+\S+[ \t]+)*"
+                          rb"([^\r\n#]*\S)", re.M)
+_PLY_TEXTURE = re.compile(rb"^comment[ \t]+texturefile[ \t]+([^\r\n]*\S)", re.M | re.I)
+
+
+def _unused_content(path, notes):
+    """[names]: the materials and textures the file at path names (OBJ mtllib / usemtl and the
+    .mtl's maps, PLY TextureFile comments, trimesh's notes), each once, in order, missing files
+    marked; none of them is rendered."""
+    ext = os.path.splitext(path)[1].lower()
+    found = []
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read() if ext == ".obj" else fh.read(1 << 16)
+    except OSError:
+        return list(dict.fromkeys(notes))
+    folder = os.path.dirname(os.path.abspath(path))
+
+    def named(kind, name):
+        exists = os.path.isfile(os.path.join(folder, name))
+        return f"{kind} {name}" + ("" if exists else " (missing)"), exists
+
+    if ext == ".obj":
+        for kind, name in _OBJ_MATERIAL.findall(data):
+            name = name.decode("utf-8", "replace")
+            if kind == b"usemtl":
+                found.append(f"material '{name}'")
+                continue
+            line, exists = named("material library", name)
+            found.append(line)
+            if exists:
+                with open(os.path.join(folder, name), "rb") as fh:
+                    for _, tex in _MTL_TEXTURE.findall(fh.read()):
+                        found.append(named("texture", tex.decode("utf-8", "replace"))[0])
+    elif ext == ".ply":
+        head = data[:data.find(b"end_header")] if b"end_header" in data else data
+        for tex in _PLY_TEXTURE.findall(head):
+            found.append(named("texture", tex.decode("utf-8", "replace"))[0])
+    else:
+        found += notes
+    return list(dict.fromkeys(found))
 
 
 # ---- Plain OBJ and PLY without trimesh ---------------------------------------------------------
@@ -101,6 +193,8 @@ def _read_plain(path):
         warnings.simplefilter("error", DeprecationWarning)
         try:
             part = _read_plain_obj(data) if ext == "obj" else _read_plain_ply(data)
+        except _BadStrips as exc:  # trimesh does not read strips: nothing else can
+            raise UserError(f"{path}: cannot decode the triangle strips ({exc})") from None
         except ValueError:
             return None
     return None if part is None else [part]
@@ -195,7 +289,8 @@ def _read_plain_ply(data):
             elements[-1][2].append(words[1:])
         else:
             return None
-    if [e[0] for e in elements] != ["vertex", "face"]:
+    kinds = [e[0] for e in elements]
+    if kinds not in (["vertex", "face"], ["vertex", "tristrips"]):
         return None
     (_, nv, vprops), (_, nf, fprops) = elements
     names = [p[1] for p in vprops if len(p) == 2 and p[0] in _PLY_TYPES]
@@ -208,6 +303,9 @@ def _read_plain_ply(data):
             or _PLY_TYPES[fprops[0][1]][0] not in "iu" or _PLY_TYPES[fprops[0][2]][0] not in "iu"):
         return None
     vtypes = [_PLY_TYPES[p[0]] for p in vprops]
+    if kinds[1] == "tristrips":
+        return _read_ply_strips(body, endian, names, vtypes, nv, nf,
+                                _PLY_TYPES[fprops[0][1]], _PLY_TYPES[fprops[0][2]])
     if endian is None:
         vertex, counts, index = _ply_ascii_body(bytes(body), names, vtypes, nv, nf,
                                                 _PLY_TYPES[fprops[0][2]])
@@ -228,6 +326,83 @@ def _read_plain_ply(data):
     normals = (np.column_stack([vertex[c] for c in ("nx", "ny", "nz")]).astype(np.float64)
                if {"nx", "ny", "nz"} <= set(names) else None)
     return positions, normals, index.astype(np.int64)
+
+
+class _BadStrips(ValueError):
+    """A PLY's tristrips element does not match its header."""
+
+
+def _read_ply_strips(body, endian, names, vtypes, nv, ns, count_type, index_type):
+    """(positions, normals or None, faces) of a PLY whose faces are `ns` triangle strips (element
+    tristrips: a list of vertex indices per strip, -1 restarting the strip), which trimesh does
+    not read. Raises _BadStrips where the body does not hold exactly the vertex rows and the
+    strips."""
+    if endian is None:
+        text = bytes(body)
+        if text.translate(None, b"0123456789.-+eE \t\r\n"):
+            raise _BadStrips("characters other than numbers in the body")
+        values = np.fromstring(text.replace(b"\t", b" ").replace(b"\r", b" "),
+                               dtype=np.float64, sep=" ")  # every number, any layout
+        rows = values[:nv * len(names)]
+        if len(rows) != nv * len(names):
+            raise _BadStrips(f"{len(rows)} vertex values, expected {nv * len(names)}")
+        rows = rows.reshape(nv, len(names))
+        vertex = {n: rows[:, i].astype(t) for i, (n, t) in enumerate(zip(names, vtypes))}
+        lists = values[nv * len(names):]
+        strips, at = [], 0
+        for _ in range(ns):
+            if at >= len(lists) or lists[at] < 0 or lists[at] != int(lists[at]):
+                raise _BadStrips(f"strip {len(strips)} of {ns} is missing or has a bad count")
+            count = int(lists[at])
+            strips.append(lists[at + 1:at + 1 + count])
+            at += 1 + count
+        if at != len(lists) or (strips and len(strips[-1]) != count):
+            raise _BadStrips("the strip lists do not match their counts")
+    else:
+        vdtype = np.dtype([(n, endian + t) for n, t in zip(names, vtypes)])
+        cdt, idt = np.dtype(endian + count_type), np.dtype(endian + index_type)
+        at = nv * vdtype.itemsize
+        strips = []
+        try:
+            vertex = np.frombuffer(body, vdtype, nv)
+            for _ in range(ns):
+                count = int(np.frombuffer(body, cdt, 1, at)[0])
+                at += cdt.itemsize
+                if count < 0:
+                    raise _BadStrips(f"strip {len(strips)} has a negative length")
+                strips.append(np.frombuffer(body, idt, count, at))
+                at += count * idt.itemsize
+        except _BadStrips:
+            raise
+        except ValueError:
+            raise _BadStrips("the file ends inside the strips (truncated?)") from None
+        if at != len(body):
+            raise _BadStrips(f"{len(body) - at} bytes after the last strip")
+    indices = np.concatenate([np.append(np.asarray(s, np.float64), -1.0) for s in strips]
+                             or [np.zeros(0)])
+    if (indices != np.round(indices)).any() or (indices < -1).any():
+        raise _BadStrips("indices must be whole numbers >= 0, -1 restarting a strip")
+    positions = np.column_stack([vertex[c] for c in "xyz"]).astype(np.float64)
+    normals = (np.column_stack([vertex[c] for c in ("nx", "ny", "nz")]).astype(np.float64)
+               if {"nx", "ny", "nz"} <= set(names) else None)
+    return positions, normals, strip_triangles(indices.astype(np.int64))
+
+
+def strip_triangles(indices):
+    """(F, 3) int64 triangles of triangle strips: indices (N,) int64 with -1 between strips.
+    Triangle k of a strip s is (s[k], s[k+1], s[k+2]) for even k and (s[k+1], s[k], s[k+2]) for
+    odd k, so all keep the first one's winding; the count restarts after each -1. Degenerate
+    triangles (a strip's stitches) are kept here and dropped by the mesh repair."""
+    if len(indices) < 3:
+        return np.zeros((0, 3), np.int64)
+    a, b, c = indices[:-2], indices[1:-1], indices[2:]
+    whole = (a >= 0) & (b >= 0) & (c >= 0)
+    position = np.arange(len(indices))
+    # Index of the last restart marker at or before each position (-1: none).
+    last_restart = np.maximum.accumulate(np.where(indices < 0, position, -1))
+    odd = (position[:-2] - (last_restart[:-2] + 1)) % 2 == 1
+    faces = np.stack([np.where(odd, b, a), np.where(odd, a, b), c], axis=1)
+    return faces[whole]
 
 
 def _ply_ascii_body(body, names, vtypes, nv, nf, index_type):
@@ -296,8 +471,12 @@ def load_mesh(path):
         raise UserError(f"{path}: no such file")
     if os.path.isdir(path):
         raise UserError(f"{path}: is a directory, not a mesh file")
-    positions, normals, faces = _concatenate(path, _parts(path))
-    return clean_mesh(path, positions, normals, faces)
+    notes = []
+    plain = _read_plain(path)
+    parts = plain if plain is not None else _parts_trimesh(path, notes)
+    positions, normals, faces = _concatenate(path, parts)
+    mesh, report = clean_mesh(path, positions, normals, faces)
+    return mesh, report._replace(ignored=tuple(_unused_content(path, notes)))
 
 
 def trimesh_arrays(mesh):
