@@ -65,7 +65,7 @@ def png_bytes(rgb8):
 
 
 def render(source=None, world=None, keep_visibility=False, out=None, *, vertices=None,
-           faces=None, normals=None, camera=None, lights=None, material=None, shading=None,
+           faces=None, normals=None, colors=None, camera=None, lights=None, material=None, shading=None,
            width=None, height=None, background=None, ambient=None, q=None, max_depth=None,
            cull_backfaces=None, warn=True):
     """Render and return an Image (a RenderResult: .image / .linear, .srgb8, .stats, .warnings,
@@ -73,7 +73,9 @@ def render(source=None, world=None, keep_visibility=False, out=None, *, vertices
 
     source: a Scene (as before: world, keep_visibility and out as pipeline.render takes them),
     a path to a scene file (.toml) or mesh file, a trimesh.Trimesh, or vertices (V, 3) with
-    faces= (F, 3) integer indices and optionally normals= (V, 3).
+    faces= (F, 3) integer indices and optionally normals= (V, 3) and colors= (V, 3): the
+    albedo per vertex (floats: linear RGB; uint8: sRGB as files store them), interpolated over
+    each face as the shading mode interpolates (a file's or Trimesh's vertex colours likewise).
     camera: None (framed automatically), a Camera or a dict with the scene file's [camera] keys
     (eye, target, up, fov_y, near, far). lights: a Light, a dict with a [[lights]] table's keys
     (type, direction or position, color, intensity) or a list of them; None keeps the scene's
@@ -86,7 +88,7 @@ def render(source=None, world=None, keep_visibility=False, out=None, *, vertices
     """
     from .pipeline import render as render_scene
 
-    scene, meshes = _scene_and_meshes(source, vertices, faces, normals)
+    scene, meshes = _scene_and_meshes(source, vertices, faces, normals, colors)
     scene = _with_settings(scene, camera, lights, material, shading, width, height, background,
                            ambient, q, max_depth, cull_backfaces)
     result = render_scene(scene, world=world, keep_visibility=keep_visibility, out=out,
@@ -97,7 +99,7 @@ def render(source=None, world=None, keep_visibility=False, out=None, *, vertices
     return Image(*result)
 
 
-def _scene_and_meshes(source, vertices, faces, normals):
+def _scene_and_meshes(source, vertices, faces, normals, colors):
     """(Scene, {mesh name: MeshData} of meshes given in code, or None)."""
     from .io.mesh_file import mesh_from_arrays, trimesh_arrays
     from .io.scene import scene_for_mesh
@@ -111,9 +113,10 @@ def _scene_and_meshes(source, vertices, faces, normals):
 
         return load_input(source), None
     if _is_trimesh(source):
-        if faces is not None or normals is not None:
-            raise UserError("render(): faces= and normals= go with vertex arrays, not a Trimesh")
-        positions, normals, faces = trimesh_arrays(source)
+        if faces is not None or normals is not None or colors is not None:
+            raise UserError("render(): faces=, normals= and colors= go with vertex arrays, not "
+                            "a Trimesh")
+        positions, normals, faces, colors = trimesh_arrays(source)
     elif isinstance(source, (np.ndarray, list, tuple)):
         if faces is None:
             raise UserError("render(): vertex arrays need faces= ((F, 3) vertex indices)")
@@ -121,7 +124,7 @@ def _scene_and_meshes(source, vertices, faces, normals):
     else:
         raise UserError(f"render(): cannot render a {type(source).__name__}; give a Scene, a "
                         "file path, a trimesh.Trimesh or vertex arrays with faces=")
-    mesh, report = mesh_from_arrays(ARRAYS, positions, faces, normals)
+    mesh, report = mesh_from_arrays(ARRAYS, positions, faces, normals, colors)
     scene = scene_for_mesh(ARRAYS)
     scene = dataclasses.replace(scene, source=ARRAYS, objects=(SceneObject(ARRAYS),))
     return scene, {ARRAYS: (mesh, report)}

@@ -2,10 +2,11 @@
 split the mesh for the highlight methods, light faces or vertices, shade the visible pixels."""
 import numpy as np
 
-from .kernels.lighting import TERMS_AMBIENT_DIFFUSE, oriented_face_normals, shade_vertices
+from .kernels.lighting import (MAT_ALBEDO, TERMS_AMBIENT_DIFFUSE, TERMS_SPECULAR,
+                               oriented_face_normals, shade_vertices)
 from .kernels.pixels import Surface
 from .kernels.tiles import render_image
-from .modes import LIGHT_FACE, LIGHT_VERTEX, SPLIT_PAPER
+from .modes import LIGHT_FACE, LIGHT_VERTEX, MODE_GOURAUD, MODE_PHONG, SPLIT_PAPER
 from .types import Lighting, WorldMesh
 
 
@@ -37,8 +38,37 @@ def split_surface(plan, world, arrays, eye, settings):
             face_class=np.concatenate([result.face_class, np.zeros(len(kept), np.int8)]),
             face_depth=np.concatenate([result.face_depth, np.zeros(len(kept), np.int8)]))
     split_world = WorldMesh(result.positions, result.normals, result.faces,
-                            result.vertex_material, world.face_material[result.face_parent])
+                            result.vertex_material, world.face_material[result.face_parent],
+                            vertex_albedo=split_albedo(world, result))
     return split_world, result
+
+
+def split_albedo(world, result):
+    """(V2, 3) vertex albedo of a split mesh, or None: input vertices keep theirs; each new
+    vertex lies on its parent face, and takes the albedo interpolated there (barycentric in the
+    parent's plane), as Gouraud interpolates it over the parent."""
+    if world.vertex_albedo is None:
+        return None
+    count = len(world.positions)
+    albedo = np.empty((len(result.positions), 3))
+    albedo[:count] = world.vertex_albedo
+    piece, corner = np.nonzero(result.faces >= count)
+    vertex = result.faces[piece, corner]
+    vertex, first = np.unique(vertex, return_index=True)
+    parent = world.faces[result.face_parent[piece[first]]]
+    a, b, c = (world.positions[parent[:, k]] for k in range(3))
+    p = result.positions[vertex]
+    n = np.cross(b - a, c - a)
+    area2 = np.einsum("ij,ij->i", n, n)
+    # Sub-areas over the whole area; split faces have area (zero-area ones were dropped at load).
+    safe = np.where(area2 > 0, area2, 1.0)
+    wa = np.einsum("ij,ij->i", np.cross(c - b, p - b), n) / safe
+    wb = np.einsum("ij,ij->i", np.cross(a - c, p - c), n) / safe
+    wc = 1.0 - wa - wb
+    colours = world.vertex_albedo
+    albedo[vertex] = (wa[:, None] * colours[parent[:, 0]] + wb[:, None] * colours[parent[:, 1]]
+                      + wc[:, None] * colours[parent[:, 2]])
+    return albedo
 
 
 def split_warnings(split):
@@ -62,14 +92,32 @@ def highlight_faces(world, materials, lights, eye, settings):
     return flags
 
 
-def light_corners(points, normals, material, arrays, eye, terms, two_sided):
+def light_corners(points, normals, material, arrays, eye, terms, two_sided, albedo=None):
     """(S, N, 3) colours at points (N, 3) with normals (N, 3): [0] lit from the front and, when
-    some material is two-sided (S = 2), [1] lit with -N for the back."""
+    some material is two-sided (S = 2), [1] lit with -N for the back. albedo: (N, 3) per point
+    instead of the material's colour: lighting is linear in the albedo (ambient and diffuse
+    are multiplied by it, specular is not), so the colours are albedo * (the lighting of a
+    white material, ambient and diffuse) + its specular."""
+    if albedo is not None:
+        white = with_white_albedo(arrays)
+        out = albedo * light_corners(points, normals, material, white, eye,
+                                     terms & TERMS_AMBIENT_DIFFUSE, two_sided)
+        if terms & TERMS_SPECULAR:
+            out += light_corners(points, normals, material, arrays, eye, terms & TERMS_SPECULAR,
+                                 two_sided)
+        return out
     out = np.empty((2 if two_sided else 1, len(points), 3))
     for side in range(len(out)):
         shade_vertices(points, normals, material, arrays.materials, arrays.lights, arrays.ambient,
                        eye, terms, side == 1, out[side])
     return out
+
+
+def with_white_albedo(arrays):
+    """arrays with every material's albedo 1."""
+    materials = arrays.materials.copy()
+    materials[:, MAT_ALBEDO:MAT_ALBEDO + 3] = 1.0
+    return arrays._replace(materials=materials)
 
 
 def light_surface(plan, world, arrays, eye, settings):
@@ -85,30 +133,62 @@ def light_surface(plan, world, arrays, eye, settings):
         oriented_face_normals(world.positions, world.normals, world.faces, face_normal)
     if mode.light_at == LIGHT_FACE:
         centroids = world.positions[world.faces].mean(axis=1)
+        face_albedo = (None if world.vertex_albedo is None
+                       else world.vertex_albedo[world.faces].mean(axis=1))  # at the centroid
         face_rgb = light_corners(centroids, face_normal, world.face_material, arrays, eye, terms,
-                                 two_sided)
+                                 two_sided, face_albedo)
     elif mode.light_at == LIGHT_VERTEX:
         vertex_rgb = light_corners(world.positions, world.normals, world.vertex_material, arrays,
-                                   eye, terms, two_sided)
+                                   eye, terms, two_sided, world.vertex_albedo)
     if mode.highlight_faces:
         face_flag = (highlight_faces(world, arrays.materials, arrays.lights, eye, settings)
                      if plan.classify_highlights else np.zeros(len(world.faces), np.bool_))
         if face_flag.any():
             # The flagged faces' ambient + diffuse, under the specular lit per pixel.
             base_rgb = light_corners(world.positions, world.normals, world.vertex_material,
-                                     arrays, eye, terms & TERMS_AMBIENT_DIFFUSE, two_sided)
+                                     arrays, eye, terms & TERMS_AMBIENT_DIFFUSE, two_sided,
+                                     world.vertex_albedo)
     return Lighting(face_rgb, vertex_rgb, base_rgb, face_normal, face_flag)
 
 
 def shade_pixels(plan, scene, tris, bins, world, lighting, arrays, eye, out=None):
     """((H, W, 3) float32 linear image, covered pixel count): the tile pass with the mode's
     pixel kernel."""
+    if world.vertex_albedo is not None and plan.mode.pixel_kernel == MODE_PHONG:
+        return _phong_with_vertex_albedo(plan, scene, tris, bins, world, lighting, arrays, eye,
+                                         out)
+    return _tile_pass(plan.mode.pixel_kernel, plan.terms, scene.background, scene, tris, bins,
+                      world, lighting, arrays, eye, out)
+
+
+def _phong_with_vertex_albedo(plan, scene, tris, bins, world, lighting, arrays, eye, out):
+    """Per-pixel lighting with the albedo interpolated per pixel: as light_corners, albedo *
+    (white material's ambient + diffuse) + specular, each a tile pass over the same coverage
+    (the albedo interpolated as Gouraud interpolates vertex colours), summed in float32."""
+    sides = max(len(lighting.vertex_rgb), 2 if plan.two_sided else 1)
+    albedo_rgb = np.ascontiguousarray(np.broadcast_to(world.vertex_albedo,
+                                                      (sides,) + world.vertex_albedo.shape))
+    black = (0.0, 0.0, 0.0)
+    albedo, covered = _tile_pass(MODE_GOURAUD, plan.terms, (1.0, 1.0, 1.0), scene, tris, bins,
+                                 world, lighting._replace(vertex_rgb=albedo_rgb), arrays, eye)
+    image, _ = _tile_pass(MODE_PHONG, plan.terms & TERMS_AMBIENT_DIFFUSE, scene.background,
+                          scene, tris, bins, world, lighting, with_white_albedo(arrays), eye, out)
+    image *= albedo  # the background: its colour times 1
+    if plan.terms & TERMS_SPECULAR:
+        specular, _ = _tile_pass(MODE_PHONG, plan.terms & TERMS_SPECULAR, black, scene, tris,
+                                 bins, world, lighting, arrays, eye)
+        image += specular
+    return image, covered
+
+
+def _tile_pass(kernel, terms, background, scene, tris, bins, world, lighting, arrays, eye,
+               out=None):
     surface = Surface(world.faces, world.face_material, lighting.face_rgb, lighting.vertex_rgb,
                       lighting.base_rgb, world.positions, world.normals, lighting.face_normal,
                       lighting.face_flag)
-    image, covered, bad = render_image(plan.mode.pixel_kernel, tris, scene.width, scene.height,
-                                       surface, arrays.materials, arrays.lights, arrays.ambient,
-                                       eye, plan.terms, scene.background, bins, out)
+    image, covered, bad = render_image(kernel, tris, scene.width, scene.height, surface,
+                                       arrays.materials, arrays.lights, arrays.ambient, eye,
+                                       terms, background, bins, out)
     if bad:
         # A guarded kernel never produces these; refuse rather than write a corrupt image.
         raise RuntimeError("non-finite pixel values; this is a bug, please report it")

@@ -13,6 +13,7 @@ class MeshData(NamedTuple):
     positions: np.ndarray  # (V, 3) float64
     normals: np.ndarray    # (V, 3) float64, unit
     faces: np.ndarray      # (F, 3) int32
+    albedo: np.ndarray | None = None  # (V, 3) float64 linear vertex colours from the file
 
 
 class LoadReport(NamedTuple):
@@ -57,6 +58,9 @@ class WorldMesh(NamedTuple):
     # depends only on the mesh, not the view, so load_world builds it once for the modes that
     # use it.
     edges: tuple | None = None
+    # (V, 3) float64 linear albedo per vertex where some object's file has vertex colours (the
+    # others' vertices carry their material's colour), else None: the material's colour.
+    vertex_albedo: np.ndarray | None = None
 
 
 class SplitResult(NamedTuple):

@@ -30,14 +30,18 @@ def load_world(scene, warnings, meshes=None):
         # Normals transform by the inverse transpose; a mirroring scale flips the winding.
         normals = unit_rows(mesh.normals @ np.linalg.inv(world[:3, :3]))
         faces = mesh.faces if np.linalg.det(world[:3, :3]) > 0 else mesh.faces[:, ::-1]
-        parts.append((positions, normals, faces, index))
+        albedo = (mesh.albedo if mesh.albedo is not None
+                  else np.tile(np.asarray(obj.material.color, np.float64), (len(positions), 1)))
+        parts.append((positions, normals, faces, index, albedo, mesh.albedo is not None))
     offsets = np.cumsum([0] + [len(p[0]) for p in parts])
     world = WorldMesh(
         np.concatenate([p[0] for p in parts]),
         np.concatenate([p[1] for p in parts]),
         np.concatenate([p[2] + o for p, o in zip(parts, offsets)]).astype(np.int32),
         np.concatenate([np.full(len(p[0]), p[3], np.int32) for p in parts]),
-        np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]))
+        np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]),
+        vertex_albedo=(np.concatenate([p[4] for p in parts]) if any(p[5] for p in parts)
+                       else None))
     if MODES[scene.render.shading].edge_table:
         world = with_edge_table(world)
     return world

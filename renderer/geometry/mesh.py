@@ -218,8 +218,11 @@ def _weld(normals, faces, unique_positions, merged):
     if (normals == normals[first][merged]).all():
         return (unique_positions, np.ascontiguousarray(normals[first]),
                 merged[faces].astype(np.int32))
-    # Creases: sort by (merged position, normal); merged indices follow position order.
-    order = np.lexsort((normals[:, 2], normals[:, 1], normals[:, 0], merged))
+    # Creases: sort by (merged position, normal); merged indices follow position order. (Rows
+    # may carry more columns than a normal, e.g. a vertex colour, which then also keeps
+    # vertices apart.)
+    order = np.lexsort(tuple(normals[:, k] for k in range(normals.shape[1] - 1, -1, -1))
+                       + (merged,))
     ranked_m, ranked_n = merged[order], normals[order]
     new = np.r_[True, (ranked_m[1:] != ranked_m[:-1])
                 | (ranked_n[1:] != ranked_n[:-1]).any(axis=1)]
@@ -229,10 +232,12 @@ def _weld(normals, faces, unique_positions, merged):
             np.ascontiguousarray(ranked_n[new]), inverse[faces].astype(np.int32))
 
 
-def clean_mesh(path, positions, normals, faces):
+def clean_mesh(path, positions, normals, faces, albedo=None):
     """(MeshData, LoadReport) of raw arrays read from `path`: zero-area and duplicate faces
     dropped, unused vertices removed, normals made (or repaired) and equal vertices welded
-    (README "Mesh defects"). Raises UserError naming path when nothing is left."""
+    (README "Mesh defects"). albedo: (V, 3) linear vertex colours or None, kept with their
+    vertices (vertices of one position and normal but different colours stay apart). Raises
+    UserError naming path when nothing is left."""
     had_file_normals = normals is not None
 
     # Drop faces that cover no area (repeated index or collinear corners): they raster nothing
@@ -260,6 +265,7 @@ def clean_mesh(path, positions, normals, faces):
         faces = (np.cumsum(used, dtype=np.int64) - 1).astype(np.int32)[faces]
         positions = positions[used]
         normals = normals[used] if had_file_normals else None
+        albedo = albedo[used] if albedo is not None else None
     del used
 
     # face_normals(positions, faces), from the same cross product, in place (every face left
@@ -279,7 +285,11 @@ def clean_mesh(path, positions, normals, faces):
     normals, repaired = repair_normals(normals, positions, faces, fn)
     del fn
     normals += 0.0  # zeros stored as +0.0 whichever sign a file or the arithmetic gave
-    positions, normals, faces = _weld(normals, faces, unique, merged)
-    return (MeshData(positions, normals, faces),
+    if albedo is None:
+        positions, normals, faces = _weld(normals, faces, unique, merged)
+    else:
+        positions, rows, faces = _weld(np.hstack([normals, albedo]), faces, unique, merged)
+        normals, albedo = np.ascontiguousarray(rows[:, :3]), np.ascontiguousarray(rows[:, 3:])
+    return (MeshData(positions, normals, faces, albedo),
             LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
                        non_manifold, inconsistent))

@@ -84,12 +84,24 @@ def _parts_trimesh(path, notes=None):
             v = v @ transform[:3, :3].T + transform[:3, 3]
             if n is not None:
                 n = n @ np.linalg.inv(transform[:3, :3])  # normals take the inverse transpose
-            parts.append((v, n, np.asarray(geom.faces, np.int64)))
+            parts.append((v, n, np.asarray(geom.faces, np.int64), _vertex_colours(geom)))
         return parts
     if isinstance(loaded, trimesh.Trimesh):
         return [(np.asarray(loaded.vertices, np.float64), _file_normals(loaded),
-                 np.asarray(loaded.faces, np.int64))]
+                 np.asarray(loaded.faces, np.int64), _vertex_colours(loaded))]
     raise UserError(f"{path}: holds a {type(loaded).__name__} with no triangles, not a mesh")
+
+
+def _vertex_colours(geometry):
+    """(V, 3) float64 colours in [0, 1] (8-bit values / 255, as the file stores them: sRGB) of a
+    trimesh geometry with per-vertex colours, else None."""
+    visual = getattr(geometry, "visual", None)
+    if getattr(visual, "kind", None) != "vertex":
+        return None
+    colours = np.asarray(visual.vertex_colors)
+    if colours.shape != (len(geometry.vertices), 4):
+        return None
+    return colours[:, :3] / 255.0
 
 
 def _visual_notes(geometry):
@@ -244,7 +256,7 @@ def _read_plain_obj(data):
     if not used.all():
         faces = (np.cumsum(used) - 1)[faces]
         positions = positions[used]
-    return positions, None, faces
+    return positions, None, faces, None
 
 
 # Bytes 0-31 but tab and newline: carriage returns, vertical tabs, form feeds, NUL, ...
@@ -325,7 +337,18 @@ def _read_plain_ply(data):
     positions = np.column_stack([vertex[c] for c in "xyz"]).astype(np.float64)
     normals = (np.column_stack([vertex[c] for c in ("nx", "ny", "nz")]).astype(np.float64)
                if {"nx", "ny", "nz"} <= set(names) else None)
-    return positions, normals, index.astype(np.int64)
+    return positions, normals, index.astype(np.int64), _ply_colours(vertex, names, vtypes)
+
+
+def _ply_colours(vertex, names, vtypes):
+    """(V, 3) float64 uchar red, green, blue / 255, None without them; raises ValueError for
+    colours of other types (trimesh reads those)."""
+    if not {"red", "green", "blue"} <= set(names):
+        return None
+    types = dict(zip(names, vtypes))
+    if any(types.get(c) != "u1" for c in ("red", "green", "blue")):
+        raise ValueError("colours other than uchar red, green, blue")
+    return np.column_stack([vertex[c] for c in ("red", "green", "blue")]) / 255.0
 
 
 class _BadStrips(ValueError):
@@ -385,7 +408,8 @@ def _read_ply_strips(body, endian, names, vtypes, nv, ns, count_type, index_type
     positions = np.column_stack([vertex[c] for c in "xyz"]).astype(np.float64)
     normals = (np.column_stack([vertex[c] for c in ("nx", "ny", "nz")]).astype(np.float64)
                if {"nx", "ny", "nz"} <= set(names) else None)
-    return positions, normals, strip_triangles(indices.astype(np.int64))
+    return (positions, normals, strip_triangles(indices.astype(np.int64)),
+            _ply_colours(vertex, names, vtypes))
 
 
 def strip_triangles(indices):
@@ -433,11 +457,14 @@ def _ply_ascii_body(body, names, vtypes, nv, nf, index_type):
 
 def _concatenate(path, parts):
     """(positions (V, 3) float64 with every zero +0.0, file normals (V, 3) float64 or None,
-    faces (F, 3) int32) of the parts with faces, checked."""
-    positions, normals, faces = [], [], []
+    faces (F, 3) int32, vertex albedo (V, 3) float64 linear or None) of the parts
+    (positions, normals, faces, colours) with faces, checked. File colours are display values
+    (sRGB, in [0, 1]), so they are decoded to linear albedo."""
+    positions, normals, faces, colours = [], [], [], []
     offset = 0
-    had_file_normals = bool(parts) and all(n is not None for _, n, _ in parts)
-    for v, n, f in parts:
+    had_file_normals = bool(parts) and all(p[1] is not None for p in parts)
+    had_colours = bool(parts) and all(p[3] is not None for p in parts if len(p[2]))
+    for v, n, f, c in parts:
         if len(f) == 0:
             continue
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3:
@@ -450,6 +477,11 @@ def _concatenate(path, parts):
         positions.append(v)
         if had_file_normals:
             normals.append(n)
+        if had_colours:
+            if c.shape != v.shape or not np.isfinite(c).all():
+                raise UserError(f"{path}: vertex colours malformed (expected 3 finite values "
+                                "per vertex)")
+            colours.append(c)
         faces.append(f + offset if offset else f)
         offset += len(v)
     if not faces:
@@ -461,7 +493,12 @@ def _concatenate(path, parts):
     positions = (np.concatenate(positions) if len(positions) > 1 else positions[0]) + 0.0
     normals = np.concatenate(normals).astype(np.float64) if had_file_normals else None
     faces = np.concatenate(faces).astype(np.int32)
-    return positions, normals, faces
+    albedo = None
+    if had_colours:
+        from .image import srgb_decode
+
+        albedo = srgb_decode(np.concatenate(colours).astype(np.float64))
+    return positions, normals, faces, albedo
 
 
 def load_mesh(path):
@@ -474,22 +511,26 @@ def load_mesh(path):
     notes = []
     plain = _read_plain(path)
     parts = plain if plain is not None else _parts_trimesh(path, notes)
-    positions, normals, faces = _concatenate(path, parts)
-    mesh, report = clean_mesh(path, positions, normals, faces)
+    positions, normals, faces, albedo = _concatenate(path, parts)
+    mesh, report = clean_mesh(path, positions, normals, faces, albedo)
     return mesh, report._replace(ignored=tuple(_unused_content(path, notes)))
 
 
 def trimesh_arrays(mesh):
-    """(positions (V, 3) float64, normals (V, 3) or None, faces (F, 3) int64) of a
-    trimesh.Trimesh: normals only where it holds some (read from its file or set), not the
-    ones trimesh would compute on request."""
+    """(positions (V, 3) float64, normals (V, 3) or None, faces (F, 3) int64, colours (V, 3)
+    uint8 sRGB or None) of a trimesh.Trimesh: normals only where it holds some (read from its
+    file or set), not the ones trimesh would compute on request."""
+    colours = _vertex_colours(mesh)
     return (np.asarray(mesh.vertices, np.float64), _file_normals(mesh),
-            np.asarray(mesh.faces, np.int64))
+            np.asarray(mesh.faces, np.int64),
+            None if colours is None else np.round(colours * 255).astype(np.uint8))
 
 
-def mesh_from_arrays(label, positions, faces, normals=None):
+def mesh_from_arrays(label, positions, faces, normals=None, colours=None):
     """MeshData and LoadReport for arrays given in code (positions (V, 3), faces (F, 3) integer
-    indices, normals (V, 3) or None), checked and repaired as a file's are; errors name label."""
+    indices, normals (V, 3) or None, colours (V, 3) or (V, 4): uint8 sRGB as a file stores them,
+    or floats taken as linear albedo), checked and repaired as a file's are; errors name
+    label."""
     try:
         v = np.array(positions, np.float64, ndmin=2)
         f = np.asarray(faces)
@@ -501,8 +542,20 @@ def mesh_from_arrays(label, positions, faces, normals=None):
     f = f.astype(np.int64).reshape(-1, 3) if f.ndim == 1 and f.size % 3 == 0 else f.astype(np.int64)
     if n is not None and n.shape != v.shape:
         raise UserError(f"{label}: normals have shape {n.shape}, positions {v.shape}")
-    positions, normals, faces = _concatenate(label, [(v, n, f)])
-    return clean_mesh(label, positions, normals, faces)
+    c, linear = None, None
+    if colours is not None:
+        c = np.asarray(colours)
+        if c.ndim != 2 or len(c) != len(v) or c.shape[1] not in (3, 4):
+            raise UserError(f"{label}: colours have shape {c.shape}, expected ({len(v)}, 3)")
+        if c.dtype == np.uint8:
+            c = c[:, :3] / 255.0
+        else:
+            linear = np.array(c[:, :3], np.float64)
+            if not (np.isfinite(linear).all() and (linear >= 0).all()):
+                raise UserError(f"{label}: colours must be finite and >= 0")
+            c = np.zeros_like(linear)
+    positions, normals, faces, albedo = _concatenate(label, [(v, n, f, c)])
+    return clean_mesh(label, positions, normals, faces, linear if linear is not None else albedo)
 
 
 def mesh_extensions():
