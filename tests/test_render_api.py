@@ -83,8 +83,9 @@ def test_camera_lights_material_keywords(sphere_file):
                                atol=1e-6)
     assert red.linear[..., 1:].max() == 0
     assert base.stats["camera"]["eye"] == [0.0, 0.0, 5.0]
-    back = gouraud.render(sphere_file, width=8, height=8, background=(0.25, 0.5, 1.0),
-                          camera={"eye": [0, 0, 5], "target": [0, 0, 10]})  # looking away
+    with pytest.warns(UserWarning, match="no triangle is inside the view frustum"):
+        back = gouraud.render(sphere_file, width=8, height=8, background=(0.25, 0.5, 1.0),
+                              camera={"eye": [0, 0, 5], "target": [0, 0, 10]})  # looking away
     np.testing.assert_array_equal(back.linear[0, 0], [0.25, 0.5, 1.0])
 
 
