@@ -13,6 +13,7 @@ class MeshData(NamedTuple):
     positions: np.ndarray  # (V, 3) float64
     normals: np.ndarray    # (V, 3) float64, unit
     faces: np.ndarray      # (F, 3) int32
+    albedo: np.ndarray | None = None  # (V, 3) float64 linear vertex colours from the file
 
 
 class LoadReport(NamedTuple):
@@ -23,6 +24,7 @@ class LoadReport(NamedTuple):
     dropped_duplicate_faces: int = 0
     non_manifold_edges: int = 0
     inconsistent_winding_edges: int = 0
+    ignored: tuple = ()  # materials and textures the file names, none rendered (mesh_file)
 
     def warning(self, path):
         """One line listing what was repaired or noticed, or None."""
@@ -38,6 +40,9 @@ class LoadReport(NamedTuple):
         if self.inconsistent_winding_edges:
             parts.append(f"{self.inconsistent_winding_edges} edges with inconsistent winding "
                          "(rendered as they are; back-face culling may drop faces)")
+        if self.ignored:
+            parts.append("not rendered (the scene's material is used): "
+                         + ", ".join(self.ignored))
         return f"{path}: " + ", ".join(parts) if parts else None
 
 
@@ -53,6 +58,9 @@ class WorldMesh(NamedTuple):
     # depends only on the mesh, not the view, so load_world builds it once for the modes that
     # use it.
     edges: tuple | None = None
+    # (V, 3) float64 linear albedo per vertex where some object's file has vertex colours (the
+    # others' vertices carry their material's colour), else None: the material's colour.
+    vertex_albedo: np.ndarray | None = None
 
 
 class SplitResult(NamedTuple):
