@@ -3,7 +3,7 @@ its twins in tests/naive_refine.py, its hard cases, and through the renderer aga
 import numba
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from gouraud.highlight import refine as rf
 from gouraud.highlight import refine_error as re_
@@ -70,6 +70,9 @@ FACE_KINDS = ["generic", "flat", "near_flat", "wide", "antiparallel", "light_on_
 @settings(max_examples=150, deadline=None)
 @given(seeds, st.sampled_from(FACE_KINDS), st.sampled_from([10.0, 100.0, 1000.0]),
        st.booleans(), st.sampled_from([0.005, 0.02, 0.1]))
+# A large face near a point light: Gauss-Newton from the centroid leaves the face though the
+# peak is inside (found by hypothesis; the estimate saw 0.19 of a 1.0 error).
+@example(seed=960187, kind="generic", shininess=1000.0, two_sided=False, q=0.02)
 def test_estimate_matches_dense_twin(seed, kind, shininess, two_sided, q):
     rng = np.random.default_rng(seed)
     p, nt, lights, eye = random_face(rng, kind)

@@ -23,7 +23,8 @@ from numba import prange
 
 from ..jit import njit, njit_inline, njit_parallel
 from ..kernels.lighting import unit3
-from .refine_bound import CONE_COLUMNS, cone_bound, face_cone
+from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
+                           CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone)
 from .refine_error import estimate_over, face_over, lighting_arrays
 from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
@@ -45,6 +46,9 @@ BUDGET_MIN = 50_000
 # the 2-core machine, more than deciding a few thousand rejected faces serially).
 PARALLEL_MIN_FACES = 8192
 REQUEST_CHUNK = 1024
+# Consecutive input faces sharing one cone for the first pass's rejection (REQUEST_CHUNK is a
+# multiple of it).
+CLUSTER = 32
 
 
 def budget_triangles(n_faces):
@@ -70,12 +74,14 @@ class RefineTables(tuple):
     same arrays skips the O(F) check) and, where normals were given, the input faces' cones
     (refine_bound CONE_* rows) and unit normals."""
 
-    def __new__(cls, arrays, faces, normals=None, unit_normals=None, cones=None):
+    def __new__(cls, arrays, faces, normals=None, unit_normals=None, cones=None,
+                clusters=None):
         self = super().__new__(cls, arrays)
         self.faces = faces
         self.normals = normals
         self.unit_normals = unit_normals
         self.cones = cones
+        self.clusters = clusters
         return self
 
 
@@ -101,9 +107,36 @@ def refine_tables(positions, faces, normals=None):
     if normals is None:
         return RefineTables(arrays, source)
     unit = _unit_normals(np.ascontiguousarray(normals, np.float64).reshape(-1, 3))
+    cones, clusters = face_cones(positions, unit, faces)
+    return RefineTables(arrays, source, normals, unit, cones, clusters)
+
+
+def face_cones(positions, unit_normals, faces):
+    """(cones (F, CONE_COLUMNS), (order (F,) int32, cluster_cones (ceil(F / CLUSTER),
+    CONE_COLUMNS))): each input face's cone; the faces in Morton order of their centroids, and
+    cones holding every normal and point of each CLUSTER faces in that order (neighbours in
+    space, so most clusters lie away from any highlight and one test rejects them all)."""
     cones = np.empty((len(faces), CONE_COLUMNS))
-    _face_cones(positions, unit, faces, cones)
-    return RefineTables(arrays, source, normals, unit, cones)
+    _face_cones(positions, unit_normals, faces, cones)
+    order = _morton_order(cones[:, CONE_CENTRE:CONE_CENTRE + 3])
+    clusters = np.empty(((len(faces) + CLUSTER - 1) // CLUSTER, CONE_COLUMNS))
+    _cluster_cones(cones, order, clusters)
+    return cones, (order, clusters)
+
+
+def _morton_order(points):
+    """(N,) int32: points sorted by the Morton code of their 10-bit cell in the bounding box
+    (ties by index)."""
+    if len(points) == 0:
+        return np.zeros(0, np.int32)
+    lo = points.min(axis=0)
+    span = np.maximum(points.max(axis=0) - lo, 1e-300)
+    cell = np.clip(((points - lo) / span * 1023.0).astype(np.int64), 0, 1023)
+    code = np.zeros(len(points), np.int64)
+    for bit in range(10):
+        for axis in range(3):
+            code |= ((cell[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(code, kind="stable").astype(np.int32)
 
 
 @njit_parallel
@@ -113,6 +146,56 @@ def _face_cones(positions, unit_normals, faces, out):
         row = face_cone(positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2])
         for c in range(CONE_COLUMNS):
             out[f, c] = row[c]
+
+
+@njit_parallel
+def _cluster_cones(cones, order, out):
+    """out[c]: a cone around faces order[c * CLUSTER ... (c + 1) * CLUSTER - 1]: axis the mean of
+    theirs, half-angle the largest of (angle to a face's axis + its half-angle), a ball around
+    their balls; no curvature term. A face whose cone is too wide to say (cos <= 0.05) leaves
+    the cluster's wide too (never rejected)."""
+    n_f = cones.shape[0]
+    for c in prange(out.shape[0]):
+        lo = c * CLUSTER
+        hi = min(lo + CLUSTER, n_f)
+        ax = ay = az = 0.0
+        px = py = pz = 0.0
+        for i in range(lo, hi):
+            f = order[i]
+            ax += cones[f, CONE_AXIS]
+            ay += cones[f, CONE_AXIS + 1]
+            az += cones[f, CONE_AXIS + 2]
+            px += cones[f, CONE_CENTRE]
+            py += cones[f, CONE_CENTRE + 1]
+            pz += cones[f, CONE_CENTRE + 2]
+        ax, ay, az = unit3(ax, ay, az)
+        px, py, pz = px / (hi - lo), py / (hi - lo), pz / (hi - lo)
+        angle = 0.0
+        radius = 0.0
+        for i in range(lo, hi):
+            f = order[i]
+            d = (ax * cones[f, CONE_AXIS] + ay * cones[f, CONE_AXIS + 1]
+                 + az * cones[f, CONE_AXIS + 2])
+            if not (cones[f, CONE_COS] > 0.05):
+                angle = np.inf
+            angle = max(angle, np.arccos(min(1.0, max(-1.0, d)))
+                        + np.arccos(min(1.0, cones[f, CONE_COS])))
+            dx = cones[f, CONE_CENTRE] - px
+            dy = cones[f, CONE_CENTRE + 1] - py
+            dz = cones[f, CONE_CENTRE + 2] - pz
+            radius = max(radius, np.sqrt(dx * dx + dy * dy + dz * dz) + cones[f, CONE_RADIUS])
+        # Rounding of the sums: 1e-9 widens both.
+        angle = angle + 1e-9
+        out[c, CONE_AXIS] = ax
+        out[c, CONE_AXIS + 1] = ay
+        out[c, CONE_AXIS + 2] = az
+        out[c, CONE_COS] = np.cos(angle) if angle < 1.5 else -1.0
+        out[c, CONE_SIN] = np.sin(angle) if angle < 1.5 else 1.0
+        out[c, CONE_CENTRE] = px
+        out[c, CONE_CENTRE + 1] = py
+        out[c, CONE_CENTRE + 2] = pz
+        out[c, CONE_RADIUS] = radius * (1.0 + 1e-9) + 1e-300
+        out[c, CONE_CURVE] = -1.0
 
 
 def _checked_tables(tables, positions, faces, source_faces=None):
@@ -176,11 +259,41 @@ def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge, edge_face_
 # ---------------------------------------------------------------------------------------------
 
 @njit
-def _first_range(lo, hi, cones, positions, unit_normals, faces, face_material, light_kind,
-                 light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
-    """out[lo:hi]: whether input face f requests its edges, from its cone (built at load): the
-    bound first, the estimate only where the bound exceeds q."""
-    for f in range(lo, hi):
+def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
+                 face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                 eye, q, out):
+    """out[order[lo:hi]] (lo a multiple of CLUSTER): whether input face f requests its edges,
+    from its cone (built at load): the bound first, the estimate only where the bound exceeds
+    q; a cluster of faces whose common cone the range bound rejects (for their common
+    material) skips the faces' own tests."""
+    for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
+        first = c * CLUSTER
+        last = min(first + CLUSTER, hi)
+        m = face_material[order[first]]
+        same = True
+        for i in range(first + 1, last):
+            same = same and face_material[order[i]] == m
+        if same:
+            mask, _, _ = cone_bound(
+                clusters[c, 0], clusters[c, 1], clusters[c, 2], clusters[c, 3],
+                clusters[c, 4], clusters[c, 5], clusters[c, 6], clusters[c, 7],
+                clusters[c, 8], clusters[c, 9], m, light_kind, light_vector, shininess,
+                two_sided, scale, cos_thr, eye)
+            if mask == 0 and light_kind.shape[0] <= MASK_LIGHTS:
+                for i in range(first, last):
+                    out[order[i]] = False
+                continue
+        _first_faces(first, last, cones, order, positions, unit_normals, faces, face_material,
+                     light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
+                     out)
+
+
+@njit
+def _first_faces(lo, hi, cones, order, positions, unit_normals, faces, face_material,
+                 light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+    """_first_range's per-face test for faces order[lo..hi - 1]."""
+    for i in range(lo, hi):
+        f = order[i]
         mask, bound, quadratic = cone_bound(
             cones[f, 0], cones[f, 1], cones[f, 2], cones[f, 3], cones[f, 4], cones[f, 5],
             cones[f, 6], cones[f, 7], cones[f, 8], cones[f, 9], face_material[f], light_kind,
@@ -191,23 +304,25 @@ def _first_range(lo, hi, cones, positions, unit_normals, faces, face_material, l
 
 
 @njit_parallel
-def _first_requests(cones, positions, unit_normals, faces, face_material, light_kind,
-                    light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+def _first_requests(cones, order, clusters, positions, unit_normals, faces, face_material,
+                    light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
+                    out):
     """_first_range over every input face, in parallel chunks (one call per chunk: passing the
     arrays per face would count references on every call)."""
     n = faces.shape[0]
     for c in prange((n + REQUEST_CHUNK - 1) // REQUEST_CHUNK):
         start = c * REQUEST_CHUNK
-        _first_range(start, min(start + REQUEST_CHUNK, n), cones, positions, unit_normals,
-                     faces, face_material, light_kind, light_vector, shininess, two_sided,
-                     scale, cos_thr, eye, q, out)
+        _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
+                     positions, unit_normals, faces, face_material, light_kind, light_vector,
+                     shininess, two_sided, scale, cos_thr, eye, q, out)
 
 
 @njit
-def _first_serial(cones, positions, unit_normals, faces, face_material, light_kind,
-                  light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
-    _first_range(0, faces.shape[0], cones, positions, unit_normals, faces, face_material,
-                 light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out)
+def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_material,
+                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+    _first_range(0, faces.shape[0], cones, order, clusters, positions, unit_normals, faces,
+                 face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                 eye, q, out)
 
 
 @njit
@@ -291,7 +406,7 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
     # 2 split), midpoint id, halves at the p0 and p1 ends, and two slots (lower vertex, higher
     # vertex, midpoint vertex) so the faces on one side of a crease share their midpoint
     # vertex.
-    cap_e = n_e0 + cap
+    cap_e = n_e0 + max(cap, n_e0 // 8)
     e0 = np.empty(cap_e, np.int32)
     e1 = np.empty(cap_e, np.int32)
     for e in range(n_e0):
@@ -739,19 +854,18 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     cones = getattr(tables, "cones", None)
     if (cones is not None and getattr(tables, "normals", None) is source_normals
             and getattr(tables, "faces", None) is source_faces):
-        unit = tables.unit_normals
+        unit, (order, clusters) = tables.unit_normals, tables.clusters
     else:
         unit = _unit_normals(normals)
-        cones = np.empty((len(faces), CONE_COLUMNS))
-        _face_cones(positions, unit, faces, cones)
+        cones, (order, clusters) = face_cones(positions, unit, faces)
     n_v0, n_f0 = positions.shape[0], faces.shape[0]
     budget = budget_triangles(n_f0)
     kind, vector, shininess, two_sided, scale, cos_thr = lighting_arrays(materials, lights, q)
     first_request = np.zeros(n_f0, np.bool_)
     if max_depth > 0 and len(kind):
         decide = _first_requests if n_f0 >= PARALLEL_MIN_FACES else _first_serial
-        decide(cones, positions, unit, faces, face_material, kind, vector, shininess,
-               two_sided, scale, cos_thr, eye, q, first_request)
+        decide(cones, order, clusters, positions, unit, faces, face_material, kind, vector,
+               shininess, two_sided, scale, cos_thr, eye, q, first_request)
     if not first_request.any():
         # Nothing to refine: the input as it is.
         stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,

@@ -203,16 +203,15 @@ def _gauss_newton_peak(P, T, E, S, sg):
     """The peak as the zero of _mismatch, by Gauss-Newton on finite differences, steps limited
     to the face's size: for faces where H turns about as fast across the face as the normals
     do, and the closed form alone does not settle. A close point light or eye can give
-    _mismatch several stationary points: where the start from the centroid ends inside the face
-    but off a zero of the mismatch, it also starts from the middle of each corner's third and keeps the point
-    where N.H is largest."""
+    _mismatch several stationary points, and the iteration from the centroid can leave the
+    face although the peak is inside (a large face near a light: the test's seed 960187):
+    unless it ends on a zero of the mismatch, it also starts from the middle of each corner's
+    third and keeps the point where N.H is largest."""
     best_u, best_v, best_c = -1.0, -1.0, -np.inf
     for start in range(4):
         u0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 2 else 1.0 / 6.0)
         v0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 3 else 1.0 / 6.0)
         u, v = _gauss_newton_from(P, T, E, S, sg, u0, v0)
-        if start == 0 and u < 0.0:
-            return u, v  # the iteration left the face: the peak lies outside it
         if u >= 0.0:
             fx, fy, fz = _mismatch(P, T, E, S, sg, u, v)
             if start == 0 and fx * fx + fy * fy + fz * fz < PEAK_MISMATCH2:
