@@ -73,6 +73,8 @@ FACE_KINDS = ["generic", "flat", "near_flat", "wide", "antiparallel", "light_on_
 # A large face near a point light: Gauss-Newton from the centroid leaves the face though the
 # peak is inside (found by hypothesis; the estimate saw 0.19 of a 1.0 error).
 @example(seed=960187, kind="generic", shininess=1000.0, two_sided=False, q=0.02)
+# A point light almost on a flat face: a spike near its foot that no other start reaches.
+@example(seed=1329692, kind="flat", shininess=100.0, two_sided=False, q=0.1)
 def test_estimate_matches_dense_twin(seed, kind, shininess, two_sided, q):
     rng = np.random.default_rng(seed)
     p, nt, lights, eye = random_face(rng, kind)

@@ -46,6 +46,9 @@ SETTLED_MOVE = 0.02
 FLAT_EDGE = 1e-6
 GN_ITERATIONS = 5
 FD_STEP = 1e-6
+# _edge_search starts from the best of t = i / EDGE_SEARCH_STEPS: a point light close to a
+# flat face makes a peak narrower than quarters of an edge (the test's seed 1329692).
+EDGE_SEARCH_STEPS = 8
 # |unit(N) - H|^2 below which Gauss-Newton has reached the peak (N and H agree to ~1e-5 rad).
 PEAK_MISMATCH2 = 1e-10
 
@@ -206,11 +209,16 @@ def _gauss_newton_peak(P, T, E, S, sg):
     _mismatch several stationary points, and the iteration from the centroid can leave the
     face although the peak is inside (a large face near a light: the test's seed 960187):
     unless it ends on a zero of the mismatch, it also starts from the middle of each corner's
-    third and keeps the point where N.H is largest."""
+    third and, for a point light, from its foot on the face (a light close to the face makes a
+    spike there: the test's seed 1329692), and keeps the point where N.H is largest."""
     best_u, best_v, best_c = -1.0, -1.0, -np.inf
-    for start in range(4):
+    for start in range(5):
         u0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 2 else 1.0 / 6.0)
         v0 = 1.0 / 3.0 if start == 0 else (2.0 / 3.0 if start == 3 else 1.0 / 6.0)
+        if start == 4:
+            if S[0] == LIGHT_DIRECTIONAL:
+                break
+            u0, v0 = _foot(P, S[1], S[2], S[3])
         u, v = _gauss_newton_from(P, T, E, S, sg, u0, v0)
         if u >= 0.0:
             fx, fy, fz = _mismatch(P, T, E, S, sg, u, v)
@@ -220,6 +228,26 @@ def _gauss_newton_peak(P, T, E, S, sg):
             if c > best_c:
                 best_u, best_v, best_c = u, v, c
     return best_u, best_v
+
+
+@njit
+def _foot(P, x, y, z):
+    """Barycentric (u, v) of the point of face P nearest to (x, y, z)'s projection on its plane,
+    clamped into the face (the centroid for a degenerate face)."""
+    ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
+    vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
+    wx, wy, wz = x - P[0], y - P[1], z - P[2]
+    g11 = ux * ux + uy * uy + uz * uz
+    g12 = ux * vx + uy * vy + uz * vz
+    g22 = vx * vx + vy * vy + vz * vz
+    r1 = wx * ux + wy * uy + wz * uz
+    r2 = wx * vx + wy * vy + wz * vz
+    det = g11 * g22 - g12 * g12
+    if not (det > 0.0):
+        return 1.0 / 3.0, 1.0 / 3.0
+    u = min(max((g22 * r1 - g12 * r2) / det, 0.0), 1.0)
+    v = min(max((g11 * r2 - g12 * r1) / det, 0.0), 1.0 - u)
+    return u, v
 
 
 @njit
@@ -334,7 +362,7 @@ def _cos_nh(P, T, E, S, sg, u, v):
 @njit
 def _edge_search(P, T, E, S, sg, k):
     """t of the largest N.H along edge k where H varying along it makes the peak (normals
-    (nearly) equal, or H turning faster than they do): the best of t = 1/4, 1/2, 3/4, then Newton steps on finite
+    (nearly) equal, or H turning faster than they do): the best of t = i / EDGE_SEARCH_STEPS, then Newton steps on finite
     differences."""
     k1 = (k + 1) % 3
     ua = 1.0 if k == 1 else 0.0
@@ -343,8 +371,8 @@ def _edge_search(P, T, E, S, sg, k):
     vb = 1.0 if k1 == 2 else 0.0
     t = 0.5
     best = -np.inf
-    for i in range(1, 4):
-        s = 0.25 * i
+    for i in range(1, EDGE_SEARCH_STEPS):
+        s = i / EDGE_SEARCH_STEPS
         f = _cos_nh(P, T, E, S, sg, ua + s * (ub - ua), va + s * (vb - va))
         if f > best:
             best = f
