@@ -5,6 +5,13 @@ import tempfile
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run (CI must not pass or fail by luck);
+# HYPOTHESIS_PROFILE=explore draws new ones each run to look for fresh counterexamples.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 # The test run asks for passive OpenMP waiting, as the command does (cli/main.py): the library
 # itself sets no process-wide setting. Set before numba starts its threads.

@@ -191,6 +191,20 @@ def test_edge_faces_lists_the_faces_beside_each_edge():
         assert sorted(faces[start[e]:start[e + 1]]) == want
 
 
+@pytest.mark.xfail(strict=True, reason="known miss: the error's peak on an edge's flank, where "
+                   "Gouraud is near 0 and N.H is not largest, at shininess 1000")
+def test_estimate_known_miss_on_a_narrow_edge_flank():
+    # Found by exploring (HYPOTHESIS_PROFILE=explore): the estimate samples the edge at its
+    # N.H peak (t = 0.46) while the error peaks at t = 0.56 (0.34 against 0.074 there). Kept
+    # as a strict xfail so a fix shows.
+    rng = np.random.default_rng(438912)
+    p, nt, lights, eye = random_face(rng, "generic")
+    materials = material(1000.0)
+    est, _ = errors(p, nt, [[0, 1, 2]], materials, lights, eye, 0.1)
+    dense = naive.face_error_dense(p, nt, 0, materials, lights, eye)
+    assert est[0] >= RF_ESTIMATE_RATIO * dense
+
+
 @pytest.mark.parametrize("kind", ["light_on_vertex", "eye_on_vertex"])
 def test_halfway_guard_does_not_depend_on_vertex_order(kind):
     # Issue 12, bug 1: the old filter divided by |L + V| before checking it, and the NaN rows
