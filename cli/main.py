@@ -145,12 +145,25 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         _exit_now(0)
 
 
+def _method_list(ctx, param, value):
+    """--methods as a list of mode names; an unknown name is a usage error (exit 2)."""
+    methods = [m.strip() for m in value.split(",") if m.strip()]
+    names = [m.name for m in ROWS]
+    unknown = [m for m in methods if m not in names]
+    if unknown or not methods:
+        raise click.BadParameter(f"unknown method(s) {', '.join(unknown) or '(none given)'}; "
+                                 f"choose from {', '.join(names)}")
+    return methods
+
+
 @main.command()
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
 @click.option("--methods", default="gouraud,paper,adaptive,phong", show_default=True,
+              callback=_method_list,
               help="Comma-separated shading methods to compare against phong.")
 @click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True,
-              help="Folder for the images, error maps, contact sheet and JSON table.")
+              help="Folder for the images, error maps, contact sheet and JSON table "
+                   "(created if missing).")
 @click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
 @click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
 @click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
@@ -159,28 +172,34 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
 @click.option("--repeats", type=click.IntRange(1, 100), default=3, show_default=True,
               help="Timed renders per method (the median is reported).")
 @click.option("--flip/--no-flip", default=True, show_default=True,
-              help="Compute the FLIP metric (about 3 s per 1920x1080 image).")
+              help="Compute the FLIP metric and its error map (about 3 s per 1920x1080 image; "
+                   "needs the flip-evaluator package, else its column shows -).")
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, repeats, flip,
             verbose):
     """Render INPUT with several methods; write images, error maps against phong, a contact
     sheet and a table of time and error per method."""
     from gouraud import api
+    from gouraud.compare import FLIP_MISSING
     from gouraud.errors import UserError
 
+    notes = []
     try:
         scene = api.load_input(input_path)
         scene = api.with_overrides(scene, width=width, height=height, threads=threads, q=q,
                                    max_depth=max_depth)
         api.set_threads(scene.render.threads)
-        method_list = [m.strip() for m in methods.split(",") if m.strip()]
-        # Steps: load, compile, the reference, one per method, the sheet.
-        with api.all_or_nothing(), click.progressbar(
-                length=len(method_list) + 4, label="compare", file=sys.stderr,
-                item_show_func=lambda s: s) as bar:
-            rows = api.compare(scene, method_list, out_dir,
-                               progress=lambda step: bar.update(1, step), repeats=repeats,
-                               with_flip=flip)
+        with api.all_or_nothing():
+            if sys.stderr.isatty():  # a progress bar only where someone watches it
+                # Steps: load, compile, the reference, one per method, the sheet.
+                with click.progressbar(length=len(methods) + 4, label="compare",
+                                       file=sys.stderr, item_show_func=lambda s: s) as bar:
+                    rows = api.compare(scene, methods, out_dir,
+                                       progress=lambda step: bar.update(1, step),
+                                       repeats=repeats, with_flip=flip, warn=notes.append)
+            else:
+                rows = api.compare(scene, methods, out_dir, repeats=repeats, with_flip=flip,
+                                   warn=notes.append)
     except UserError as exc:
         _fail(str(exc), verbose)
     except KeyboardInterrupt as exc:
@@ -188,7 +207,11 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
     except Exception as exc:  # a bug, not a user mistake
         _fail(f"internal error: {type(exc).__name__}: {exc} (re-run with --verbose for a "
               "traceback and please report it)", verbose)
+    for line in notes:
+        click.echo(f"{'note' if line == FLIP_MISSING else 'warning'}: {line}", err=True)
     click.echo(api.compare_table(rows))
+    stem = os.path.splitext(os.path.basename(input_path))[0] or "scene"
+    click.echo(f"contact sheet: {os.path.join(out_dir, stem + '_sheet.png')}", err=True)
 
 
 if __name__ == "__main__":

@@ -135,11 +135,11 @@ def summary(stats, image_path):
             f"{stats['threads']} threads)")
 
 
-def compare(scene, methods, out_dir, progress=None, repeats=3, with_flip=True):
+def compare(scene, methods, out_dir, progress=None, repeats=3, with_flip=True, warn=None):
     from .compare import compare as run_compare
 
     return run_compare(scene, methods, out_dir, progress=progress, repeats=repeats,
-                       with_flip=with_flip)
+                       with_flip=with_flip, warn=warn)
 
 
 def compare_table(rows):
@@ -147,13 +147,14 @@ def compare_table(rows):
     def fmt(v, spec):
         return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, spec)
 
-    lines = ["| method | time ms | triangles | RMSE | max abs | highlight RMSE | PSNR dB | FLIP |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| method | time ms | triangles | RMSE | max abs | highlight RMSE | PSNR dB "
+             "| PSNR sRGB dB | FLIP |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['method']} | {fmt(r['time_ms'], '.1f')} | {r['triangles_rasterized']} "
                      f"| {fmt(r['rmse'], '.5f')} | {fmt(r['max_abs'], '.4f')} "
                      f"| {fmt(r['highlight_rmse'], '.5f')} | {fmt(r['psnr'], '.2f')} "
-                     f"| {fmt(r['flip'], '.4f')} |")
+                     f"| {fmt(r.get('psnr_srgb'), '.2f')} | {fmt(r['flip'], '.4f')} |")
     return "\n".join(lines)
 
 

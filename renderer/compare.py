@@ -6,13 +6,16 @@ Files written to out_dir, with <stem> the scene file's stem:
     <stem>_<method>_error.png  heat map of the luminance of |image - phong|, linear luminance 0
                                (black) to ERROR_MAP_SCALE (white) through blue, red, yellow;
                                larger errors are clipped to white
+    <stem>_<method>_flip.png   FLIP's own error map (its magma ramp: black 0 to yellow 1), only
+                               when FLIP is computed (with_flip and flip_evaluator installed)
     <stem>_sheet.png           all images (top row) and heat maps (bottom row), one label each
     <stem>_compare.json        {"scene", "width", "height", "threads", "highlight_level",
-                               "error_map_scale", "labels", "rows": [...]}, non-finite -> null
+                               "error_map_scale", "labels", "flip" (computed or not),
+                               "warnings", "rows": [...]}, non-finite -> null
 
 Times are of `render` with the mesh already loaded and the kernels warmed up (warm_up, then one
 untimed render of the scene itself; no compile, no file I/O); with repeats > 1 the median.
-Errors are renderer.metrics.image_errors against a Phong render of the same scene (the highlight
+Errors are gouraud.metrics.image_errors against a Phong render of the same scene (the highlight
 mask from Phong minus Phong with ks = 0).
 """
 import dataclasses
@@ -25,7 +28,7 @@ import numpy as np
 from . import metrics
 from .io.atomic import write_json
 from .errors import UserError
-from .io.image import draw_labels, write_image
+from .io.image import draw_labels, srgb_decode, write_image
 from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
 from .io.scene import with_overrides
 from .modes import REFERENCE, SHADING_MODES
@@ -34,6 +37,10 @@ from .warmup import warm_up
 from .world import load_world, with_edge_table
 
 DEFAULT_METHODS = ("gouraud", "paper", "adaptive", "phong")
+
+# Said once when FLIP was asked for but its package is missing (its column then shows "-").
+FLIP_MISSING = ("FLIP not computed: the flip-evaluator package is not installed "
+                "(pip install flip-evaluator, or pip install -e \".[compare]\" in the project)")
 
 # Contact sheet layout, in sheet pixels.
 PANEL_MAX_WIDTH = 480
@@ -95,30 +102,60 @@ def _timed_render(scene, world, repeats):
     return results[-1], time_ms
 
 
-def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=1,
-            with_flip=True):
-    """Render `scene` with each shading method, write the files listed in the module docstring
-    to out_dir and return one dict per method: method, time_ms, triangles_rasterized, rmse,
-    max_abs, highlight_rmse, psnr, flip, peak_recovery, highlight_pixels (floats may be nan or
-    inf in the returned rows; the JSON has null there). Uses Numba's current thread count.
-    progress: optional callable taking one short status string per step."""
-    import numba
-
-    say = progress or (lambda message: None)
-    methods = tuple(methods)
+def check_methods(methods):
+    """Raise UserError unless `methods` is a non-empty sequence of shading mode names."""
     unknown = [m for m in methods if m not in SHADING_MODES]
     if unknown or not methods:
         raise UserError(f"unknown shading method(s) {', '.join(unknown) or '(none given)'}; "
                         f"choose from {', '.join(SHADING_MODES)}")
-    if not os.path.isdir(out_dir):
-        raise UserError(f"{out_dir}: output folder does not exist")
+
+
+def make_out_dir(out_dir):
+    """Create out_dir (and its parents) if missing; UserError if it cannot be."""
+    if os.path.isdir(out_dir):
+        return
+    if os.path.exists(out_dir):
+        raise UserError(f"{out_dir}: exists and is not a folder")
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{out_dir}: cannot create the output folder ({exc.strerror})") from None
+
+
+def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=1,
+            with_flip=True, warn=None):
+    """Render `scene` with each shading method, write the files listed in the module docstring
+    to out_dir and return one dict per method: method, time_ms, triangles_rasterized, rmse,
+    max_abs, highlight_rmse, psnr, psnr_srgb, flip, peak_recovery, highlight_pixels (floats may be nan or
+    inf in the returned rows; the JSON has null there). Uses Numba's current thread count.
+    progress: optional callable taking one short status string per step; warn: optional
+    callable taking each warning line (mesh repairs, a missing FLIP package) as it arises,
+    which also go to the JSON's "warnings". out_dir is created if missing."""
+    import numba
+
+    say = progress or (lambda message: None)
+    methods = tuple(methods)
+    check_methods(methods)
+    make_out_dir(out_dir)
     stem = os.path.splitext(os.path.basename(scene.source))[0] or "scene"
+    warnings = []
+
+    def note(line):
+        warnings.append(line)
+        if warn is not None:
+            warn(line)
+
+    if with_flip and not metrics.flip_available():
+        with_flip = False
+        note(FLIP_MISSING)
 
     say("loading mesh")
-    warnings = []
+    mesh_warnings = []
     # The edge table is view-independent preprocessing, made once (as load_world does for
     # adaptive scenes), so every method is timed on the same footing.
-    world = with_edge_table(load_world(scene, warnings))
+    world = with_edge_table(load_world(scene, mesh_warnings))
+    for line in mesh_warnings:
+        note(line)
     say("compiling or loading kernels")
     for m in dict.fromkeys(methods + (REFERENCE,)):
         warm_up(with_overrides(scene, shading=m))
@@ -132,16 +169,20 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
         say(f"rendering {m}")
         result, time_ms = _timed_render(with_overrides(scene, shading=m), world, repeats)
         errors = metrics.image_errors(result.image, reference, reference_ks0,
-                                      with_flip=with_flip)
+                                      with_flip=with_flip, flip_map=with_flip)
         rows.append(dict(method=m, time_ms=time_ms,
                          triangles_rasterized=result.stats["triangles_rasterized"],
                          rmse=errors["rmse"], max_abs=errors["max_abs"],
                          highlight_rmse=errors["highlight_rmse"], psnr=errors["psnr"],
+                         psnr_srgb=errors["psnr_srgb"],
                          flip=errors["flip"], peak_recovery=errors["peak_recovery"],
                          highlight_pixels=errors["highlight_pixels"]))
         heat = error_map(result.image, reference)
         write_image(os.path.join(out_dir, f"{stem}_{m}.png"), result.image)
         write_image(os.path.join(out_dir, f"{stem}_{m}_error.png"), heat)
+        if "flip_map" in errors:  # FLIP's map holds display values: decode so the PNG has them
+            write_image(os.path.join(out_dir, f"{stem}_{m}_flip.png"),
+                        srgb_decode(errors["flip_map"]).astype(np.float32))
         columns.append((f"{m}  {time_ms:.1f} ms  {result.stats['triangles_rasterized']} tris",
                         result.image, f"{m} |error| 0..{ERROR_MAP_SCALE:g}, RMSE "
                         f"{errors['rmse']:.4f}", heat))
@@ -150,11 +191,11 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
     sheet, labeller = contact_sheet(columns)
     write_image(os.path.join(out_dir, f"{stem}_sheet.png"), sheet)
     if labeller == "none":
-        warnings.append("OpenImageIO could not render text: the "
-                        "contact sheet has no labels")
+        note("OpenImageIO could not render text: the contact sheet has no labels")
     summary = dict(scene=scene.source, width=scene.width, height=scene.height,
                    threads=numba.get_num_threads(), highlight_level=metrics.HIGHLIGHT_LEVEL,
-                   error_map_scale=ERROR_MAP_SCALE, labels=labeller, warnings=warnings,
+                   error_map_scale=ERROR_MAP_SCALE, labels=labeller, flip=with_flip,
+                   warnings=warnings,
                    rows=[{k: metrics.json_number(v) for k, v in row.items()} for row in rows])
     write_json(os.path.join(out_dir, f"{stem}_compare.json"), summary, allow_nan=False)
     return rows

@@ -123,11 +123,26 @@ def peak_recovery(image, reference, reference_ks0, mask):
     return float(np.max(luminance(image)[mask] - y_base)) / reference_peak
 
 
+def flip_available():
+    """True when the flip_evaluator package (the `compare` extra) can be imported."""
+    try:
+        import flip_evaluator  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def flip(image, reference):
     """Mean LDR-FLIP error (NVIDIA's perceptual metric, 0 = identical, 1 = worst) of two linear
     (H, W, 3) images, compared as a display shows them: clamped to [0, 1] and sRGB-encoded
     (gouraud.io.image.srgb_encode), at FLIP's default 67 pixels per degree. The flip_evaluator
     package computes it locally (no download)."""
+    return flip_with_map(image, reference)[0]
+
+
+def flip_with_map(image, reference):
+    """(mean FLIP error as flip() gives it, (H, W, 3) float32 FLIP error map in FLIP's magma
+    colour ramp, as display sRGB values in [0, 1])."""
     import flip_evaluator
 
     from .io.image import srgb_encode
@@ -135,15 +150,30 @@ def flip(image, reference):
     image, reference = _check(image, reference)
     test = np.ascontiguousarray(srgb_encode(image), np.float32)
     ref = np.ascontiguousarray(srgb_encode(reference), np.float32)
-    _, mean_error, _ = flip_evaluator.evaluate(ref, test, "LDR", inputsRGB=True,
-                                               applyMagma=False, computeMeanError=True)
-    return float(mean_error)
+    error_map, mean_error, _ = flip_evaluator.evaluate(ref, test, "LDR", inputsRGB=True,
+                                                       applyMagma=True, computeMeanError=True)
+    return float(mean_error), np.asarray(error_map, np.float32)
 
 
-def image_errors(image, reference, reference_ks0, level=HIGHLIGHT_LEVEL, with_flip=True):
+def psnr_srgb(a, b):
+    """PSNR in dB of the sRGB-encoded values (clamped to [0, 1], peak 1): the error as a display
+    shows it, where dark differences weigh more than in linear PSNR. inf for identical
+    displays."""
+    from .io.image import srgb_encode
+
+    a, b = _check(a, b)
+    d = srgb_encode(a) - srgb_encode(b)
+    mse = float(np.mean(d * d)) if d.size else 0.0
+    return math.inf if mse == 0.0 else float(10.0 * math.log10(1.0 / mse))
+
+
+def image_errors(image, reference, reference_ks0, level=HIGHLIGHT_LEVEL, with_flip=True,
+                 flip_map=False):
     """Every metric of `image` against the Phong `reference`, as a dict of floats:
-    rmse, psnr, max_abs, highlight_rmse, peak_recovery, flip (nan when with_flip is False),
-    highlight_pixels (mask size, int) and highlight_level. reference_ks0 is Phong with ks = 0.
+    rmse, psnr (linear values), psnr_srgb (sRGB-encoded values), max_abs, highlight_rmse,
+    peak_recovery, flip (nan when with_flip is False), highlight_pixels (mask size, int) and
+    highlight_level; with flip_map (and with_flip) also "flip_map", FLIP's error map
+    (flip_with_map). reference_ks0 is Phong with ks = 0.
     The same values as the single functions, with one full-size float64 temporary instead of
     a dozen (each costs page faults: the separate calls take ~1 s at 1920x1080)."""
     image, reference, base = _check(image, reference, reference_ks0)
@@ -162,9 +192,14 @@ def image_errors(image, reference, reference_ks0, level=HIGHLIGHT_LEVEL, with_fl
         hl_rmse = recovery = math.nan
     del d2
     psnr_db = math.inf if mse == 0.0 else 10.0 * math.log10(1.0 / mse)
-    return dict(rmse=math.sqrt(mse), psnr=psnr_db, max_abs=max_abs, highlight_rmse=hl_rmse, peak_recovery=recovery,
-                flip=flip(image, reference) if with_flip else math.nan,
-                highlight_pixels=int(mask.sum()), highlight_level=float(level))
+    errors = dict(rmse=math.sqrt(mse), psnr=psnr_db, psnr_srgb=psnr_srgb(image, reference),
+                  max_abs=max_abs, highlight_rmse=hl_rmse, peak_recovery=recovery,
+                  flip=math.nan, highlight_pixels=int(mask.sum()), highlight_level=float(level))
+    if with_flip:
+        errors["flip"], heat = flip_with_map(image, reference)
+        if flip_map:
+            errors["flip_map"] = heat
+    return errors
 
 
 def json_number(value):

@@ -107,7 +107,7 @@ def test_compare_command_writes_everything(tmp_path):
 def test_compare_unknown_method(tmp_path):
     r = run("compare", os.path.join(SCENES, "lowpoly_sphere.toml"), "--out-dir", str(tmp_path),
             "--methods", "gouraud,nope")
-    assert r.exit_code == 1 and "nope" in r.output and "Traceback" not in r.output
+    assert r.exit_code == 2 and "nope" in r.output and "Traceback" not in r.output
 
 
 def test_outputs_get_normal_permissions(tmp_path):

@@ -15,7 +15,7 @@ from gouraud.io.scene import load_scene, with_overrides
 from tests.conftest import SCENES
 from tests.tolerances import ERROR_MAP_STOP_ATOL
 
-ROW_KEYS = {"method", "time_ms", "triangles_rasterized", "rmse", "max_abs", "highlight_rmse",
+ROW_KEYS = {"method", "time_ms", "triangles_rasterized", "rmse", "max_abs", "highlight_rmse", "psnr_srgb",
             "psnr", "flip", "peak_recovery", "highlight_pixels"}
 
 
@@ -87,9 +87,12 @@ def test_error_map_colours():
     np.testing.assert_allclose(shown[0, 2], stops[-1][1], atol=ERROR_MAP_STOP_ATOL)
 
 
-def test_unknown_method_and_missing_folder(tmp_path):
+def test_unknown_method_and_unusable_folder(tmp_path):
     scene = load_scene(os.path.join(SCENES, "lowpoly_sphere.toml"))
     with pytest.raises(UserError, match="unknown shading"):
         cmp.compare(scene, methods=("gouraud", "blinn"), out_dir=str(tmp_path))
-    with pytest.raises(UserError, match="does not exist"):
-        cmp.compare(scene, out_dir=str(tmp_path / "nope"))
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(UserError, match="not a folder"):
+        cmp.compare(scene, out_dir=str(tmp_path / "file"))
+    with pytest.raises(UserError, match="cannot create"):
+        cmp.compare(scene, out_dir=str(tmp_path / "file" / "sub"))
