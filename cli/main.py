@@ -49,6 +49,30 @@ def _interrupted(exc):
     sys.exit(128 + signal.SIGINT)
 
 
+COMPILE_NOTICE = "compiling kernels (first run only; cached afterwards)..."
+
+
+def _compile_notice():
+    """A timer that says so on stderr when the kernels take long to get ready (compiling on a
+    first run rather than loading from the cache); start() it before, cancel() it after."""
+    return threading.Timer(0.7, lambda: click.echo(COMPILE_NOTICE, err=True))
+
+
+class _QuietProgress:
+    """compare's progress off a terminal: nothing, except the compile notice."""
+
+    def __init__(self):
+        self.notice = None
+
+    def __call__(self, step):
+        if self.notice is not None:
+            self.notice.cancel()
+            self.notice = None
+        if step.startswith("compiling"):
+            self.notice = _compile_notice()
+            self.notice.start()
+
+
 def _fail(message, verbose):
     if verbose:
         import traceback
@@ -116,8 +140,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         api.set_threads(scene.render.threads)
 
         # Say so when the kernels compile rather than load from the cache (a first run).
-        notice = threading.Timer(0.7, lambda: click.echo(
-            "compiling kernels (first run only; cached afterwards)...", err=True))
+        notice = _compile_notice()
         notice.start()
         try:
             compile_ms = api.warm_up(scene)
@@ -198,8 +221,12 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
                                        progress=lambda step: bar.update(1, step),
                                        repeats=repeats, with_flip=flip, warn=notes.append)
             else:
-                rows = api.compare(scene, methods, out_dir, repeats=repeats, with_flip=flip,
-                                   warn=notes.append)
+                quiet = _QuietProgress()
+                try:
+                    rows = api.compare(scene, methods, out_dir, progress=quiet,
+                                       repeats=repeats, with_flip=flip, warn=notes.append)
+                finally:
+                    quiet("done")
     except UserError as exc:
         _fail(str(exc), verbose)
     except KeyboardInterrupt as exc:

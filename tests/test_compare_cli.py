@@ -107,3 +107,32 @@ def test_psnr_srgb_against_numpy(tmp_path):
     assert abs(rows["gouraud"]["psnr_srgb"] - rows["gouraud"]["psnr"]) > 0.1
     assert rows["phong"]["psnr_srgb"] is None
     assert "PSNR sRGB dB" in r.stdout
+
+
+def test_readme_first_command_shows_the_point(tmp_path):
+    """The README's first command, as written (out folder redirected into tmp_path): plain
+    Gouraud loses the lamp's highlight, adaptive recovers it, and the picture the README names
+    is written."""
+    import re
+    import shlex
+
+    from tests.real_meshes import PROJECT
+
+    readme = open(os.path.join(PROJECT, "README.md")).read()
+    line = next(x for x in readme.splitlines() if x.strip().startswith("python -m pip install -e . &&"))
+    args = shlex.split(line.split("&&", 1)[1])
+    assert args[:2] == ["gouraud", "compare"]
+    out_dir = args[args.index("--out-dir") + 1]
+    args[args.index("--out-dir") + 1] = str(tmp_path / out_dir)
+    args[2] = os.path.join(PROJECT, args[2])
+    r = run(*args[1:])
+    assert r.exit_code == 0, r.output
+    stem = os.path.splitext(os.path.basename(args[2]))[0]
+    named = re.search(r"`(" + re.escape(out_dir) + r"/[^`]+_sheet\.png)`", readme).group(1)
+    assert named == f"{out_dir}/{stem}_sheet.png" and (tmp_path / named).exists()
+    rows = {row["method"]: row for row in
+            json.loads((tmp_path / out_dir / f"{stem}_compare.json").read_text())["rows"]}
+    assert rows["gouraud"]["highlight_pixels"] > 1000             # Phong has a real highlight
+    assert rows["gouraud"]["peak_recovery"] < 0.1                  # lost
+    assert rows["adaptive"]["peak_recovery"] > 0.8                 # recovered
+    assert rows["adaptive"]["highlight_rmse"] < 0.25 * rows["gouraud"]["highlight_rmse"]
