@@ -102,6 +102,18 @@ class Camera:
 
 
 @dataclass(frozen=True)
+class Framing:
+    """How a scene without an explicit camera is framed (geometry.camera.auto_camera): the
+    world axis shown upwards, the view direction around it (degrees: azimuth turns the eye
+    about `up` towards the screen's right, elevation raises it towards `up`) and the field of
+    view."""
+    up: tuple = (0.0, 1.0, 0.0)
+    fov_y: float = 40.0
+    azimuth: float = 0.0
+    elevation: float = 0.0
+
+
+@dataclass(frozen=True)
 class Material:
     color: tuple = (0.8, 0.8, 0.8)
     ka: float = 1.0
@@ -145,8 +157,9 @@ class Scene:
     width: int = 800
     height: int = 600
     background: tuple = (0.0, 0.0, 0.0)
-    camera: Camera | None = None     # None: frame the objects automatically
+    camera: Camera | None = None     # None: frame the objects automatically, as `framing` says
     ambient: tuple = (0.05, 0.05, 0.05)   # color * intensity
     lights: tuple = ()
     objects: tuple = ()
     render: RenderSettings = field(default_factory=RenderSettings)
+    framing: Framing = Framing()

@@ -66,7 +66,7 @@ def scene_arrays(scene, active_lights=None):
 def frame_camera(scene, world):
     """The scene's Camera, or one framing the world's bounding box when the scene has none."""
     return scene.camera or auto_camera(world.positions.min(axis=0), world.positions.max(axis=0),
-                                       scene.width / scene.height)
+                                       scene.width / scene.height, scene.framing)
 
 
 def clip_positions(camera, aspect, positions):

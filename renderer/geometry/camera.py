@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from ..types import Camera
+from ..types import Camera, Framing
 
 
 def view_from_world(eye, target, up):
@@ -47,14 +47,42 @@ def world_from_object(translate=(0, 0, 0), rotate_deg=(0, 0, 0), scale=(1, 1, 1)
     return m
 
 
-def auto_camera(lo, hi, aspect, fov_y=40.0):
-    """Camera on +Z looking at the bounding-sphere centre of the box [lo, hi], far enough that the
-    sphere fits the narrower field of view."""
+def framing_basis(framing):
+    """(toward_eye, right, up) unit (3,) float64 vectors of the camera `framing` describes: the
+    direction from the target to the eye, the screen's right and up. With azimuth = elevation
+    = 0 the eye looks along the world axis in front of `up`: for an up axis mostly along Z
+    (Z-up scans, CAD) from -Y, otherwise from +Z (so +Y up gives OpenGL's default view).
+    Caller guarantees a non-zero `up` and |elevation| < 90 (the scene parser checks)."""
+    up = np.asarray(framing.up, np.float64)
+    up = up / np.linalg.norm(up)
+    reference = (np.array([0.0, -1.0, 0.0]) if abs(up[2]) > max(abs(up[0]), abs(up[1]))
+                 else np.array([0.0, 0.0, 1.0]))
+    front = reference - (reference @ up) * up      # never zero: reference is off the up axis
+    front /= np.linalg.norm(front)
+    right0 = np.cross(up, front)
+    az, el = math.radians(framing.azimuth), math.radians(framing.elevation)
+    toward_eye = math.cos(el) * (math.cos(az) * front + math.sin(az) * right0) + math.sin(el) * up
+    right = np.cross(up, toward_eye)
+    right /= np.linalg.norm(right)
+    return toward_eye, right, np.cross(toward_eye, right)
+
+
+def key_light_direction(framing):
+    """(3,) float64 direction a bare mesh's default key light travels: from the upper left, in
+    front of the object as the camera sees it ((1, -1, -1) for the default framing)."""
+    toward_eye, right, up = framing_basis(framing)
+    return right - up - toward_eye
+
+
+def auto_camera(lo, hi, aspect, framing=Framing()):
+    """Camera looking at the bounding-sphere centre of the box [lo, hi] from the direction
+    `framing` gives, far enough that the sphere fits the narrower field of view."""
     centre = (np.asarray(lo) + np.asarray(hi)) / 2.0
     radius = max(float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) / 2.0, 1e-12)
-    half = math.radians(fov_y) / 2.0
+    half = math.radians(framing.fov_y) / 2.0
     half_narrow = min(half, math.atan(math.tan(half) * aspect))
     distance = radius / math.sin(half_narrow) * 1.05  # a 5% margin around the sphere
-    eye = centre + np.array([0.0, 0.0, distance])
-    return Camera(tuple(eye), tuple(centre), (0.0, 1.0, 0.0), fov_y,
+    toward_eye, _, up = framing_basis(framing)
+    eye = centre + distance * toward_eye
+    return Camera(tuple(eye), tuple(centre), tuple(up), framing.fov_y,
                   near=max(distance - radius * 1.5, distance * 1e-3), far=distance + radius * 1.5)

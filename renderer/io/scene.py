@@ -1,6 +1,8 @@
 """Parse and validate scene files (TOML) and build the default scene for a bare mesh file.
 
 Every error names the file and the key (dotted, e.g. `lights[1].direction`) and is a UserError.
+Settings (`--set KEY=VALUE` and the command line's scene flags) are applied to the TOML document
+before validation, so they are checked exactly as the file's own keys are.
 """
 import math
 import os
@@ -10,7 +12,9 @@ import numpy as np
 
 from ..errors import UserError
 from ..modes import SHADING_MODES
-from ..types import Camera, Light, Material, RenderSettings, Scene, SceneObject  # noqa: F401
+from ..geometry.camera import key_light_direction
+from ..types import (Camera, Framing, Light, Material, RenderSettings, Scene,  # noqa: F401
+                     SceneObject)
 
 # Upper bound of every colour component, intensity and ka/kd/ks. Images are float32 (max
 # 3.4e38): a product of a few such factors must stay far inside it, and no real scene needs a
@@ -25,8 +29,13 @@ MAX_COORD = 1e12
 OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits", "error")
 
 
-# Default key light for auto-framed meshes: from the upper left, in front, towards the origin.
+# Default key light for a bare mesh with the default framing: from the upper left, in front,
+# towards the origin (it turns with --up, --azimuth and --elevation: key_light_direction).
 KEY_LIGHT = Light("directional", (1.0, -1.0, -1.0), (1.0, 1.0, 1.0), 1.0)
+
+# --up choices: the world axis shown upwards.
+UP_AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0),
+           "-y": (0.0, -1.0, 0.0), "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
 
 
 class _Checker:
@@ -112,15 +121,22 @@ def _nonzero(check, v, key):
     return v
 
 
-def parse_scene_text(text, path):
-    """Scene from TOML text; `path` names the file in messages and anchors relative mesh paths."""
+def parse_scene_text(text, path, settings=()):
+    """Scene from TOML text; `path` names the file in messages and anchors relative mesh paths.
+    settings: (dotted key, value) pairs applied first (apply_settings)."""
     import tomllib  # here, not at the top: a bare mesh file (the common case) needs no TOML
 
-    check = _Checker(path)
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: TOML syntax error: {exc}") from None
+    apply_settings(doc, settings, path)
+    return parse_scene_doc(doc, path)
+
+
+def parse_scene_doc(doc, path):
+    """Scene from a TOML document (dict), validated; `path` as for parse_scene_text."""
+    check = _Checker(path)
     check.table(doc, "", ["image", "camera", "ambient", "lights", "objects", "render"])
     base = os.path.dirname(os.path.abspath(path))
     scene = Scene(source=path)
@@ -130,26 +146,45 @@ def parse_scene_text(text, path):
     height = check.integer(image.get("height", scene.height), "image.height", 1, 16384)
     background = check.color(image.get("background", list(scene.background)), "image.background")
 
-    camera = None
+    camera, framing = None, Framing()
     if "camera" in doc:
-        c = check.table(doc["camera"], "camera", ["eye", "target", "up", "fov_y", "near", "far"])
-        for k in ("eye", "target"):
-            if k not in c:
-                check.fail(f"camera.{k}", "missing (required in [camera])")
-        eye = check.vec3(c["eye"], "camera.eye")
-        target = check.vec3(c["target"], "camera.target")
+        c = check.table(doc["camera"], "camera", ["eye", "target", "up", "fov_y", "near", "far",
+                                                  "azimuth", "elevation"])
         up = _nonzero(check, check.vec3(c.get("up", [0.0, 1.0, 0.0]), "camera.up"), "camera.up")
-        view = np.subtract(target, eye)
-        if np.linalg.norm(view) == 0.0:
-            check.fail("camera.target", "equals camera.eye; the camera has no view direction")
-        if np.linalg.norm(np.cross(view / np.linalg.norm(view), np.asarray(up) / np.linalg.norm(up))) < 1e-9:
-            check.fail("camera.up", "is parallel to the view direction (target - eye)")
         fov = check.number(c.get("fov_y", 40.0), "camera.fov_y", 0.0, 180.0, True, True)
-        near = check.number(c.get("near", 0.1), "camera.near", 0.0, lo_open=True)
-        far = check.number(c.get("far", 100.0), "camera.far", 0.0, lo_open=True)
-        if near >= far:
-            check.fail("camera.near", f"must be less than camera.far ({near:g} >= {far:g})")
-        camera = Camera(eye, target, up, fov, near, far)
+        if "eye" not in c and "target" not in c:
+            # No eye or target: framed automatically, from the direction the angles give.
+            for k in ("near", "far"):
+                if k in c:
+                    check.fail(f"camera.{k}", "is set automatically for a framed camera "
+                                              "(give camera.eye and camera.target to set it)")
+            framing = Framing(
+                up, fov,
+                check.number(c.get("azimuth", 0.0), "camera.azimuth", -360.0, 360.0),
+                check.number(c.get("elevation", 0.0), "camera.elevation", -90.0, 90.0,
+                             True, True))
+        else:
+            for k in ("eye", "target"):
+                if k not in c:
+                    check.fail(f"camera.{k}", "missing (give both camera.eye and camera.target, "
+                                              "or neither to frame the objects automatically)")
+            for k in ("azimuth", "elevation"):
+                if k in c:
+                    check.fail(f"camera.{k}", "only for a camera framed automatically (this "
+                                              "scene gives camera.eye and camera.target)")
+            eye = check.vec3(c["eye"], "camera.eye")
+            target = check.vec3(c["target"], "camera.target")
+            view = np.subtract(target, eye)
+            if np.linalg.norm(view) == 0.0:
+                check.fail("camera.target", "equals camera.eye; the camera has no view direction")
+            if np.linalg.norm(np.cross(view / np.linalg.norm(view),
+                                       np.asarray(up) / np.linalg.norm(up))) < 1e-9:
+                check.fail("camera.up", "is parallel to the view direction (target - eye)")
+            near = check.number(c.get("near", 0.1), "camera.near", 0.0, lo_open=True)
+            far = check.number(c.get("far", 100.0), "camera.far", 0.0, lo_open=True)
+            if near >= far:
+                check.fail("camera.near", f"must be less than camera.far ({near:g} >= {far:g})")
+            camera = Camera(eye, target, up, fov, near, far)
 
     a = check.table(doc.get("ambient", {}), "ambient", ["color", "intensity"])
     ambient_color = check.color(a.get("color", [1.0, 1.0, 1.0]), "ambient.color")
@@ -207,7 +242,7 @@ def parse_scene_text(text, path):
 
     render = _render_settings(check, doc.get("render", {}))
     return Scene(path, width, height, background, camera, ambient, tuple(lights), tuple(objects),
-                 render)
+                 render, framing)
 
 
 def _material(check, raw, key):
@@ -247,8 +282,8 @@ def _render_settings(check, raw):
         outputs=outputs)
 
 
-def load_scene(path):
-    """Scene from a TOML file."""
+def load_scene(path, settings=()):
+    """Scene from a TOML file; settings as for apply_settings."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise UserError(f"{path}: no such file")
@@ -262,14 +297,128 @@ def load_scene(path):
         raise UserError(f"{path}: cannot read ({exc.strerror})") from None
     except UnicodeDecodeError:
         raise UserError(f"{path}: not UTF-8 text, so not a TOML scene file") from None
-    return parse_scene_text(text, path)
+    return parse_scene_text(text, path, settings)
 
 
-def scene_for_mesh(mesh_path):
-    """The default scene for a bare mesh file: default material, key light from the upper left,
-    camera framed automatically (camera=None)."""
+def scene_for_mesh(mesh_path, settings=()):
+    """The default scene for a bare mesh file: default material, camera framed automatically
+    (camera=None), a key light from the upper left as that camera sees it. settings as for
+    apply_settings, on the document {"objects": [{"mesh": path}]}; settings of `lights...` see
+    the key light as lights[0] (so `lights[0].intensity=2` brightens it, `lights=[...]`
+    replaces it)."""
     path = os.path.abspath(os.fspath(mesh_path))
-    return Scene(source=path, lights=(KEY_LIGHT,), objects=(SceneObject(path),))
+    doc = {"objects": [{"mesh": path}]}
+    light_settings = [(k, v) for k, v in settings if _key_steps(k)[0][0] == "lights"]
+    apply_settings(doc, [(k, v) for k, v in settings if _key_steps(k)[0][0] != "lights"], path)
+    scene = parse_scene_doc(doc, path)
+    key_light = replace(KEY_LIGHT, vector=tuple(float(x)
+                                               for x in key_light_direction(scene.framing)))
+    if not light_settings:
+        return replace(scene, lights=(key_light,))
+    doc["lights"] = [{"type": "directional", "direction": list(key_light.vector),
+                      "color": list(key_light.color), "intensity": key_light.intensity}]
+    apply_settings(doc, light_settings, path)
+    return parse_scene_doc(doc, path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings: dotted keys with values, applied to the TOML document before it is validated
+# ---------------------------------------------------------------------------------------------
+
+def parse_setting(text):
+    """(dotted key, value) from "KEY=VALUE" (`--set`). VALUE is a TOML value (0.5, true,
+    [1, 0, 0], "text", {type = "point", position = [0, 2, 0]}); a bare word that is not one is
+    taken as a string (so render.shading=phong needs no quotes). UserError naming the setting
+    if it has no '=', no key, or a value that is not TOML."""
+    import tomllib
+
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key:
+        raise UserError(f"--set {text}: expected KEY=VALUE, e.g. render.q=0.01")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        if not raw or any(ch in raw for ch in "[]{}\"=,"):
+            raise UserError(f"--set {key}: cannot read the value '{raw}' (give a TOML value: "
+                            "0.5, true, [1, 0, 0], \"text\")") from None
+        value = raw
+    return key, value
+
+
+def _key_steps(key):
+    """[(name, index)] of a dotted key: index an int, "*" (every entry) or None."""
+    import re
+
+    steps = []
+    for part in key.split("."):
+        m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+|\*)\])?", part)
+        if m is None:
+            raise UserError(f"--set {key}: '{part}' is not a key name (keys look like "
+                            "render.q, lights[0].direction or objects[*].material.ks)")
+        index = m.group(2)
+        steps.append((m.group(1), None if index is None else
+                      "*" if index == "*" else int(index)))
+    return steps
+
+
+def apply_settings(doc, settings, path):
+    """Set each (dotted key, value) of settings in the TOML document doc (a dict, changed in
+    place), in order, creating the tables on the way. `lights[1]` is an entry of an array of
+    tables (the next free index appends one), `objects[*]` every entry. Only the structure is
+    checked here (names and indices); the values are checked with the rest of the scene."""
+    for key, value in settings:
+        steps = _key_steps(key)
+        targets = [doc]
+        for depth, (name, index) in enumerate(steps):
+            last = depth == len(steps) - 1
+            where = ".".join(n if i is None else f"{n}[{i}]" for n, i in steps[:depth + 1])
+            following = []
+            for table in targets:
+                if not isinstance(table, dict):
+                    raise UserError(f"{path}: {where}: cannot set a key inside "
+                                    f"{_kind(table)}")
+                if index is None:
+                    if last:
+                        table[name] = value
+                    else:
+                        following.append(table.setdefault(name, {}))
+                    continue
+                entries = table.setdefault(name, [])
+                if not isinstance(entries, list):
+                    raise UserError(f"{path}: {where}: {name} is not an array of tables")
+                if index == "*":
+                    chosen = list(range(len(entries)))
+                elif index < len(entries):
+                    chosen = [index]
+                elif index == len(entries):
+                    entries.append({})
+                    chosen = [index]
+                else:
+                    raise UserError(f"{path}: {where}: no such entry ({name} has "
+                                    f"{len(entries)}; the next one is {name}[{len(entries)}])")
+                for i in chosen:
+                    if last:
+                        entries[i] = value
+                    else:
+                        following.append(entries[i])
+            targets = following
+
+
+def flag_settings(up=None, azimuth=None, elevation=None, fov=None, background=None, color=None,
+                  ks=None, shininess=None, light_dir=None):
+    """The (dotted key, value) settings of the command line's scene flags (None: not given):
+    up one of UP_AXES; colours and light_dir sequences of 3 numbers. light_dir replaces the
+    scene's lights with one white directional light travelling that way; the material flags
+    apply to every object."""
+    pairs = [("camera.up", list(UP_AXES[up]) if up else None),
+             ("camera.azimuth", azimuth), ("camera.elevation", elevation),
+             ("camera.fov_y", fov), ("image.background", background),
+             ("objects[*].material.color", color), ("objects[*].material.ks", ks),
+             ("objects[*].material.shininess", shininess),
+             ("lights", None if light_dir is None else
+              [{"type": "directional", "direction": list(light_dir)}])]
+    return [(k, list(v) if isinstance(v, tuple) else v) for k, v in pairs if v is not None]
 
 
 def with_overrides(scene, **overrides):
