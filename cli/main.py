@@ -194,7 +194,12 @@ def main(ctx):
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
 @click.option("--depth", "depth_path", type=click.Path(dir_okay=False),
-              help="Also write the depth buffer (window depth 0..1; EXR keeps it exact).")
+              help="Also write depth: one 32-bit float channel named Z in EXR or TIFF. "
+                   "Default (--depth-kind camera): linear camera-space depth, the distance from "
+                   "the eye along the view axis in scene units, 0 where nothing was drawn.")
+@click.option("--depth-kind", type=click.Choice(["camera", "window"]),
+              help="What --depth writes (render.depth_kind) [default: camera]; window: OpenGL "
+                   "window depth, NDC z mapped to 0..1, 1 where nothing was drawn (also 8-bit).")
 @click.option("--normals", "normals_path", type=click.Path(dir_okay=False),
               help="Also write per-pixel world normals (EXR: -1..1; 8-bit: mapped to 0..1).")
 @click.option("--error-map", type=click.Path(dir_okay=False),
@@ -204,8 +209,8 @@ def main(ctx):
 @scene_options
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
-           stats_json, debug_splits, depth_path, normals_path, error_map, explain, settings,
-           verbose, **scene_flags):
+           stats_json, debug_splits, depth_path, depth_kind, normals_path, error_map, explain,
+           settings, verbose, **scene_flags):
     """Render INPUT (a scene TOML or a mesh file) to an image."""
     from gouraud import api
     from gouraud.errors import UserError
@@ -216,7 +221,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
                                    ("normals", normals_path), ("error", error_map)) if v}
         scene = api.with_overrides(scene, width=width, height=height, shading=shading,
                                    threads=threads, q=q, max_depth=max_depth,
-                                   cull_backfaces=cull_backfaces,
+                                   cull_backfaces=cull_backfaces, depth_kind=depth_kind,
                                    outputs=scene.render.outputs + tuple(flags))
         if output is None:
             output = os.path.splitext(os.path.basename(input_path))[0] + ".png"

@@ -82,7 +82,7 @@ def write_outputs(result, image_path, extra_outputs=None):
             float_format = os.path.splitext(path)[1].lower() in FLOAT_EXTENSIONS
             if kind == "normals" and not float_format:
                 values = values * 0.5 + 0.5  # [-1, 1] -> [0, 1] for 8-bit files
-            write_image(path, values, data=True)
+            write_image(path, values, data=True, channel_names=CHANNELS.get(kind))
         else:
             write_image(path, values)
     return (time.perf_counter() - t) * 1e3
@@ -90,6 +90,9 @@ def write_outputs(result, image_path, extra_outputs=None):
 
 # Outputs holding data, not pictures: written without the sRGB curve.
 DATA_OUTPUTS = ("depth", "normals")
+# Channel names of the data outputs in their files (depth in Z, as renderers and readers of
+# EXR depth expect).
+CHANNELS = {"depth": ("Z",)}
 FLOAT_EXTENSIONS = {".exr", ".tif", ".tiff", ".hdr", ".pfm"}
 # Default file for an output requested in the scene's [render] outputs but not on the command
 # line: the colour image's stem plus this suffix.
@@ -105,6 +108,11 @@ def output_paths(scene, image_path, flags):
     for kind in scene.render.outputs:
         if kind != "color":
             paths[kind] = flags.get(kind) or stem + DEFAULT_SUFFIX[kind]
+    depth = paths.get("depth")
+    if (depth and scene.render.depth_kind == "camera"
+            and os.path.splitext(depth)[1].lower() not in FLOAT_EXTENSIONS):
+        raise UserError(f"{depth}: camera-space depth needs a float image format (.exr, .tif); "
+                        "give one, or --depth-kind window for 0..1 window depth")
     return paths
 
 

@@ -62,7 +62,7 @@ def render(scene, world=None, keep_visibility=False, out=None):
         with _stage(timings, "outputs"):
             vis = rasterize(tris, width, height, bins)
     reference = render_reference(scene, source) if plan.phong_reference else None
-    extras = extra_outputs(plan, scene, image, vis, world, split, reference)
+    extras = extra_outputs(plan, scene, image, vis, world, split, reference, camera)
     timings["total"] = (time.perf_counter() - t_start) * 1e3
     stats = render_stats(scene, plan, camera, source, split, lighting, tris, covered, timings)
     return RenderResult(image, stats, warnings, extras)

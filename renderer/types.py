@@ -149,6 +149,7 @@ class RenderSettings:
     threads: int | None = None       # None: all cores
     cull_backfaces: bool = False
     outputs: tuple = ("color",)
+    depth_kind: str = "camera"       # the depth output: "camera" (linear) or "window" (0..1)
 
 
 @dataclass(frozen=True)

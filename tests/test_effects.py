@@ -93,8 +93,9 @@ def test_requested_outputs_appear_and_others_do_not(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["a.png", "d.exr", "e.png", "n.exr", "s.png", "st.json"]
     depth = read_image(str(tmp_path / "d.exr"))
     normals = read_image(str(tmp_path / "n.exr"))
-    assert depth.shape == (48, 64, 1) and 0 < depth.min() < 1 and depth.max() == 1.0
-    covered = depth[..., 0] < 1
+    # Camera-space depth: 0 on background, the eye's distance along the view axis elsewhere.
+    assert depth.shape == (48, 64, 1) and depth.min() == 0.0 and depth.max() > 0.0
+    covered = depth[..., 0] > 0
     np.testing.assert_allclose(np.linalg.norm(normals[covered], axis=1), 1.0,
                                atol=HALF_FLOAT_NORM_ATOL)  # half floats
     import json

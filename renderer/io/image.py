@@ -1,7 +1,8 @@
 """Write images with OpenImageIO (the project's only OpenImageIO import).
 
 The format follows the file extension. Display formats (PNG, JPEG, ...) get 8-bit sRGB-encoded
-values; EXR gets linear half floats, TIFF and HDR linear 32-bit floats. Writes go through
+values; EXR gets linear half floats (data such as depth: 32-bit), TIFF and HDR linear 32-bit
+floats. Writes go through
 io/atomic.py (a temporary file beside the target, renamed into place when complete), so a failed
 write never leaves a partial image or replaces a good one.
 """
@@ -120,9 +121,11 @@ def check_writable(path):
         raise UserError(f"{path}: OpenImageIO cannot write '{ext}' files")
 
 
-def write_image(path, rgb, data=False):
+def write_image(path, rgb, data=False, channel_names=None):
     """Write (H, W, C) float linear image to path; format by extension. data=True writes values
-    as they are (depth, normals): floats unchanged, 8-bit formats without the sRGB curve."""
+    as they are (depth, normals): floats unchanged and as 32-bit floats in EXR too (half floats
+    keep 11 bits: 4 cm steps at 10 units of depth), 8-bit formats without the sRGB curve.
+    channel_names: C names for the file's channels (e.g. ("Z",)); default OpenImageIO's."""
     import OpenImageIO as oiio
 
     path = os.fspath(path)
@@ -130,7 +133,7 @@ def write_image(path, rgb, data=False):
     ext = os.path.splitext(path)[1].lower()
     height, width, channels = rgb.shape
     if ext in LINEAR_HALF:
-        pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.HALF
+        pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.FLOAT if data else oiio.HALF
     elif ext in LINEAR_FLOAT:
         pixels, fmt = np.ascontiguousarray(rgb, np.float32), oiio.FLOAT
     elif data:
@@ -138,6 +141,8 @@ def write_image(path, rgb, data=False):
     else:
         pixels, fmt = to_8bit(rgb), oiio.UINT8
     spec = oiio.ImageSpec(width, height, channels, fmt)
+    if channel_names is not None:
+        spec.channelnames = tuple(channel_names)
     if not data:
         spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
     if ext == ".png":

@@ -27,6 +27,8 @@ MAX_FACTOR = 1e6
 MAX_COORD = 1e12
 
 OUTPUT_KINDS = ("color", "depth", "normals", "debug_splits", "error")
+# The depth output: linear camera-space depth, or OpenGL's window depth in [0, 1].
+DEPTH_KINDS = ("camera", "window")
 
 
 # Default key light for a bare mesh with the default framing: from the upper left, in front,
@@ -262,7 +264,7 @@ def _material(check, raw, key):
 
 def _render_settings(check, raw):
     r = check.table(raw, "render", ["shading", "q", "max_depth", "threads", "cull_backfaces",
-                                    "outputs"])
+                                    "outputs", "depth_kind"])
     d = RenderSettings()
     outputs = r.get("outputs", list(d.outputs))
     if not isinstance(outputs, list):
@@ -279,7 +281,9 @@ def _render_settings(check, raw):
         threads=(check.integer(r["threads"], "render.threads", 1, 1024) if "threads" in r else None),
         cull_backfaces=check.boolean(r.get("cull_backfaces", d.cull_backfaces),
                                      "render.cull_backfaces"),
-        outputs=outputs)
+        outputs=outputs,
+        depth_kind=check.choice(r.get("depth_kind", d.depth_kind), "render.depth_kind",
+                                DEPTH_KINDS))
 
 
 def load_scene(path, settings=()):
@@ -425,7 +429,8 @@ def with_overrides(scene, **overrides):
     """Scene with command-line values replacing the file's; None means not given."""
     image = {k: v for k, v in overrides.items() if k in ("width", "height") and v is not None}
     render = {k: v for k, v in overrides.items()
-              if k in ("shading", "q", "max_depth", "threads", "cull_backfaces", "outputs")
+              if k in ("shading", "q", "max_depth", "threads", "cull_backfaces", "outputs",
+                       "depth_kind")
               and v is not None}
     if "outputs" in render:
         render["outputs"] = tuple(dict.fromkeys(("color",) + tuple(render["outputs"])))
