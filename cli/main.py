@@ -9,7 +9,24 @@ import click
 from gouraud.modes import DEFAULT_MODE, ROWS
 
 MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
-SHADING_HELP = (f"Shading mode (default {DEFAULT_MODE}): "
+
+# Defaults as the help states them (a scene file's own values come first). Kept equal to
+# gouraud.types' defaults and highlight.DEFAULT_REFINE_DEPTH by tests/test_help.py; written
+# out here so that --help does not import numpy or Numba.
+DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_Q, DEFAULT_MAX_DEPTH = 800, 600, 0.02, 6
+
+RENDER_EXAMPLES = """\b
+Examples:
+  gouraud render scenes/lowpoly_sphere.toml -o sphere.png --shading adaptive
+  gouraud render scan.ply --up +z --azimuth 30 --elevation 20 --ks 0.6 --shininess 120
+  gouraud render model.obj --set render.q=0.01 --depth depth.exr --stats-json stats.json
+"""
+COMPARE_EXAMPLES = """\b
+Examples:
+  gouraud compare scenes/floor_lamp.toml --out-dir first_look
+  gouraud compare scan.ply --up +z --methods gouraud,adaptive,phong --width 1920 --height 1080
+"""
+SHADING_HELP = (f"Shading mode [default: the scene's, else {DEFAULT_MODE}]: "
                 + "; ".join(f"{m.name} ({m.help})" for m in ROWS) + ".")
 
 
@@ -166,7 +183,9 @@ def _fail(message, verbose):
     sys.exit(1)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]},
+             epilog="Run 'gouraud COMMAND --help' for a command's options and examples. First "
+                    "try: gouraud compare scenes/floor_lamp.toml --out-dir first_look")
 @click.version_option(package_name="gouraud-highlight")
 @click.pass_context
 def main(ctx):
@@ -176,20 +195,25 @@ def main(ctx):
         ctx.call_on_close(lambda: signal.signal(signal.SIGTERM, previous))
 
 
-@main.command()
+@main.command(epilog=RENDER_EXAMPLES)
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Image to write; the extension picks the format (.png, .jpg, .exr, .tif). "
                    "Default: INPUT's stem + .png in the current folder.")
 @click.option("--shading", type=click.Choice([m.name for m in ROWS]), help=SHADING_HELP)
-@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
-@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@click.option("--width", type=click.IntRange(1, 16384),
+              help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}].")
+@click.option("--height", type=click.IntRange(1, 16384),
+              help=f"Image height in pixels [default: the scene's, else {DEFAULT_HEIGHT}].")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads [default: all cores].")
 @click.option("--q", "q", type=click.FloatRange(min=0.0),
-              help="Highlight threshold for paper/adaptive, in units of pixel value.")
-@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+              help="Highlight threshold for paper/adaptive, in units of pixel value "
+                   f"[default: the scene's, else {DEFAULT_Q}].")
+@click.option("--max-depth", type=click.IntRange(0, 16),
+              help="Refinement passes of adaptive [default: the scene's, else "
+                   f"{DEFAULT_MAX_DEPTH}].")
 @click.option("--cull-backfaces/--no-cull-backfaces", default=None,
-              help="Skip triangles facing away from the camera.")
+              help="Skip triangles facing away from the camera [default: the scene's, else no].")
 @click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
@@ -271,7 +295,7 @@ def _method_list(ctx, param, value):
     return methods
 
 
-@main.command()
+@main.command(epilog=COMPARE_EXAMPLES)
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
 @click.option("--methods", default="gouraud,paper,adaptive,phong", show_default=True,
               callback=_method_list,
@@ -279,11 +303,16 @@ def _method_list(ctx, param, value):
 @click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True,
               help="Folder for the images, error maps, contact sheet and JSON table "
                    "(created if missing).")
-@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
-@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
-@click.option("--q", "q", type=click.FloatRange(min=0.0), help="Highlight threshold.")
-@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+@click.option("--width", type=click.IntRange(1, 16384),
+              help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}].")
+@click.option("--height", type=click.IntRange(1, 16384),
+              help=f"Image height in pixels [default: the scene's, else {DEFAULT_HEIGHT}].")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads [default: all cores].")
+@click.option("--q", "q", type=click.FloatRange(min=0.0),
+              help=f"Highlight threshold [default: the scene's, else {DEFAULT_Q}].")
+@click.option("--max-depth", type=click.IntRange(0, 16),
+              help="Refinement passes of adaptive [default: the scene's, else "
+                   f"{DEFAULT_MAX_DEPTH}].")
 @click.option("--repeats", type=click.IntRange(1, 100), default=3, show_default=True,
               help="Timed renders per method (the median is reported).")
 @click.option("--flip/--no-flip", default=True, show_default=True,
