@@ -303,21 +303,19 @@ def heatmap(records, path):
     plt.close(fig)
 
 
-def pareto_front(points):
-    """Indices of the non-dominated (time, error) points (lower is better in both)."""
-    order = sorted(range(len(points)), key=lambda i: points[i])
-    front, best = [], math.inf
-    for i in order:
-        if points[i][1] < best:
-            front.append(i)
-            best = points[i][1]
-    return front
+def pareto_front(points, reference=None):
+    """plot_common.pareto_front: indices of the non-dominated (time, error) points, without
+    those the reference (phong) beats in both."""
+    from plot_common import pareto_front as front
+
+    return front(points, reference)
 
 
 def pareto(records, path, metric="max_abs_interior"):
     """One panel per mesh: error against phong vs time relative to phong for every method and
     configuration (colour: lights, marker: method (down triangles: extra q values), size:
-    resolution; thin lines join one configuration's methods), the panel's Pareto front dashed."""
+    resolution; thin lines join one configuration's methods), the panel's Pareto front dashed,
+    drawn only through points phong (time 1, error 0) does not beat in both."""
     from matplotlib.ticker import NullFormatter, ScalarFormatter
 
     plt, fig, axes, meshes, lights, res = _panels(records, 3.6, 3.0)
@@ -343,7 +341,7 @@ def pareto(records, path, metric="max_abs_interior"):
             config.sort()
             ax.plot([c[0] for c in config], [c[1] for c in config], color=colour, lw=0.5,
                     alpha=0.5)
-        front = pareto_front(pts)
+        front = pareto_front(pts, reference=(1.0, 0.0))
         if front:
             ax.plot([pts[i][0] for i in front], [pts[i][1] for i in front], "k--", lw=0.8)
         ax.axvline(1.0, color="grey", lw=0.8, ls=":")

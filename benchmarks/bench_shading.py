@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Benchmark every shading method against the Phong reference: time per stage and image error.
 
-    python benchmarks/bench_shading.py            # quick (~2 min on 2 cores)
+    python benchmarks/bench_shading.py            # quick (duration: benchmarks/README.md's block)
     python benchmarks/bench_shading.py --full     # every sweep (long: tens of minutes)
     python benchmarks/bench_shading.py --tiny     # seconds; what the test suite runs
 
@@ -48,9 +48,11 @@ import time
 import click
 import numpy as np
 
-PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if PROJECT not in sys.path:
-    sys.path.insert(0, PROJECT)
+HERE = os.path.dirname(os.path.abspath(__file__))
+PROJECT = os.path.dirname(HERE)
+for _path in (PROJECT, HERE):
+    if _path not in sys.path:
+        sys.path.insert(0, _path)
 
 from gouraud import metrics  # noqa: E402
 from gouraud.compare import without_specular  # noqa: E402
@@ -62,6 +64,10 @@ from gouraud.world import with_edge_table  # noqa: E402
 from gouraud.geometry.subdivide import uniform_subdivide  # noqa: E402
 from gouraud.io.atomic import write_bytes, write_text  # noqa: E402
 from tests.real_meshes import mesh_path, meshes_dir  # noqa: E402
+from plot_common import (pareto_front as _pareto_front, text_overlaps,  # noqa: E402, F401
+                         texts_outside, tidy_log_axes)
+from readme_block import write_figures_block  # noqa: E402
+from bench_split import run_context  # noqa: E402
 
 SCENES = os.path.join(PROJECT, "scenes")
 SHARED_MESHES = meshes_dir()  # GOURAUD_TEST_MESHES, default ../shared/meshes
@@ -422,11 +428,14 @@ def header(config, compile_ms, argv, load_before):
                        "(no highlight) or not computed (flip above flip_max_pixels)"])
 
 
-def run_benchmark(config, out_dir, argv=None, plots=True, progress=True):
+def run_benchmark(config, out_dir, argv=None, plots=True, progress=True, readme=None):
     """Run every case of `config`, write results.jsonl, results.md and plots to out_dir, print
-    the target report; returns (header, records)."""
+    the target report; with readme (a path), also write this run's figures block there
+    (readme_block.py). Returns (header, records)."""
     import numba
 
+    started = time.perf_counter()
+    context = run_context(argv or sys.argv, numba.get_num_threads())
     os.makedirs(out_dir, exist_ok=True)
     cases = config["cases"]
     threads_before = numba.get_num_threads()
@@ -448,7 +457,8 @@ def run_benchmark(config, out_dir, argv=None, plots=True, progress=True):
     write_text(os.path.join(out_dir, "results.jsonl"),
                "".join(json.dumps(_jsonable(rec), allow_nan=False) + "\n"
                        for rec in [head] + records))
-    report = target_report(records)
+    verdicts = []
+    report = target_report(records, verdicts)
     before = head["load_average_before"]
     if before and before[0] > 0.5:
         # Only the load before the run says something about other processes; the load after
@@ -458,8 +468,36 @@ def run_benchmark(config, out_dir, argv=None, plots=True, progress=True):
     write_text(os.path.join(out_dir, "results.md"), markdown(head, records, report))
     if plots:
         make_plots(records, os.path.join(out_dir, "plots"))
+    if readme:
+        context["duration_s"] = time.perf_counter() - started
+        write_figures_block(f"bench_shading-{config['name']}", context, verdicts,
+                            readme_body(records), readme=readme)
     print(report)
     return head, records
+
+
+def readme_body(records):
+    """The README block's table: per case of the meshes sweep, each method's median total ms
+    and highlight RMSE against phong."""
+    cases = {k: v for k, v in _by_case(records).items()
+             if next(iter(v.values()))["sweep"] == "meshes"}
+    if not cases:
+        return ""
+    methods = list(dict.fromkeys(r["method"] for v in cases.values() for r in v.values()))
+    first = next(iter(next(iter(cases.values())).values()))
+    lines = [f"{first['width']}x{first['height']}, median total ms per render (no compile, no "
+             "I/O) / highlight RMSE against phong (- : no highlight):", "",
+             "| case | tris | " + " | ".join(methods) + " |",
+             "|---|---:|" + "---:|" * len(methods)]
+    for key, by_method in cases.items():
+        cells = []
+        for m in methods:
+            r = by_method.get(m)
+            cells.append("" if r is None else
+                         f"{_total(r):.1f} / {_fmt(r['errors']['highlight_rmse'], '.3f')}")
+        tris = next(iter(by_method.values()))["triangles_in"]
+        lines.append(f"| {_short(key)} | {tris} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 class _NoBar:
@@ -526,10 +564,12 @@ def _fmt(v, spec=".3g"):
     return "-" if v is None else format(v, spec)
 
 
-def target_report(records):
-    """The issue's targets checked on this run's records, as text."""
+def target_report(records, verdicts_out=None):
+    """The issue's targets checked on this run's records, as text. verdicts_out: a list that
+    gets one (description, met: True / False / None, detail) per target, for the README block."""
     lines = ["Targets (every ratio from medians measured in this run, same case):"]
     cases = _by_case(records)
+    summary = verdicts_out if verdicts_out is not None else []
 
     lines.append(f"1. adaptive total <= {TARGET_ADAPTIVE_VS_GOURAUD} x gouraud at 1920x1080 on "
                  "every shared mesh:")
@@ -546,6 +586,8 @@ def target_report(records):
                      f" / gouraud {_total(g):7.1f} ms = {ratio:5.2f}x  {'PASS' if ok else 'FAIL'}")
     lines.append(_overall(verdicts, "no shared mesh at 1920x1080 in this run "
                                     "(GOURAUD_TEST_MESHES absent?)"))
+    summary.append(_verdict(f"1. adaptive total <= {TARGET_ADAPTIVE_VS_GOURAUD} x gouraud at "
+                            "1920x1080 on every shared mesh", verdicts))
 
     lines.append(f"2. phong / adaptive >= {TARGET_PHONG_OVER_ADAPTIVE} at >= 1920x1080 on meshes "
                  f"< {TARGET_SMALL_MESH} triangles, with adaptive highlight RMSE <= "
@@ -567,7 +609,11 @@ def target_report(records):
                      f"({'ok' if ok_hl else 'no' if hl is not None else 'no highlight'})"
                      f"  {'PASS' if ok_speed and ok_hl else 'FAIL'}")
     lines.append(_overall(verdicts, "no qualifying case in this run"))
+    summary.append(_verdict(f"2. phong / adaptive >= {TARGET_PHONG_OVER_ADAPTIVE} at >= "
+                            f"1920x1080 on meshes < {TARGET_SMALL_MESH} triangles, adaptive "
+                            f"highlight RMSE <= {TARGET_HIGHLIGHT_RATIO} x gouraud's", verdicts))
 
+    slope_verdicts = []
     lines.append(f"3. log-log slopes near 1 (band {SLOPE_BAND[0]}..{SLOPE_BAND[1]}, judged on "
                  "top3); 'all' fits every size, 'top3' the three largest (fixed per-frame costs "
                  "flatten the low end):")
@@ -582,10 +628,22 @@ def target_report(records):
             s_all = fit_slope(xs_sorted, ts_sorted)
             s_top = fit_slope(xs_sorted[-3:], ts_sorted[-3:])
             near = s_top is not None and SLOPE_BAND[0] <= s_top <= SLOPE_BAND[1]
+            slope_verdicts.append(near)
             lines.append(f"   {what:<17} [{group}] {method:<16} all {_fmt(s_all, '5.2f')}  "
                          f"top3 {_fmt(s_top, '5.2f')}  over {min(xs):.3g}..{max(xs):.3g}"
                          f"  {'near 1' if near else 'not near 1'}")
+    summary.append(_verdict(f"3. log-log slopes of time against triangles and pixels within "
+                            f"{SLOPE_BAND[0]}..{SLOPE_BAND[1]} (three largest sizes)",
+                            slope_verdicts, unit="series"))
     return "\n".join(lines) + "\n"
+
+
+def _verdict(description, verdicts, unit="cases"):
+    """(description, met, detail) for the README block: met when every case meets it, None
+    when nothing was measured."""
+    if not verdicts:
+        return description, None, "nothing measured in this run"
+    return description, all(verdicts), f"{sum(verdicts)}/{len(verdicts)} {unit} meet it"
 
 
 def _overall(verdicts, missing):
@@ -627,16 +685,10 @@ def markdown(head, records, report):
 
 # ---- Plots ----------------------------------------------------------------------------------
 
-def pareto_front(points):
-    """Indices of the non-dominated (time, error) points: no other point is both faster and
-    at most as wrong. Points with a missing error are skipped."""
-    idx = sorted((i for i, (t, e) in enumerate(points) if e is not None), key=lambda i: points[i])
-    front, best = [], math.inf
-    for i in idx:
-        if points[i][1] < best:
-            front.append(i)
-            best = points[i][1]
-    return front
+def pareto_front(points, reference=None):
+    """plot_common.pareto_front: the non-dominated (time, error) points, without those the
+    reference (Phong) beats in both."""
+    return _pareto_front(points, reference)
 
 
 def _save(fig, path):
@@ -649,100 +701,153 @@ def _save(fig, path):
     write_bytes(path, buf.getbuffer())
 
 
+def _method_styles(records):
+    """{method: (colour, marker)}, the same in every plot of a run."""
+    markers = "osD^v<>Ph*X"
+    methods = list(dict.fromkeys(r["method"] for r in records))
+    return {m: (f"C{i % 10}", markers[i % len(markers)]) for i, m in enumerate(methods)}
+
+
+def plot_error_vs_time(records, metric, name):
+    """Figure: one panel per case, each method's median time against its error vs Phong;
+    filled markers on the Pareto front (dashed), hollow ones beaten by Phong (dotted line:
+    Phong's time, error 0) or by another method. One legend for the figure, no point labels."""
+    import matplotlib.pyplot as plt
+
+    cases = _by_case(records)
+    styles = _method_styles(records)
+    shown = [k for k, v in cases.items() if next(iter(v.values()))["sweep"] in
+             ("meshes", "adaptive-params")]
+    cols = min(3, max(1, len(shown)))
+    rows = max(1, math.ceil(len(shown) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(max(4.6 * cols, 8.0), 3.6 * rows + 1.2),
+                             squeeze=False, layout="constrained")
+    used = set()
+    for ax, key in zip(axes.flat, shown):
+        recs = [r for r in cases[key].values() if r["method"] != "phong"]
+        pts = [(_total(r), r["errors"][metric]) for r in recs]
+        phong = cases[key].get("phong")
+        reference = (_total(phong), 0.0) if phong else None
+        front = pareto_front(pts, reference)
+        for i, (r, (t, e)) in enumerate(zip(recs, pts)):
+            if e is None:
+                continue
+            colour, marker = styles[r["method"]]
+            used.add(r["method"])
+            ax.scatter(t, max(e, 1e-6), marker=marker, s=42, zorder=3, linewidths=1.4,
+                       facecolors=colour if i in front else "none", edgecolors=colour)
+        if front:
+            ax.plot([pts[i][0] for i in front], [max(pts[i][1], 1e-6) for i in front],
+                    "--", color="0.3", lw=1.0)
+        if phong:
+            ax.axvline(_total(phong), color="grey", lw=1.0, ls=":")
+        if any(e is not None for _, e in pts):
+            ax.set_yscale("log")
+        else:
+            ax.text(0.5, 0.5, f"no {name}\n(no highlight)", ha="center", va="center",
+                    transform=ax.transAxes, fontsize=9)
+        ax.tick_params(labelsize=8)
+        tidy_log_axes(ax)
+        ax.set_title(_short(key), fontsize=9)
+        ax.set_xlabel("median time, ms", fontsize=8)
+        ax.set_ylabel(f"{name} vs phong", fontsize=8)
+    for ax in list(axes.flat)[len(shown):]:
+        ax.axis("off")
+    handles = [plt.Line2D([], [], marker=styles[m][1], ls="", color=styles[m][0],
+                          markerfacecolor=styles[m][0], label=m) for m in styles if m in used]
+    handles += [plt.Line2D([], [], ls="--", color="0.3", label="Pareto front (filled)"),
+                plt.Line2D([], [], ls=":", color="grey", label="phong's time (error 0)")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4),
+               fontsize=8, frameon=False)
+    fig.suptitle(f"{name} against time per case\n(filled: on the Pareto front; hollow: beaten "
+                 "by phong or another method)", fontsize=10)
+    return fig
+
+
+def plot_scaling(records, sweep, x_key, xlabel):
+    """Figure: median time against x_key, log-log, one panel per group, slopes in the legend;
+    None when the run has no such sweep."""
+    import matplotlib.pyplot as plt
+
+    series = scaling_series(records, sweep, x_key)
+    if not series:
+        return None
+    groups = sorted({g for g, _ in series})
+    fig, axes = plt.subplots(1, len(groups), figsize=(6.2 * len(groups), 4.8), squeeze=False,
+                             layout="constrained")
+    for ax, group in zip(axes.flat, groups):
+        for (g, method), (xs, ts) in sorted(series.items()):
+            if g != group:
+                continue
+            order = np.argsort(xs)
+            xs_s, ts_s = np.asarray(xs)[order], np.asarray(ts)[order]
+            slope, top = fit_slope(xs_s, ts_s), fit_slope(xs_s[-3:], ts_s[-3:])
+            ax.plot(xs_s, ts_s, "o-", label=f"{method}: slope {_fmt(slope, '.2f')} "
+                                            f"(top 3: {_fmt(top, '.2f')})")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel, fontsize=9)
+        ax.set_ylabel("median time, ms", fontsize=9)
+        ax.set_title(group, fontsize=10)
+        ax.tick_params(which="both", labelsize=8)
+        tidy_log_axes(ax)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Time against {xlabel} ({sweep} sweep, log-log)", fontsize=11)
+    return fig
+
+
+def plot_speedup(records):
+    """Figure: each method's speed-up against Phong (phong ms / method ms) per case, as a dot
+    plot (one row per case, names read left to right, one marker per method); None without
+    Phong."""
+    import matplotlib.pyplot as plt
+
+    cases = _by_case(records)
+    keys = [k for k, v in cases.items() if "phong" in v]
+    methods = list(dict.fromkeys(r["method"] for r in records if r["method"] != "phong"))
+    if not (keys and methods):
+        return None
+    styles = _method_styles(records)
+    fig, ax = plt.subplots(figsize=(9.0, 1.8 + 0.3 * len(keys)), layout="constrained")
+    for method in methods:
+        rows = [i for i, k in enumerate(keys) if method in cases[k]]
+        xs = [cases[keys[i]][method]["speedup_vs_phong"] for i in rows]
+        colour, marker = styles[method]
+        ax.scatter(xs, rows, marker=marker, color=colour, s=36, label=method, zorder=3)
+    ax.axvline(1.0, color="k", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yticks(range(len(keys)))
+    ax.set_yticklabels([_short(k) for k in keys], fontsize=8)
+    ax.set_ylim(len(keys) - 0.5, -0.5)
+    ax.grid(axis="y", color="0.9", zorder=0)
+    ax.set_xlabel("speed-up vs phong (phong ms / method ms; right of the line: faster than "
+                  "phong)", fontsize=9)
+    ax.tick_params(axis="x", which="both", labelsize=8)
+    tidy_log_axes(ax)
+    ax.set_title("Speed-up against phong per case", fontsize=11)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", fontsize=8,
+               ncol=min(len(methods), 6), frameon=False)
+    return fig
+
+
 def make_plots(records, folder):
     """Error vs time per case (Pareto front marked), time vs triangles and vs pixels (log-log,
     fitted slope in the legend), speed-up vs Phong per method. PNGs in folder."""
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     os.makedirs(folder, exist_ok=True)
-    cases = _by_case(records)
-
-    # Error vs time, one panel per case, for two error measures.
-    shown = [k for k, v in cases.items() if next(iter(v.values()))["sweep"] in
-             ("meshes", "adaptive-params")]
     for metric, name in (("rmse", "RMSE"), ("highlight_rmse", "highlight RMSE")):
-        cols = min(4, max(1, len(shown)))
-        rows = max(1, math.ceil(len(shown) / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
-        for ax, key in zip(axes.flat, shown):
-            recs = [r for r in cases[key].values() if r["method"] != "phong"]
-            pts = [(_total(r), r["errors"][metric]) for r in recs]
-            front = pareto_front(pts)
-            for i, (r, (t, e)) in enumerate(zip(recs, pts)):
-                if e is None:
-                    continue
-                ax.scatter(t, max(e, 1e-6), color="C3" if i in front else "C0", zorder=3)
-                ax.annotate(r["method"], (t, max(e, 1e-6)), fontsize=7,
-                            xytext=(3, 3), textcoords="offset points")
-            if front:
-                ax.plot([pts[i][0] for i in front], [max(pts[i][1], 1e-6) for i in front],
-                        "--", color="C3", label="Pareto front")
-                ax.legend(fontsize=7)
-            phong = cases[key].get("phong")
-            if phong:
-                ax.axvline(_total(phong), color="grey", lw=0.8, ls=":")
-            # Times of one case span a factor of a few: a linear time axis keeps its ticks.
-            if any(e is not None for _, e in pts):
-                ax.set_yscale("log")
-            else:
-                ax.text(0.5, 0.5, f"no {name} (no highlight)", ha="center",
-                        transform=ax.transAxes, fontsize=8)
-            ax.tick_params(labelsize=7)
-            ax.set_title(_short(key), fontsize=7)
-            ax.set_xlabel("median total ms (dotted: phong)", fontsize=7)
-            ax.set_ylabel(f"{name} vs phong", fontsize=7)
-        for ax in list(axes.flat)[len(shown):]:
-            ax.axis("off")
-        fig.tight_layout()
-        _save(fig, os.path.join(folder, f"error_vs_time_{metric}.png"))
-
-    # Scaling, log-log with fitted slopes.
-    for sweep, x_key, xlabel, fname in (("triangles", "triangles_in", "triangles in",
+        _save(plot_error_vs_time(records, metric, name),
+              os.path.join(folder, f"error_vs_time_{metric}.png"))
+    for sweep, x_key, xlabel, fname in (("triangles", "triangles_in", "triangles",
                                          "time_vs_triangles.png"),
                                         ("resolution", "pixels", "pixels", "time_vs_pixels.png")):
-        series = scaling_series(records, sweep, x_key)
-        if not series:
-            continue
-        groups = sorted({g for g, _ in series})
-        fig, axes = plt.subplots(1, len(groups), figsize=(6 * len(groups), 4.5), squeeze=False)
-        for ax, group in zip(axes.flat, groups):
-            for (g, method), (xs, ts) in sorted(series.items()):
-                if g != group:
-                    continue
-                order = np.argsort(xs)
-                xs_s, ts_s = np.asarray(xs)[order], np.asarray(ts)[order]
-                slope, top = fit_slope(xs_s, ts_s), fit_slope(xs_s[-3:], ts_s[-3:])
-                ax.plot(xs_s, ts_s, "o-", label=f"{method} (slope {_fmt(slope, '.2f')}, "
-                                                f"top 3 sizes {_fmt(top, '.2f')})")
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.set_xlabel(xlabel)
-            ax.set_ylabel("median total ms")
-            ax.set_title(f"{sweep} sweep: {group}")
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        _save(fig, os.path.join(folder, fname))
-
-    # Speed-up vs Phong per method, grouped by case.
-    keys = [k for k, v in cases.items() if "phong" in v]
-    methods = list(dict.fromkeys(r["method"] for r in records if r["method"] != "phong"))
-    if keys and methods:
-        fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(keys) * max(1, len(methods)) / 3), 4.5))
-        width = 0.8 / len(methods)
-        for j, method in enumerate(methods):
-            xs = [i + j * width for i, k in enumerate(keys) if method in cases[k]]
-            ys = [cases[k][method]["speedup_vs_phong"] for k in keys if method in cases[k]]
-            ax.bar(xs, ys, width, label=method)
-        ax.axhline(1.0, color="k", lw=0.8)
-        ax.set_yscale("log")
-        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(keys))])
-        ax.set_xticklabels([_short(k) for k in keys], rotation=75, ha="right", fontsize=6)
-        ax.set_ylabel("speed-up vs phong (phong ms / method ms)", fontsize=8)
-        ax.legend(fontsize=7, ncol=min(len(methods), 6), loc="lower center",
-                  bbox_to_anchor=(0.5, 1.0), frameon=False)
-        fig.tight_layout()
+        fig = plot_scaling(records, sweep, x_key, xlabel)
+        if fig is not None:
+            _save(fig, os.path.join(folder, fname))
+    fig = plot_speedup(records)
+    if fig is not None:
         _save(fig, os.path.join(folder, "speedup_vs_phong.png"))
 
 
@@ -765,7 +870,11 @@ def make_plots(records, folder):
               help="Run only this sweep (repeatable): meshes, resolution, triangles, shininess, "
                    "threads, adaptive-params (which exist depends on the mode).")
 @click.option("--no-plots", is_flag=True, help="Skip the matplotlib plots.")
-def main(full, tiny, out_dir, repeats, flip_max_pixels, omp_wait_policy, sweeps, no_plots):
+@click.option("--readme/--no-readme", default=None,
+              help="Write this run's figures block into benchmarks/README.md (default: yes for "
+                   "the quick and full runs, no for --tiny or --only).")
+def main(full, tiny, out_dir, repeats, flip_max_pixels, omp_wait_policy, sweeps, no_plots,
+         readme):
     """Time every shading method and measure its error against Phong."""
     if full and tiny:
         raise click.UsageError("--full and --tiny exclude each other")
@@ -791,7 +900,10 @@ def main(full, tiny, out_dir, repeats, flip_max_pixels, omp_wait_policy, sweeps,
         click.echo(f"note: GOURAUD_TEST_MESHES={SHARED_MESHES} not found; shared meshes are "
                    "left out", err=True)
     t = time.perf_counter()
-    run_benchmark(config, out_dir, argv=[sys.argv[0]] + sys.argv[1:], plots=not no_plots)
+    if readme is None:
+        readme = not (tiny or sweeps)
+    run_benchmark(config, out_dir, argv=[sys.argv[0]] + sys.argv[1:], plots=not no_plots,
+                  readme=os.path.join(HERE, "README.md") if readme else None)
     click.echo(f"wrote {out_dir}/results.jsonl, results.md, plots/ in "
                f"{time.perf_counter() - t:.0f} s", err=True)
 

@@ -13,7 +13,7 @@ RUN_KEYS = {"record", "case", "sweep", "method", "shading", "params", "mesh", "m
             "triangles_in", "triangles_rendered", "triangles_rasterized", "width", "height",
             "pixels", "threads", "shininess", "repeats", "timings_ms", "preprocess_ms",
             "speedup_vs_phong", "errors", "split_stats"}
-ERROR_KEYS = {"rmse", "psnr", "max_abs", "highlight_rmse", "peak_recovery", "flip",
+ERROR_KEYS = {"rmse", "psnr", "psnr_srgb", "max_abs", "highlight_rmse", "peak_recovery", "flip",
               "highlight_pixels", "highlight_level"}
 SPREAD_KEYS = {"median", "q1", "q3", "min", "max"}
 HEADER_KEYS = {"record", "date", "command", "config", "repeats", "flip_max_pixels",
@@ -40,8 +40,10 @@ def bench():
 def tiny_run(bench, tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     threads_before = numba.get_num_threads()
+    readme = out / "README.md"
+    readme.write_text("# Benchmarks\n\nHand-written text stays.\n")
     bench.run_benchmark(bench.config_tiny(), str(out), argv=["bench_shading.py", "--tiny"],
-                        progress=False)
+                        progress=False, readme=str(readme))
     with open(out / "results.jsonl") as fh:
         lines = [json.loads(line) for line in fh]
     return out, lines[0], lines[1:], threads_before
@@ -124,6 +126,82 @@ def test_pareto_front(bench):
     # (time, error): 1 is dominated by 0 (slower and worse), 3's error is unknown.
     points = [(1.0, 0.5), (2.0, 0.6), (3.0, 0.1), (0.5, None), (4.0, 0.1)]
     assert bench.pareto_front(points) == [0, 2]
+    # Phong at time 2.5 with error 0 beats every point as slow or slower: 2 leaves the front.
+    assert bench.pareto_front(points, reference=(2.5, 0.0)) == [0]
+    assert bench.pareto_front(points, reference=(0.1, 0.0)) == []
+
+
+def test_readme_block_written_by_the_run(tiny_run):
+    out, head, _, _ = tiny_run
+    text = (out / "README.md").read_text()
+    assert text.startswith("# Benchmarks\n\nHand-written text stays.\n")
+    assert text.count("<!-- figures:bench_shading-tiny begin") == 1
+    assert text.count("<!-- figures:bench_shading-tiny end -->") == 1
+    block = text.split("<!-- figures:bench_shading-tiny begin", 1)[1]
+    assert "commit " in block and "cores" in block and "took " in block
+    verdict_lines = [line for line in block.splitlines() if line.startswith("- **")]
+    assert len(verdict_lines) == 3
+    assert all(line.split("**")[1] in ("met", "missed", "not measured") for line in verdict_lines)
+
+
+def test_readme_block_replaced_not_repeated(tmp_path):
+    import sys
+
+    sys.path.insert(0, os.path.join(PROJECT, "benchmarks"))
+    from readme_block import write_figures_block
+
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n")
+    ctx = dict(date="D", command="c", commit="0123456789abcdef", dirty=False, threads=2,
+               machine=dict(cpu="cpu", cores=2, platform="p", python="3", numba="n"),
+               load_average_before=[0.1, 0.2, 0.3])
+    write_figures_block("x", ctx, [("target one", True, "2/2"), ("target two", False, None),
+                                   ("target three", None, "nothing measured")], "old body",
+                        readme=str(readme))
+    readme.write_text(readme.read_text() + "after\n")
+    write_figures_block("x", dict(ctx, date="E"), [("target one", False, "1/2")], "new body",
+                        readme=str(readme))
+    text = readme.read_text()
+    assert text.startswith("intro\n") and text.endswith("after\n")
+    assert "old body" not in text and "new body" in text and "Run E" in text and "Run D" not in text
+    assert "- **missed**: target one (1/2)" in text
+    assert text.count("figures:x begin") == 1
+
+
+def _records_with_many_cases(records, n):
+    """The tiny run's meshes-sweep records copied under n case names (a full run's width)."""
+    base = [r for r in records if r["sweep"] == "meshes"]
+    first_case = base[0]["case"]
+    template = [r for r in base if r["case"] == first_case]
+    return [dict(r, case=f"{first_case}-copy{i:02d}-with-a-long-name") for i in range(n)
+            for r in template]
+
+
+@pytest.mark.parametrize("n_cases", [None, 30])
+def test_plots_readable(bench, tiny_run, n_cases):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    _, _, records, _ = tiny_run
+    if n_cases:
+        records = _records_with_many_cases(records, n_cases)
+    figures = [bench.plot_error_vs_time(records, "rmse", "RMSE"), bench.plot_speedup(records)]
+    if not n_cases:
+        figures += [bench.plot_scaling(records, "triangles", "triangles_in", "triangles"),
+                    bench.plot_scaling(records, "resolution", "pixels", "pixels")]
+    for fig in figures:
+        assert fig is not None
+        w, h = fig.get_size_inches() * 110   # _save's dpi
+        assert w <= 2200 and w / h <= 3.0, (w, h)
+        titles = [t.get_text() for t in fig.findobj(matplotlib.text.Text)
+                  if t.get_text() and t.get_fontsize() >= 10]
+        assert titles, "no title"
+        assert min(t.get_fontsize() for t in fig.findobj(matplotlib.text.Text)
+                   if t.get_text().strip()) >= 7.5
+        assert bench.text_overlaps(fig) == []
+        assert bench.texts_outside(fig) == []
+        plt.close(fig)
 
 
 def test_slope_fit(bench):
