@@ -364,7 +364,7 @@ def render_ours_with_coverage(scene, world):
     from gouraud.io.scene import with_overrides
 
     outputs = tuple(dict.fromkeys(tuple(scene.render.outputs) + ("color", "depth")))
-    result = render(with_overrides(scene, outputs=outputs), world=world)
+    result = render(with_overrides(scene, outputs=outputs, depth_kind="window"), world=world)
     depth = np.asarray(result.extras["depth"])
     return result.image, depth.reshape(depth.shape[:2]) < 1.0, result.stats
 
