@@ -9,7 +9,24 @@ import click
 from gouraud.modes import DEFAULT_MODE, ROWS
 
 MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
-SHADING_HELP = (f"Shading mode (default {DEFAULT_MODE}): "
+
+# Defaults as the help states them (a scene file's own values come first). Kept equal to
+# gouraud.types' defaults and highlight.DEFAULT_REFINE_DEPTH by tests/test_help.py; written
+# out here so that --help does not import numpy or Numba.
+DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_Q, DEFAULT_MAX_DEPTH = 800, 600, 0.02, 6
+
+RENDER_EXAMPLES = """\b
+Examples:
+  gouraud render scenes/lowpoly_sphere.toml -o sphere.png --shading adaptive
+  gouraud render scan.ply --up +z --azimuth 30 --elevation 20 --ks 0.6 --shininess 120
+  gouraud render model.obj --set render.q=0.01 --depth depth.exr --stats-json stats.json
+"""
+COMPARE_EXAMPLES = """\b
+Examples:
+  gouraud compare scenes/floor_lamp.toml --out-dir first_look
+  gouraud compare scan.ply --up +z --methods gouraud,adaptive,phong --width 1920 --height 1080
+"""
+SHADING_HELP = (f"Shading mode [default: the scene's, else {DEFAULT_MODE}]: "
                 + "; ".join(f"{m.name} ({m.help})" for m in ROWS) + ".")
 
 
@@ -49,6 +66,115 @@ def _interrupted(exc):
     sys.exit(128 + signal.SIGINT)
 
 
+COMPILE_NOTICE = "compiling kernels (first run only; cached afterwards)..."
+
+
+def _compile_notice():
+    """A timer that says so on stderr when the kernels take long to get ready (compiling on a
+    first run rather than loading from the cache); start() it before, cancel() it after."""
+    return threading.Timer(0.7, lambda: click.echo(COMPILE_NOTICE, err=True))
+
+
+class _QuietProgress:
+    """compare's progress off a terminal: nothing, except the compile notice."""
+
+    def __init__(self):
+        self.notice = None
+
+    def __call__(self, step):
+        if self.notice is not None:
+            self.notice.cancel()
+            self.notice = None
+        if step.startswith("compiling"):
+            self.notice = _compile_notice()
+            self.notice.start()
+
+
+class Triple(click.ParamType):
+    """Three comma-separated numbers ("0.8,0.2,0.1"); with grey=True one number means grey."""
+    name = "R,G,B"
+
+    def __init__(self, grey=True, nonzero=False, minimum=None):
+        self.grey, self.nonzero, self.minimum = grey, nonzero, minimum
+        if not grey:
+            self.name = "X,Y,Z"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (tuple, list)):
+            return tuple(value)
+        try:
+            parts = [float(x) for x in str(value).split(",")]
+        except ValueError:
+            self.fail(f"'{value}' is not {self.name} numbers", param, ctx)
+        if len(parts) == 1 and self.grey:
+            parts = parts * 3
+        if len(parts) != 3 or not all(abs(x) < float("inf") for x in parts):
+            self.fail(f"'{value}' is not three finite numbers {self.name}", param, ctx)
+        if self.minimum is not None and min(parts) < self.minimum:
+            self.fail(f"'{value}': components must be >= {self.minimum:g}", param, ctx)
+        if self.nonzero and not any(parts):
+            self.fail(f"'{value}' is the zero vector", param, ctx)
+        return tuple(parts)
+
+
+def _settings(ctx, param, values):
+    """--set values as KEY=VALUE strings; a missing '=' is a usage error (exit 2)."""
+    for text in values:
+        if "=" not in text or not text.split("=", 1)[0].strip():
+            raise click.BadParameter(f"'{text}' is not KEY=VALUE (e.g. --set render.q=0.01)")
+    return values
+
+
+SCENE_FLAGS = ("up", "azimuth", "elevation", "fov", "background", "color", "ks", "shininess",
+               "light_dir")
+
+
+def scene_options(command):
+    """The options that change the scene (view, material, light, any key by --set), shared by
+    render and compare; their values reach the command as `scene_flags` and `settings`."""
+    options = [
+        click.option("--up", type=click.Choice(["+x", "-x", "+y", "-y", "+z", "-z"]),
+                     help="World axis shown upwards (camera.up) [default: +y; scans and CAD "
+                          "files are often +z]."),
+        click.option("--azimuth", type=click.FloatRange(-360, 360), metavar="DEG",
+                     help="Turn the automatic camera about the up axis, towards the screen's "
+                          "right (camera.azimuth) [default: 0: from +Z, or from -Y if up is z]."),
+        click.option("--elevation", type=click.FloatRange(-90, 90, min_open=True,
+                                                          max_open=True), metavar="DEG",
+                     help="Raise the automatic camera towards the up axis (camera.elevation) "
+                          "[default: 0]."),
+        click.option("--fov", type=click.FloatRange(0, 180, min_open=True, max_open=True),
+                     metavar="DEG", help="Vertical field of view (camera.fov_y) [default: 40]."),
+        click.option("--background", type=Triple(minimum=0.0),
+                     help="Background, linear RGB or one grey value (image.background) "
+                          "[default: 0,0,0]."),
+        click.option("--color", type=Triple(minimum=0.0),
+                     help="Albedo of every object, linear RGB or one grey value "
+                          "(objects[*].material.color) [default: 0.8]."),
+        click.option("--ks", type=click.FloatRange(0, 1e6),
+                     help="Specular coefficient of every object [default: 0.35]."),
+        click.option("--shininess", type=click.FloatRange(min=0),
+                     help="Blinn-Phong exponent of every object [default: 64]."),
+        click.option("--light-dir", type=Triple(grey=False, nonzero=True),
+                     help="Light the scene with one white directional light travelling along "
+                          "X,Y,Z (world axes; replaces the scene's lights) [default for a bare "
+                          "mesh: from the upper left in front, as the camera sees it]."),
+        click.option("--set", "settings", multiple=True, metavar="KEY=VALUE", callback=_settings,
+                     help="Set any scene key by its dotted name, checked as in a scene file "
+                          "(repeatable; applied after the flags above), e.g. --set render.q=0.01 "
+                          "--set 'lights[0].intensity=2' --set 'objects[*].material.kd=0.5'."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _scene_settings(api, flags, settings):
+    """(dotted key, value) pairs of the scene flags then the --set values (UserError on a value
+    that is not TOML)."""
+    return (api.flag_settings(**flags) + [api.parse_setting(text) for text in settings])
+
+
 def _fail(message, verbose):
     if verbose:
         import traceback
@@ -57,7 +183,9 @@ def _fail(message, verbose):
     sys.exit(1)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]},
+             epilog="Run 'gouraud COMMAND --help' for a command's options and examples. First "
+                    "try: gouraud compare scenes/floor_lamp.toml --out-dir first_look")
 @click.version_option(package_name="gouraud-highlight")
 @click.pass_context
 def main(ctx):
@@ -73,45 +201,57 @@ def main(ctx):
         ctx.call_on_close(lambda: signal.signal(signal.SIGTERM, previous))
 
 
-@main.command()
+@main.command(epilog=RENDER_EXAMPLES)
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Image to write; the extension picks the format (.png, .jpg, .exr, .tif). "
                    "Default: INPUT's stem + .png in the current folder.")
 @click.option("--shading", type=click.Choice([m.name for m in ROWS]), help=SHADING_HELP)
-@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
-@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
+@click.option("--width", type=click.IntRange(1, 16384),
+              help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}].")
+@click.option("--height", type=click.IntRange(1, 16384),
+              help=f"Image height in pixels [default: the scene's, else {DEFAULT_HEIGHT}].")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads [default: all cores].")
 @click.option("--q", "q", type=click.FloatRange(min=0.0),
-              help="Highlight threshold for paper/adaptive, in units of pixel value.")
-@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+              help="Highlight threshold for paper/adaptive, in units of pixel value "
+                   f"[default: the scene's, else {DEFAULT_Q}].")
+@click.option("--max-depth", type=click.IntRange(0, 16),
+              help="Refinement passes of adaptive [default: the scene's, else "
+                   f"{DEFAULT_MAX_DEPTH}].")
 @click.option("--cull-backfaces/--no-cull-backfaces", default=None,
-              help="Skip triangles facing away from the camera.")
+              help="Skip triangles facing away from the camera [default: the scene's, else no].")
 @click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
 @click.option("--depth", "depth_path", type=click.Path(dir_okay=False),
-              help="Also write the depth buffer (window depth 0..1; EXR keeps it exact).")
+              help="Also write depth: one 32-bit float channel named Z in EXR or TIFF. "
+                   "Default (--depth-kind camera): linear camera-space depth, the distance from "
+                   "the eye along the view axis in scene units, 0 where nothing was drawn.")
+@click.option("--depth-kind", type=click.Choice(["camera", "window"]),
+              help="What --depth writes (render.depth_kind) [default: camera]; window: OpenGL "
+                   "window depth, NDC z mapped to 0..1, 1 where nothing was drawn (also 8-bit).")
 @click.option("--normals", "normals_path", type=click.Path(dir_okay=False),
               help="Also write per-pixel world normals (EXR: -1..1; 8-bit: mapped to 0..1).")
 @click.option("--error-map", type=click.Path(dir_okay=False),
               help="Also write a heat map of |image - phong| (renders the Phong reference).")
 @click.option("--explain", is_flag=True,
               help="Print the effect plan: what will be simulated and what is skipped, and why.")
+@scene_options
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
-           stats_json, debug_splits, depth_path, normals_path, error_map, explain, verbose):
+           stats_json, debug_splits, depth_path, depth_kind, normals_path, error_map, explain,
+           settings, verbose, **scene_flags):
     """Render INPUT (a scene TOML or a mesh file) to an image."""
     from gouraud import api
     from gouraud.errors import UserError
 
     try:
-        scene = api.load_input(input_path)
+        scene = api.load_input(input_path, _scene_settings(api, scene_flags, settings))
         flags = {k: v for k, v in (("debug_splits", debug_splits), ("depth", depth_path),
                                    ("normals", normals_path), ("error", error_map)) if v}
         scene = api.with_overrides(scene, width=width, height=height, shading=shading,
                                    threads=threads, q=q, max_depth=max_depth,
-                                   cull_backfaces=cull_backfaces,
+                                   cull_backfaces=cull_backfaces, depth_kind=depth_kind,
                                    outputs=scene.render.outputs + tuple(flags))
         if output is None:
             output = os.path.splitext(os.path.basename(input_path))[0] + ".png"
@@ -122,8 +262,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         api.set_threads(scene.render.threads)
 
         # Say so when the kernels compile rather than load from the cache (a first run).
-        notice = threading.Timer(0.7, lambda: click.echo(
-            "compiling kernels (first run only; cached afterwards)...", err=True))
+        notice = _compile_notice()
         notice.start()
         try:
             compile_ms = api.warm_up(scene)
@@ -151,42 +290,71 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         _exit_now(0)
 
 
-@main.command()
+def _method_list(ctx, param, value):
+    """--methods as a list of mode names; an unknown name is a usage error (exit 2)."""
+    methods = [m.strip() for m in value.split(",") if m.strip()]
+    names = [m.name for m in ROWS]
+    unknown = [m for m in methods if m not in names]
+    if unknown or not methods:
+        raise click.BadParameter(f"unknown method(s) {', '.join(unknown) or '(none given)'}; "
+                                 f"choose from {', '.join(names)}")
+    return methods
+
+
+@main.command(epilog=COMPARE_EXAMPLES)
 @click.argument("input_path", metavar="INPUT", type=click.Path(dir_okay=True))
 @click.option("--methods", default="gouraud,paper,adaptive,phong", show_default=True,
+              callback=_method_list,
               help="Comma-separated shading methods to compare against phong.")
 @click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True,
-              help="Folder for the images, error maps, contact sheet and JSON table.")
-@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
-@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads (default: all cores).")
-@click.option("--q", "q", type=click.FloatRange(min=0.0), help="Highlight threshold.")
-@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+              help="Folder for the images, error maps, contact sheet and JSON table "
+                   "(created if missing).")
+@click.option("--width", type=click.IntRange(1, 16384),
+              help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}].")
+@click.option("--height", type=click.IntRange(1, 16384),
+              help=f"Image height in pixels [default: the scene's, else {DEFAULT_HEIGHT}].")
+@click.option("--threads", type=click.IntRange(min=1), help="Worker threads [default: all cores].")
+@click.option("--q", "q", type=click.FloatRange(min=0.0),
+              help=f"Highlight threshold [default: the scene's, else {DEFAULT_Q}].")
+@click.option("--max-depth", type=click.IntRange(0, 16),
+              help="Refinement passes of adaptive [default: the scene's, else "
+                   f"{DEFAULT_MAX_DEPTH}].")
 @click.option("--repeats", type=click.IntRange(1, 100), default=3, show_default=True,
               help="Timed renders per method (the median is reported).")
 @click.option("--flip/--no-flip", default=True, show_default=True,
-              help="Compute the FLIP metric (about 3 s per 1920x1080 image).")
+              help="Compute the FLIP metric and its error map (about 3 s per 1920x1080 image; "
+                   "needs the flip-evaluator package, else its column shows -).")
+@scene_options
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, repeats, flip,
-            verbose):
+            settings, verbose, **scene_flags):
     """Render INPUT with several methods; write images, error maps against phong, a contact
     sheet and a table of time and error per method."""
     from gouraud import api
+    from gouraud.compare import FLIP_MISSING
     from gouraud.errors import UserError
 
+    notes = []
     try:
-        scene = api.load_input(input_path)
+        scene = api.load_input(input_path, _scene_settings(api, scene_flags, settings))
         scene = api.with_overrides(scene, width=width, height=height, threads=threads, q=q,
                                    max_depth=max_depth)
         api.set_threads(scene.render.threads)
-        method_list = [m.strip() for m in methods.split(",") if m.strip()]
-        # Steps: load, compile, the reference, one per method, the sheet.
-        with api.all_or_nothing(), click.progressbar(
-                length=len(method_list) + 4, label="compare", file=sys.stderr,
-                item_show_func=lambda s: s) as bar:
-            rows = api.compare(scene, method_list, out_dir,
-                               progress=lambda step: bar.update(1, step), repeats=repeats,
-                               with_flip=flip)
+        with api.all_or_nothing():
+            if sys.stderr.isatty():  # a progress bar only where someone watches it
+                # Steps: load, compile, the reference, one per method, the sheet.
+                with click.progressbar(length=len(methods) + 4, label="compare",
+                                       file=sys.stderr, item_show_func=lambda s: s) as bar:
+                    rows = api.compare(scene, methods, out_dir,
+                                       progress=lambda step: bar.update(1, step),
+                                       repeats=repeats, with_flip=flip, warn=notes.append)
+            else:
+                quiet = _QuietProgress()
+                try:
+                    rows = api.compare(scene, methods, out_dir, progress=quiet,
+                                       repeats=repeats, with_flip=flip, warn=notes.append)
+                finally:
+                    quiet("done")
     except UserError as exc:
         _fail(str(exc), verbose)
     except KeyboardInterrupt as exc:
@@ -194,7 +362,11 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
     except Exception as exc:  # a bug, not a user mistake
         _fail(f"internal error: {type(exc).__name__}: {exc} (re-run with --verbose for a "
               "traceback and please report it)", verbose)
+    for line in notes:
+        click.echo(f"{'note' if line == FLIP_MISSING else 'warning'}: {line}", err=True)
     click.echo(api.compare_table(rows))
+    stem = os.path.splitext(os.path.basename(input_path))[0] or "scene"
+    click.echo(f"contact sheet: {os.path.join(out_dir, stem + '_sheet.png')}", err=True)
 
 
 if __name__ == "__main__":

@@ -12,20 +12,22 @@ from .io.image import check_writable, warm_up_encoder, write_image
 from .io.mesh_file import PLAIN_FORMATS, mesh_extensions
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)
 from .warmup import warm_up as warm_up_pipeline
-from .io.scene import load_scene, scene_for_mesh, with_overrides  # noqa: F401
+from .io.scene import (flag_settings, load_scene, parse_setting, scene_for_mesh,  # noqa: F401
+                       with_overrides)
 
 # The mesh formats an unknown-extension error names first (trimesh reads more).
 COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}
 
 
-def load_input(path):
-    """Scene for a scene file (.toml) or a bare mesh file."""
+def load_input(path, settings=()):
+    """Scene for a scene file (.toml) or a bare mesh file, with settings ((dotted key, value)
+    pairs: io.scene.apply_settings) applied and validated with the scene's own checks."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise UserError(f"{path}: no such file")
     ext = os.path.splitext(path)[1].lower().lstrip(".")
     if ext == "toml":
-        return load_scene(path)
+        return load_scene(path, settings)
     if os.path.isdir(path):
         raise UserError(f"{path}: is a directory, not a scene or mesh file")
     # OBJ and PLY are recognised without asking trimesh (importing it costs 0.5 s, and mesh.py
@@ -34,7 +36,7 @@ def load_input(path):
     if ext not in known:
         raise UserError(f"{path}: unknown file type '.{ext}'; give a scene (.toml) or a mesh "
                         f"({', '.join('.' + e for e in sorted(known) if e in COMMON_MESH)}, ...)")
-    return scene_for_mesh(path)
+    return scene_for_mesh(path, settings)
 
 
 def check_outputs(image_path, stats_path=None, *extra_images):
@@ -80,7 +82,7 @@ def write_outputs(result, image_path, extra_outputs=None):
             float_format = os.path.splitext(path)[1].lower() in FLOAT_EXTENSIONS
             if kind == "normals" and not float_format:
                 values = values * 0.5 + 0.5  # [-1, 1] -> [0, 1] for 8-bit files
-            write_image(path, values, data=True)
+            write_image(path, values, data=True, channel_names=CHANNELS.get(kind))
         else:
             write_image(path, values)
     return (time.perf_counter() - t) * 1e3
@@ -88,6 +90,9 @@ def write_outputs(result, image_path, extra_outputs=None):
 
 # Outputs holding data, not pictures: written without the sRGB curve.
 DATA_OUTPUTS = ("depth", "normals")
+# Channel names of the data outputs in their files (depth in Z, as renderers and readers of
+# EXR depth expect).
+CHANNELS = {"depth": ("Z",)}
 FLOAT_EXTENSIONS = {".exr", ".tif", ".tiff", ".hdr", ".pfm"}
 # Default file for an output requested in the scene's [render] outputs but not on the command
 # line: the colour image's stem plus this suffix.
@@ -103,6 +108,11 @@ def output_paths(scene, image_path, flags):
     for kind in scene.render.outputs:
         if kind != "color":
             paths[kind] = flags.get(kind) or stem + DEFAULT_SUFFIX[kind]
+    depth = paths.get("depth")
+    if (depth and scene.render.depth_kind == "camera"
+            and os.path.splitext(depth)[1].lower() not in FLOAT_EXTENSIONS):
+        raise UserError(f"{depth}: camera-space depth needs a float image format (.exr, .tif); "
+                        "give one, or --depth-kind window for 0..1 window depth")
     return paths
 
 
@@ -135,11 +145,11 @@ def summary(stats, image_path):
             f"{stats['threads']} threads)")
 
 
-def compare(scene, methods, out_dir, progress=None, repeats=3, with_flip=True):
+def compare(scene, methods, out_dir, progress=None, repeats=3, with_flip=True, warn=None):
     from .compare import compare as run_compare
 
     return run_compare(scene, methods, out_dir, progress=progress, repeats=repeats,
-                       with_flip=with_flip)
+                       with_flip=with_flip, warn=warn)
 
 
 def compare_table(rows):
@@ -147,13 +157,14 @@ def compare_table(rows):
     def fmt(v, spec):
         return "-" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, spec)
 
-    lines = ["| method | time ms | triangles | RMSE | max abs | highlight RMSE | PSNR dB | FLIP |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| method | time ms | triangles | RMSE | max abs | highlight RMSE | PSNR dB "
+             "| PSNR sRGB dB | FLIP |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['method']} | {fmt(r['time_ms'], '.1f')} | {r['triangles_rasterized']} "
                      f"| {fmt(r['rmse'], '.5f')} | {fmt(r['max_abs'], '.4f')} "
                      f"| {fmt(r['highlight_rmse'], '.5f')} | {fmt(r['psnr'], '.2f')} "
-                     f"| {fmt(r['flip'], '.4f')} |")
+                     f"| {fmt(r.get('psnr_srgb'), '.2f')} | {fmt(r['flip'], '.4f')} |")
     return "\n".join(lines)
 
 
