@@ -163,44 +163,22 @@ def test_binning_matches_brute_force(rng):
         np.testing.assert_array_equal(indices[offsets[tile]:offsets[tile + 1]], expect)
 
 
-def test_phong_spans_guard_zero_normals_the_eye_and_a_light_on_the_pixel():
+def test_phong_inputs_guard_zero_normals_and_the_eye():
     # A triangle whose normal planes are zero falls back to its face normal; a pixel at the
-    # eye gets V = 0 (so H = L), not NaN; a point light at the pixel lights nothing (L = 0).
-    from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_RADIANCE,
-                                          LIGHT_VECTOR, MAT_ALBEDO, MAT_KA, MAT_KD, MAT_KS,
-                                          MAT_CUTOFF, MAT_SHININESS, MAT_SPECULAR,
-                                          TERMS_ALL)
+    # eye gets V = 0, not NaN.
     w_plane = np.zeros((1, 3, 3))
     w_plane[0, 2, 0] = 2.0  # W = 2 everywhere
     planes = np.zeros((1, 7, 3))
     planes[0, 0:3, 0] = 2.0 * np.array([1.0, 2.0, 3.0])  # position (1, 2, 3) after / W
     planes[0, 6, :] = (0.0, 0.0, -1.0)
-    n = 3
-    spans = np.zeros((pixels.SPAN_ROWS, 2), np.int64)
-    spans[pixels.SPAN_START, 1] = n
-    xf = np.arange(n, dtype=np.float64)
-    mat = np.zeros((1, 12))
-    mat[0, MAT_ALBEDO:MAT_ALBEDO + 3] = (0.5, 0.25, 0.125)
-    mat[0, MAT_KA], mat[0, MAT_KD], mat[0, MAT_KS], mat[0, MAT_SHININESS] = 0.5, 0.75, 0.25, 64.0
-    mat[0, MAT_SPECULAR:MAT_SPECULAR + 3] = 1.0
-    mat[0, MAT_CUTOFF] = -np.inf  # never skip the power
-    ambient = np.array([0.1, 0.2, 0.4])
-    eye = np.array([1.0, 2.0, 3.0])
-    light = np.zeros((2, 7))
-    light[0, LIGHT_VECTOR:LIGHT_VECTOR + 3] = (0.0, 0.0, -1.0)  # directional, towards the light
-    light[0, LIGHT_RADIANCE:LIGHT_RADIANCE + 3] = 1.0
-    light[1, LIGHT_KIND] = LIGHT_POINT
-    light[1, LIGHT_VECTOR:LIGHT_VECTOR + 3] = eye
-    light[1, LIGHT_RADIANCE:LIGHT_RADIANCE + 3] = 1.0
-    sets = [np.full(n, np.nan) for _ in range(6)]
-    face = np.zeros(1, np.int32)
-    result = pixels.phong_spans(1, spans, xf, w_plane, planes, face, face, mat, light, ambient,
-                                eye, TERMS_ALL, *sets)
-    assert result == 0  # two lights: the result is back in the first set
-    albedo = mat[0, MAT_ALBEDO:MAT_ALBEDO + 3]
-    expect = 0.5 * ambient * albedo + 0.75 * albedo + 0.25  # N.L = N.H = 1
-    got = np.stack(sets[:3], axis=1)
-    np.testing.assert_allclose(got, np.tile(expect, (n, 1)), rtol=1e-14)
+    xy = np.zeros((2, 1), np.int32)
+    tri = np.zeros(1, np.int32)
+    view = np.empty((6, 1))
+    nrm = np.empty((3, 1))
+    pixels.phong_inputs(1, xy, tri, w_plane, planes, np.array([1.0, 2.0, 3.0]), view, nrm)
+    np.testing.assert_array_equal(view[:3, 0], (1.0, 2.0, 3.0))
+    np.testing.assert_array_equal(view[3:, 0], (0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(nrm[:, 0], (0.0, 0.0, -1.0))
 
 
 def test_point_light_on_the_surface_stays_finite(rng):

@@ -18,19 +18,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import njit, njit_inline
+from ..jit import njit
 from ..modes import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG  # noqa: F401
-from .lighting import (LIGHT_DIRECTIONAL, LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR, MAT_ALBEDO,
-                       MAT_CUTOFF, MAT_KA, MAT_KD, MAT_KS, MAT_SHININESS, MAT_SPECULAR,
-                       MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
-                       halfway_cosine, light_direction, unit3)
-from .vecmath import unit_power
-
-# Rows of a chunk's span table (tiles.raster_chunk, int64: a loop over an int32 range stays
-# scalar): a span is a run of visible pixels of one raster triangle in one pixel row, pixels
-# start..start of the next span of the pixel list.
-SPAN_TRI, SPAN_Y, SPAN_X, SPAN_START = 0, 1, 2, 3
-SPAN_ROWS = 4
+from .lighting import (LIGHT_RADIANCE, MAT_ALBEDO, MAT_CUTOFF, MAT_KA, MAT_KD, MAT_KS,
+                       MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway_cosine,
+                       light_direction, specular_power, unit3)
 
 
 class Surface(NamedTuple):
@@ -204,12 +196,13 @@ def add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, fac
 
 @njit
 def add_specular(n, fms, ndh, mat, light, j, rgb):
-    """Light j's specular term where add_light left N.H (the power vectorises: vecmath)."""
+    """Light j's specular term where add_light left N.H (the power: one call per pixel that
+    needs it)."""
     for k in range(n):
-        use = ndh[k] != -np.inf
+        if ndh[k] == -np.inf:
+            continue
         m = fms[1, k]
-        sr = mat[m, MAT_KS] * unit_power(ndh[k] if use else 0.0, mat[m, MAT_SHININESS])
-        sr = sr if use else 0.0
+        sr = mat[m, MAT_KS] * specular_power(ndh[k], mat[m, MAT_SHININESS])
         for c in range(3):
             rgb[c, k] += light[j, LIGHT_RADIANCE + c] * sr * mat[m, MAT_SPECULAR + c]
 
@@ -230,155 +223,41 @@ def write_pixels(n, xy, rgb, out):
     return bad
 
 
-# ---- Span passes: the attribute-plane paths -------------------------------------------------
-# Each span's triangle (its planes, material and the row's plane offsets) is read once into
-# scalars; the loop over the span's pixels then reads x and writes separate 1-D colour arrays
-# only, so LLVM packs it 4 or 8 pixels wide: no gathers, no division checks (jit.ERROR_MODEL),
-# no libm call (vecmath.unit_power), guards as selects. Measured with inspect_asm: a loop that
-# reads and writes the same array (rgb[k] += ...), or writes rows of one 2-D array, stays
-# scalar, so the lights accumulate in two sets of arrays, read from one and written to the other.
+@njit
+def plane_colours(n, xy, tri, w_plane, planes, rgb):
+    """rgb (3, >= n): colours from the triangles' colour planes (attributes.colour_planes)."""
+    for k in range(n):
+        t = tri[k]
+        x = np.float64(xy[0, k])
+        y = np.float64(xy[1, k])
+        inv = 1.0 / (w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y)
+        for c in range(3):
+            rgb[c, k] = (planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y) * inv
 
 
 @njit
-def plane_colour_spans(n_spans, spans, xf, w_plane, planes, r, g, b):
-    """r, g, b (>= n): colours from the triangles' colour planes (attributes.colour_planes) at
-    the spans' pixels; xf (n,) float64 the pixels' x."""
-    for s in range(n_spans):
-        t = spans[SPAN_TRI, s]
-        y = np.float64(spans[SPAN_Y, s])
-        w0 = w_plane[t, 2, 0] + w_plane[t, 2, 2] * y
-        wx = w_plane[t, 2, 1]
-        r0 = planes[t, 0, 0] + planes[t, 0, 2] * y
-        g0 = planes[t, 1, 0] + planes[t, 1, 2] * y
-        b0 = planes[t, 2, 0] + planes[t, 2, 2] * y
-        rx, gx, bx = planes[t, 0, 1], planes[t, 1, 1], planes[t, 2, 1]
-        for k in range(spans[SPAN_START, s], spans[SPAN_START, s + 1]):
-            x = xf[k]
-            # 1/w > 0 at every corner and the l_i >= 0 at a covered pixel, so W > 0.
-            inv = 1.0 / (w0 + wx * x)
-            r[k] = (r0 + rx * x) * inv
-            g[k] = (g0 + gx * x) * inv
-            b[k] = (b0 + bx * x) * inv
-
-
-@njit_inline
-def _unit_or(x, y, z, fx, fy, fz):
-    """(x, y, z) / |(x, y, z)|, or (fx, fy, fz) where the length is zero or non-finite
-    (branch-free: selects)."""
-    d = np.sqrt(x * x + y * y + z * z)
-    ok = (d > 1e-300) & (d < np.inf)
-    inv = 1.0 / (d if ok else 1.0)
-    return (x * inv if ok else fx), (y * inv if ok else fy), (z * inv if ok else fz)
-
-
-@njit_inline
-def _phong_light_run(k0, k1, xf, w0, wx, p0, px, n0, nx, fallback, eye, light_vector, point,
-                     kd, ks, shininess, cutoff, radiance, specular, albedo, r_in, g_in, b_in,
-                     r_out, g_out, b_out):
-    """One light's diffuse and specular terms added to (r, g, b)_in at a span's pixels, into
-    (r, g, b)_out. The pixel's position and normal come from the Phong planes (their values at
-    the span's row, p0 and n0, and their x slopes, over w0 + wx x); the unit normal falls back
-    to the face normal where the interpolated one has zero (or non-finite) length; V = 0 at
-    the eye itself, L = 0 at a point light's own position."""
-    ex, ey, ez = eye
-    lvx, lvy, lvz = light_vector
-    for k in range(k0, k1):
-        x = xf[k]
-        inv = 1.0 / (w0 + wx * x)  # W > 0 at a covered pixel (plane_colour_spans)
-        qx = (p0[0] + px[0] * x) * inv
-        qy = (p0[1] + px[1] * x) * inv
-        qz = (p0[2] + px[2] * x) * inv
+def phong_inputs(n, xy, tri, w_plane, planes, eye, view, nrm):
+    """From the Phong planes (attributes.phong_planes): view (6, >= n) rows 0-2 the position,
+    rows 3-5 V = unit(eye - p) (0 at the eye itself); nrm (3, >= n) the unit normal, the face
+    normal where the interpolated one has zero (or non-finite) length."""
+    for k in range(n):
+        t = tri[k]
+        x = np.float64(xy[0, k])
+        y = np.float64(xy[1, k])
+        inv = 1.0 / (w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y)
+        for c in range(3):
+            view[c, k] = (planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y) * inv
         # W > 0, so the normal plane's value has the interpolated normal's direction.
-        ux, uy, uz = _unit_or(n0[0] + nx[0] * x, n0[1] + nx[1] * x, n0[2] + nx[2] * x,
-                              fallback[0], fallback[1], fallback[2])
-        vx, vy, vz = _unit_or(ex - qx, ey - qy, ez - qz, 0.0, 0.0, 0.0)
-        plx, ply, plz = _unit_or(lvx - qx, lvy - qy, lvz - qz, 0.0, 0.0, 0.0)
-        lx = plx if point else lvx
-        ly = ply if point else lvy
-        lz = plz if point else lvz
-        ndl = ux * lx + uy * ly + uz * lz
-        lit = ndl > 0.0
-        d = kd * (min(ndl, 1.0) if lit else 0.0)
-        ndh = halfway_cosine(ux, uy, uz, lx, ly, lz, vx, vy, vz)
-        # Below the cutoff the power cannot reach a visible value (specular_cutoffs).
-        use = lit & (ks > 0.0) & (ndh >= cutoff)
-        sp = ks * unit_power(ndh if use else 0.0, shininess)
-        sp = sp if use else 0.0
-        r_out[k] = r_in[k] + radiance[0] * (d * albedo[0] + sp * specular[0])
-        g_out[k] = g_in[k] + radiance[1] * (d * albedo[1] + sp * specular[1])
-        b_out[k] = b_in[k] + radiance[2] * (d * albedo[2] + sp * specular[2])
-
-
-@njit
-def phong_spans(n_spans, spans, xf, w_plane, planes, tri_face, face_material, mat, light, ambient,
-                eye, terms, r, g, b, r2, g2, b2):
-    """Blinn-Phong at the spans' pixels from the Phong planes (attributes.phong_planes): the
-    TERMS_* mask's ambient, then every light's diffuse and specular terms. Light j reads the
-    colour set j % 2 ((r, g, b) or (r2, g2, b2)) and writes the other; returns the set that
-    holds the result (the number of lights, mod 2)."""
-    with_ambient = (terms & TERMS_AMBIENT) != 0
-    with_diffuse = (terms & TERMS_DIFFUSE) != 0
-    with_specular = (terms & TERMS_SPECULAR) != 0
-    n_lights = light.shape[0] if (with_diffuse or with_specular) else 0
-    eye3 = (eye[0], eye[1], eye[2])
-    for s in range(n_spans):
-        t = spans[SPAN_TRI, s]
-        k0, k1 = spans[SPAN_START, s], spans[SPAN_START, s + 1]
-        m = face_material[tri_face[t]]
-        # The albedo is the material's here; a per-vertex colour would be a plane like the
-        # position's, evaluated per pixel in _phong_light_run.
-        albedo = (mat[m, MAT_ALBEDO], mat[m, MAT_ALBEDO + 1], mat[m, MAT_ALBEDO + 2])
-        ka = mat[m, MAT_KA] if with_ambient else 0.0
-        ar, ag, ab = ka * ambient[0] * albedo[0], ka * ambient[1] * albedo[1], ka * ambient[2] * albedo[2]
-        for k in range(k0, k1):
-            r[k] = ar
-            g[k] = ag
-            b[k] = ab
-        if n_lights == 0:
-            continue
-        y = np.float64(spans[SPAN_Y, s])
-        w0 = w_plane[t, 2, 0] + w_plane[t, 2, 2] * y
-        wx = w_plane[t, 2, 1]
-        p0 = (planes[t, 0, 0] + planes[t, 0, 2] * y, planes[t, 1, 0] + planes[t, 1, 2] * y,
-              planes[t, 2, 0] + planes[t, 2, 2] * y)
-        px = (planes[t, 0, 1], planes[t, 1, 1], planes[t, 2, 1])
-        n0 = (planes[t, 3, 0] + planes[t, 3, 2] * y, planes[t, 4, 0] + planes[t, 4, 2] * y,
-              planes[t, 5, 0] + planes[t, 5, 2] * y)
-        nx = (planes[t, 3, 1], planes[t, 4, 1], planes[t, 5, 1])
-        fallback = (planes[t, 6, 0], planes[t, 6, 1], planes[t, 6, 2])
-        kd = mat[m, MAT_KD] if with_diffuse else 0.0
-        ks = mat[m, MAT_KS] if with_specular else 0.0
-        shininess, cutoff = mat[m, MAT_SHININESS], mat[m, MAT_CUTOFF]
-        specular = (mat[m, MAT_SPECULAR], mat[m, MAT_SPECULAR + 1], mat[m, MAT_SPECULAR + 2])
-        for j in range(n_lights):
-            vector = (light[j, LIGHT_VECTOR], light[j, LIGHT_VECTOR + 1], light[j, LIGHT_VECTOR + 2])
-            radiance = (light[j, LIGHT_RADIANCE], light[j, LIGHT_RADIANCE + 1],
-                        light[j, LIGHT_RADIANCE + 2])
-            point = light[j, LIGHT_KIND] != LIGHT_DIRECTIONAL
-            if j % 2 == 0:
-                _phong_light_run(k0, k1, xf, w0, wx, p0, px, n0, nx, fallback, eye3, vector,
-                                 point, kd, ks, shininess, cutoff, radiance, specular, albedo,
-                                 r, g, b, r2, g2, b2)
-            else:
-                _phong_light_run(k0, k1, xf, w0, wx, p0, px, n0, nx, fallback, eye3, vector,
-                                 point, kd, ks, shininess, cutoff, radiance, specular, albedo,
-                                 r2, g2, b2, r, g, b)
-    return n_lights % 2
-
-
-@njit
-def write_spans(n_spans, spans, r, g, b, out):
-    """Store (r, g, b) (>= n each) at the spans' pixels into out (H, W, 3); returns how many
-    are non-finite (guarded code never makes any; the caller refuses the image if so)."""
-    bad = 0
-    for s in range(n_spans):
-        y, x0 = spans[SPAN_Y, s], spans[SPAN_X, s]
-        k0 = spans[SPAN_START, s]
-        for k in range(k0, spans[SPAN_START, s + 1]):
-            rk, gk, bk = r[k], g[k], b[k]
-            bad += 0 if abs(rk) + abs(gk) + abs(bk) < np.inf else 1
-            x = x0 + (k - k0)
-            out[y, x, 0] = rk
-            out[y, x, 1] = gk
-            out[y, x, 2] = bk
-    return bad
+        nx = planes[t, 3, 0] + planes[t, 3, 1] * x + planes[t, 3, 2] * y
+        ny = planes[t, 4, 0] + planes[t, 4, 1] * x + planes[t, 4, 2] * y
+        nz = planes[t, 5, 0] + planes[t, 5, 1] * x + planes[t, 5, 2] * y
+        d = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if d > 1e-300 and d < np.inf:
+            nrm[0, k] = nx / d
+            nrm[1, k] = ny / d
+            nrm[2, k] = nz / d
+        else:
+            nrm[0, k] = planes[t, 6, 0]
+            nrm[1, k] = planes[t, 6, 1]
+            nrm[2, k] = planes[t, 6, 2]
+    view_vectors(n, eye, view)

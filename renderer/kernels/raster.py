@@ -452,16 +452,13 @@ def raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf):
             continue
         z_row = zc + zy * py
         row = (py - ty0) * TILE - tx0
-        t32 = np.int32(t)
-        # Branch-free depth test (selects) with an unsigned index (row + px >= 0): numba's
-        # negative-index wrap-around on a signed one keeps a loop that reads and writes the
-        # same array scalar (measured with inspect_asm).
+        # Branch-free depth test (selects, so the loop can vectorise).
         for px in range(px0 + lo, px0 + hi + 1):
             z = z_row + zx * px
-            i = np.uint64(row + px)
+            i = row + px
             closer = z < zbuf[i]
             zbuf[i] = z if closer else zbuf[i]
-            tbuf[i] = t32 if closer else tbuf[i]
+            tbuf[i] = t if closer else tbuf[i]
 
 
 @njit_inline

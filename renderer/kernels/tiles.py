@@ -12,11 +12,10 @@ from ..jit import njit, njit_parallel
 from .attributes import colour_planes, phong_planes
 from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
                        with_specular_cutoffs)
-from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, SPAN_ROWS, SPAN_START, SPAN_TRI,
-                     SPAN_X, SPAN_Y, add_ambient, add_light, add_specular, barycentrics,
-                     compose_clipped, face_of_pixels, flat_colours, hybrid_base,
-                     interpolate_colours, interpolate_normals, interpolate_points, phong_spans,
-                     plane_colour_spans, write_pixels, write_spans)
+from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, add_ambient, add_light, add_specular,
+                     barycentrics, compose_clipped, face_of_pixels, flat_colours, hybrid_base,
+                     interpolate_colours, interpolate_normals, interpolate_points, phong_inputs,
+                     plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
 
 # Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
@@ -27,24 +26,21 @@ CHUNKS_PER_THREAD_GRAB = 1
 
 @njit
 def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                 tile_covered, xy, tri, xf, spans):
-    """Rasterize the chunk's tiles one by one into a tile z-buffer and list the visible pixels:
-    xy (2, >= n) and raster triangle tri (n), their x as float64 in xf (n), and the runs of
-    one triangle in one row as spans (SPAN_ROWS, >= n_spans + 1) (pixels.SPAN_*; the start row
-    has n after the last span). Writes the background of the chunk's tiles. Returns
-    (n, n_spans)."""
+                 tile_covered, xy, tri):
+    """Rasterize the chunk's tiles one by one into a tile z-buffer (writing the background of
+    the tile first) and list the visible pixels: xy (2, >= n) and raster triangle tri (n).
+    Returns n."""
     zbuf = np.empty(TILE * TILE)
     tbuf = np.empty(TILE * TILE, np.int32)
-    # The background of one tile row, as the frame stores it (x-major RGB), copied row by row
-    # into the frame through its flat view: a plain copy loop vectorises, three strided
-    # stores per pixel did not.
+    # An empty tile's background is copied row by row from one tile row of it, through the
+    # frame's flat view (x-major RGB): a plain copy loop vectorises, the three strided stores
+    # per pixel below did not (an empty 3840x2160 frame: 1.5x faster, measured side by side).
     row_bg = np.empty(3 * TILE, np.float32)
     for i in range(TILE):
         for c in range(3):
             row_bg[3 * i + c] = background[c]
     flat = out.reshape(-1)
     n = 0
-    n_spans = 0
     n_tiles = offsets.shape[0] - 1
     for tile in range(chunk * TILES_PER_CALL, min((chunk + 1) * TILES_PER_CALL, n_tiles)):
         tx0 = (tile % tiles_x) * TILE
@@ -52,43 +48,31 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
         tx1 = min(tx0 + TILE, width) - 1
         ty1 = min(ty0 + TILE, height) - 1
         tile_covered[tile] = 0
-        # Pixels nothing covers keep this; covered ones are overwritten by their colour while
-        # the row is still in the core's cache (the frame is not cleared in a pass of its own).
-        for py in range(ty0, ty1 + 1):
-            base = np.uint64(3 * (py * width + tx0))
-            for i in range(3 * (tx1 - tx0 + 1)):
-                flat[base + np.uint64(i)] = row_bg[i]
         if offsets[tile] == offsets[tile + 1]:
+            for py in range(ty0, ty1 + 1):
+                base = np.uint64(3 * (py * width + tx0))
+                for i in range(3 * (tx1 - tx0 + 1)):
+                    flat[base + np.uint64(i)] = row_bg[i]
             continue
+        for py in range(ty0, ty1 + 1):
+            for px in range(tx0, tx1 + 1):
+                out[py, px, 0] = background[0]
+                out[py, px, 1] = background[1]
+                out[py, px, 2] = background[2]
         for i in range(TILE * TILE):
             zbuf[i] = np.inf
             tbuf[i] = -1
         for k in range(offsets[tile], offsets[tile + 1]):
             raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
         start = n
-        for py in range(ty0, ty1 + 1):
-            row = (py - ty0) * TILE - tx0
-            previous = -1
-            for px in range(tx0, tx1 + 1):
-                t = tbuf[row + px]
-                if t < 0:
-                    previous = -1
-                    continue
-                if t != previous:
-                    spans[SPAN_TRI, n_spans] = t
-                    spans[SPAN_Y, n_spans] = py
-                    spans[SPAN_X, n_spans] = px
-                    spans[SPAN_START, n_spans] = n
-                    n_spans += 1
-                    previous = t
-                xy[0, n] = px
-                xy[1, n] = py
-                xf[n] = px
-                tri[n] = t
+        for i in range(TILE * TILE):
+            if tbuf[i] >= 0:
+                xy[0, n] = tx0 + i % TILE
+                xy[1, n] = ty0 + i // TILE
+                tri[n] = tbuf[i]
                 n += 1
         tile_covered[tile] = n - start
-    spans[SPAN_START, n_spans] = n
-    return n, n_spans
+    return n
 
 
 CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
@@ -116,53 +100,35 @@ def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surfac
     for chunk in prange(chunk_bad.shape[0]):
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
-        xf = np.empty(CHUNK_PIXELS)
-        spans = np.empty((SPAN_ROWS, CHUNK_PIXELS + 1), np.int64)
-        n, n_spans = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height,
-                                  background, out, tile_covered, xy, tri, xf, spans)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                         tile_covered, xy, tri)
         chunk_bad[chunk] = 0
-        if n == 0:
-            continue
-        if kernel == PIXELS_GOURAUD_PLANES or kernel == PIXELS_PHONG_PLANES:
-            chunk_bad[chunk] = _shade_spans(kernel, terms, n_spans, spans, xf, tris, surface,
-                                            planes, mat, light, ambient, eye, out)
-        else:
+        if n:
             rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
                                ambient, eye)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
 @njit
-def _shade_spans(kernel, terms, n_spans, spans, xf, tris, surface, planes, mat, light, ambient,
-                 eye, out):
-    """Shade and store the chunk's visible pixels span by span (the attribute-plane paths:
-    pixels.py's span passes); returns the non-finite count. The colour arrays are separate
-    1-D allocations: the span loops vectorise only over distinct arrays (pixels.py)."""
-    n = spans[SPAN_START, n_spans]
-    r = np.empty(n)
-    g = np.empty(n)
-    b = np.empty(n)
-    if kernel == PIXELS_GOURAUD_PLANES:
-        plane_colour_spans(n_spans, spans, xf, tris.w_plane, planes, r, g, b)
-        return write_spans(n_spans, spans, r, g, b, out)
-    r2 = np.empty(n)
-    g2 = np.empty(n)
-    b2 = np.empty(n)
-    if phong_spans(n_spans, spans, xf, tris.w_plane, planes, tris.face, surface.face_material,
-                   mat, light, ambient, eye, terms, r, g, b, r2, g2, b2):
-        return write_spans(n_spans, spans, r2, g2, b2, out)
-    return write_spans(n_spans, spans, r, g, b, out)
-
-
-@njit
 def _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
-    """(3, n) float64 linear RGB of the visible pixels xy, tri (raster_chunk's list): the
-    flat, vertex (dense mesh) and hybrid paths."""
+    """(3, n) float64 linear RGB of the visible pixels xy, tri (raster_chunk's list)."""
+    if kernel == PIXELS_GOURAUD_PLANES:
+        # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
+        rgb = np.empty((3, n))
+        plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
+        return rgb
     fms = np.empty((3, n), np.int32)
     face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
     if kernel == PIXELS_FLAT:
         rgb = np.empty((3, n))
         flat_colours(n, fms, surface.face_rgb, rgb)
+        return rgb
+    if kernel == PIXELS_PHONG_PLANES:
+        rgb = np.zeros((3, n))
+        view = np.empty((6, n))
+        nrm = np.empty((3, n))
+        phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
+        _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag, rgb)
         return rgb
     bary = np.empty((3, n))
     barycentrics(n, xy, tri, tris.w_plane, bary)
