@@ -102,7 +102,7 @@ def render(source=None, world=None, keep_visibility=False, out=None, *, vertices
 def _scene_and_meshes(source, vertices, faces, normals, colors):
     """(Scene, {mesh name: MeshData} of meshes given in code, or None)."""
     from .io.mesh_file import mesh_from_arrays, trimesh_arrays
-    from .io.scene import scene_for_mesh
+    from .io.scene import bare_mesh_scene
 
     if source is None and vertices is not None:
         source = vertices
@@ -125,8 +125,7 @@ def _scene_and_meshes(source, vertices, faces, normals, colors):
         raise UserError(f"render(): cannot render a {type(source).__name__}; give a Scene, a "
                         "file path, a trimesh.Trimesh or vertex arrays with faces=")
     mesh, report = mesh_from_arrays(ARRAYS, positions, faces, normals, colors)
-    scene = scene_for_mesh(ARRAYS)
-    scene = dataclasses.replace(scene, source=ARRAYS, objects=(SceneObject(ARRAYS),))
+    scene = bare_mesh_scene(ARRAYS)
     return scene, {ARRAYS: (mesh, report)}
 
 

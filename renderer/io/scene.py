@@ -342,6 +342,15 @@ def load_scene(path, settings=()):
     return parse_scene_text(text, path, settings)
 
 
+def bare_mesh_scene(source):
+    """scene_for_mesh's scene for a mesh that is not a file (arrays given in code): no file
+    check, no settings."""
+    framing = Framing()
+    light = replace(KEY_LIGHT, vector=tuple(float(x) for x in key_light_direction(framing)))
+    return Scene(source=source, lights=(light,), objects=(SceneObject(source),),
+                 framing=framing)
+
+
 def scene_for_mesh(mesh_path, settings=()):
     """The default scene for a bare mesh file: default material, camera framed automatically
     (camera=None), a key light from the upper left as that camera sees it. settings as for
