@@ -321,6 +321,26 @@ def markdown(ctx, rows, settings):
         f"{o['split_large']}; adaptive / gouraud <= {ADAPTIVE_OVER_GOURAUD}: {o['ratio']}.", ""])
 
 
+def readme_block(result, name):
+    """Write this run's figures block (targets met or missed, the table) into
+    benchmarks/README.md (readme_block.py)."""
+    from readme_block import write_figures_block
+
+    rows, o = result["rows"], result["overall"]
+    met = {k: None if v == "NOT MEASURED" else v == "PASS" for k, v in o.items()}
+    targets = [
+        (f"split <= {SMALL_SPLIT_MS} ms on meshes under {SMALL_MESH:,} triangles",
+         met["split_small"], o["split_small"]),
+        (f"split <= {LARGE_SPLIT_NS:g} ns per input triangle on meshes over {LARGE_MESH:,}",
+         met["split_large"], o["split_large"]),
+        (f"adaptive / gouraud (split + prepare + raster + shade) <= {ADAPTIVE_OVER_GOURAUD}",
+         met["ratio"], o["ratio"])]
+    s = result["settings"]
+    body = (f"{s['width']}x{s['height']}, {s['threads']} threads, one directional light, "
+            f"auto-framed; medians of {s['repeats']} interleaved runs.\n\n" + table(rows))
+    write_figures_block(name, result["context"], targets, body)
+
+
 def run(meshes, width, height, threads, repeats, out_dir, argv, progress=True):
     """Measure every (name, path, origin) in meshes; write split.json / split.md; return the
     result dict."""
@@ -375,7 +395,10 @@ def select_meshes(tmp, quick, names):
               help="Only this mesh (repeatable): a shared mesh's file stem or icosphere_N.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=DEFAULT_OUT,
               show_default=True, help="Folder for split.json and split.md.")
-def main(quick, repeats, width, height, threads, names, out_dir):
+@click.option("--readme/--no-readme", default=None,
+              help="Write this run's figures block into benchmarks/README.md (default: yes "
+                   "when writing to the default --out and measuring the default meshes).")
+def main(quick, repeats, width, height, threads, names, out_dir, readme):
     """Time the adaptive split and check issue 12's targets."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     repeats = repeats or (3 if quick else 7)
@@ -384,7 +407,12 @@ def main(quick, repeats, width, height, threads, names, out_dir):
                    "measured instead of the shared meshes", err=True)
     with tempfile.TemporaryDirectory() as tmp:
         meshes = select_meshes(tmp, quick, names)
-        _, md = run(meshes, width, height, threads, repeats, out_dir, command_line(__file__))
+        result, md = run(meshes, width, height, threads, repeats, out_dir,
+                         command_line(__file__))
+    if readme is None:
+        readme = not names and os.path.abspath(out_dir) == os.path.abspath(DEFAULT_OUT)
+    if readme:
+        readme_block(result, "bench_split-quick" if quick else "bench_split")
     click.echo(md)
     click.echo(f"wrote {os.path.join(out_dir, 'split.json')} and split.md", err=True)
 
