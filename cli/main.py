@@ -197,5 +197,9 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
     click.echo(api.compare_table(rows))
 
 
+from gouraud_cli.batch import batch  # noqa: E402  (its own file: the batch command)
+
+main.add_command(batch)
+
 if __name__ == "__main__":
     main()

@@ -22,7 +22,7 @@ LAYERS = (
     ("stages", {"plan", "world", "surface", "outputs", "stats", "debug_view", "metrics",
                 "memory"}),                              # what the driver calls, Python side
     ("driver", {"pipeline"}),                            # render(): the stages in order
-    ("top", {"api", "compare", "warmup", "render_api", "__init__"}),   # callers of render()
+    ("top", {"api", "compare", "warmup", "render_api", "batch", "__init__"}),  # callers of render()
 )
 DEFAULT_LAYER = "stages"
 DRIVER = "pipeline"

@@ -1,0 +1,80 @@
+"""Where a batch's jobs run: in this process, in N local worker processes, or on a Dask
+cluster. Each yields the jobs' records (worker.render_job) as they finish."""
+import os
+
+from ..errors import UserError
+from .worker import render_job
+
+# Times a local worker pool is restarted after a worker process died (its jobs are re-run).
+POOL_RESTARTS = 3
+# Seconds to wait for a Dask scheduler to answer.
+CONNECT_TIMEOUT = 20
+
+
+def run_local(jobs):
+    """One process: each mesh loaded once, kernels warmed once, frame buffers reused."""
+    for job in jobs:
+        yield render_job(job)
+
+
+def _init_worker():
+    # As the command does (cli/main.py): idle OpenMP threads must not spin on a shared machine.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
+def run_workers(jobs, workers):
+    """`workers` local processes (spawned: a forked Numba/OpenMP runtime is not safe). A worker
+    that dies costs only its unfinished jobs, which a new pool re-runs."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    pending = {job.index: job for job in jobs}
+    context = multiprocessing.get_context("spawn")
+    for attempt in range(POOL_RESTARTS + 1):
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
+            futures = {pool.submit(render_job, job): job for job in pending.values()}
+            try:
+                for future in as_completed(futures):
+                    record = future.result()
+                    del pending[record["index"]]
+                    yield record
+                return
+            except BrokenProcessPool:
+                if attempt == POOL_RESTARTS:
+                    break
+    for job in pending.values():
+        yield _lost(job, "a worker process died (and the re-runs too)")
+
+
+def run_dask(jobs, address):
+    """Jobs as tasks of the Dask cluster at `address` (tcp://host:8786). The workers need this
+    package installed and the output folder at the same path. Dask re-runs the tasks of a worker
+    that dies (up to its distributed.scheduler.allowed-failures)."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise UserError("--scheduler needs Dask: pip install 'gouraud-highlight[dask]'") from None
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise UserError(f"--scheduler {address}: cannot connect ({exc})") from None
+    try:
+        futures = client.map(render_job, jobs, pure=False,
+                             key=[f"gouraud-{job.digest}-{job.index}" for job in jobs])
+        by_key = {f.key: job for f, job in zip(futures, jobs)}
+        for future in as_completed(futures):
+            try:
+                yield future.result()
+            except Exception as exc:  # KilledWorker (too many deaths), a lost connection
+                yield _lost(by_key[future.key], f"{type(exc).__name__}: {exc}")
+            future.release()
+    finally:
+        client.close()
+
+
+def _lost(job, why):
+    return dict(index=job.index, input=job.input, shading=job.scene.render.shading,
+                frame=job.frame, output=job.output, digest=job.digest, status="failed",
+                error=f"{job.input}: not rendered: {why}", warnings=[], worker=None,
+                timings_ms={})
