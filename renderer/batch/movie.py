@@ -33,24 +33,30 @@ def check_movie(path):
         raise UserError(f"--movie needs imageio (and imageio-ffmpeg for MP4): {EXTRA}") from None
 
 
-def write_movies(template, jobs, records, fps):
-    """[{path, frames, status, error}]: one movie per orbit (input stem, shading, size) of jobs,
-    written when every frame of it is done or skipped."""
+def plan_movies(template, jobs):
+    """{movie path: [Job] in frame order}: one movie per orbit (input stem, shading, size).
+    UserError, before anything renders, if two orbits would share a file."""
     groups = {}
     for job in jobs:
         if job.frames:
             key = (job.stem, job.scene.render.shading, job.scene.width, job.scene.height)
             groups.setdefault(key, []).append(job)
-    paths = {}
-    for key in groups:
+    plan, owner = {}, {}
+    for key, members in groups.items():
         path = os.path.abspath(template.format(**dict(zip(MOVIE_FIELDS, key))))
-        if path in paths:
-            raise UserError(f"--movie {template}: orbits {paths[path]} and {key[:2]} would share "
-                            f"{path}; add {{stem}} and {{shading}} to it")
-        paths[path] = key[:2]
+        if path in owner:
+            raise UserError(f"--movie {template}: the orbits of {owner[path]} and {key[:2]} "
+                            f"would share {path}; add {{stem}} and {{shading}} to it")
+        owner[path] = key[:2]
+        plan[path] = sorted(members, key=lambda j: j.frame)
+    return plan
+
+
+def write_movies(plan, records, fps):
+    """[{path, frames, status, error}] for plan_movies' movies: each written when every frame of
+    it is done or skipped."""
     movies = []
-    for path, key in zip(paths, groups):
-        frames = sorted(groups[key], key=lambda j: j.frame)
+    for path, frames in plan.items():
         entry = dict(path=path, frames=len(frames), status="done", error=None)
         bad = [j for j in frames if records[j.index]["status"] not in ("done", "skipped")]
         if bad:

@@ -27,14 +27,16 @@ def run_batch(inputs, template, shadings=(), orbit=None, settings=None, workers=
     if workers is not None and scheduler is not None:
         raise UserError("--workers and --scheduler: give one (the cluster has its own workers)")
     check_template(template)
-    if movie is not None:
-        from .movie import check_movie
-
-        check_movie(movie)
     started = time.time()
     settings = tuple(sorted((k, v) for k, v in (settings or {}).items() if v is not None))
     specs = expand_inputs(inputs, tuple(shadings or ()), orbit, settings)
     jobs, failed_inputs = build_jobs(specs, template)
+    movie_plan = None
+    if movie is not None:
+        from .movie import check_movie, plan_movies
+
+        check_movie(movie)
+        movie_plan = plan_movies(movie, jobs)
     root = template_root(template)
     journal = Journal(root)
     records = {}
@@ -74,10 +76,10 @@ def run_batch(inputs, template, shadings=(), orbit=None, settings=None, workers=
         journal.save()
     ordered = [records[i] for i in sorted(records)]
     movies = []
-    if movie is not None:
+    if movie_plan:
         from .movie import write_movies
 
-        movies = write_movies(movie, jobs, records, fps)
+        movies = write_movies(movie_plan, records, fps)
     summary = _summary(ordered, failed_inputs, template, workers, scheduler, force, started,
                        movies)
     summary["path"] = os.path.join(root, SUMMARY_NAME)

@@ -1,0 +1,365 @@
+"""`gouraud batch`: jobs and templates, the journal (rerun skips, --force), bad inputs, local
+worker processes and a real Dask cluster on 127.0.0.1 giving the local run's pixels, a worker
+killed mid-batch, movies."""
+import contextlib
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gouraud.batch import orbit_camera
+from gouraud.types import Camera
+from gouraud_cli.main import main
+from tests import mesh_generators
+from tests.render_helpers import read_image
+
+# Bound on starting a scheduler and its workers, and on any one batch on the cluster (s).
+CLUSTER_START_S = 90
+SIZE = ("--width", "40", "--height", "30")
+
+
+def run(*args):
+    return CliRunner().invoke(main, ["batch", *map(str, args)])
+
+
+@pytest.fixture(scope="module")
+def meshes(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("meshes")
+    sphere = mesh_generators.write(str(folder / "ball.obj"),
+                                   mesh_generators.obj_text(mesh_generators.sphere(16, 8)))
+    torus = mesh_generators.write(str(folder / "ring.obj"),
+                                  mesh_generators.obj_text(mesh_generators.torus(24, 12)))
+    broken = mesh_generators.write(str(folder / "broken.obj"), "v 0 0 0\nv 1 0 nan\nv 0 1 0\n"
+                                                               "f 1 2 3\n")
+    return dict(ball=sphere, ring=torus, broken=broken)
+
+
+def summary_of(folder):
+    with open(os.path.join(folder, "batch.json")) as fh:
+        return json.load(fh)
+
+
+def pixels(paths):
+    return {os.path.basename(os.path.dirname(p)) + "/" + os.path.basename(p): read_image(p)
+            for p in paths}
+
+
+def outputs(folder):
+    return sorted(os.path.join(d, f) for d, _, files in os.walk(folder) for f in files
+                  if f.endswith(".png"))
+
+
+# ---- Orbit camera ----------------------------------------------------------------------------
+
+def _quaternion_turn(v, axis, angle):
+    """v rotated by angle about the unit axis, through the quaternion product q v q* (a
+    formula independent of Rodrigues' one the library uses)."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    w, xyz = math.cos(angle / 2), axis * math.sin(angle / 2)
+
+    def mul(a, b):
+        return np.concatenate([[a[0] * b[0] - a[1:] @ b[1:]],
+                               a[0] * b[1:] + b[0] * a[1:] + np.cross(a[1:], b[1:])])
+
+    q = np.concatenate([[w], xyz])
+    return mul(mul(q, np.concatenate([[0.0], v])), q * [1, -1, -1, -1])[1:]
+
+
+@pytest.mark.parametrize("up", [(0, 1, 0), (0, 0, 2), (1, 1, 0.5)])
+def test_orbit_turns_the_eye_about_up_through_the_target(up):
+    camera = Camera((1.0, 2.0, 5.0), (0.5, -0.5, 0.25), up, 40.0, 0.1, 50.0)
+    assert orbit_camera(camera, 0, 8) is camera and orbit_camera(camera, 8, 8) is camera
+    v = np.subtract(camera.eye, camera.target)
+    for frame in range(1, 8):
+        turned = orbit_camera(camera, frame, 8)
+        assert turned.target == camera.target and turned.up == camera.up
+        expected = _quaternion_turn(v, up, 2 * math.pi * frame / 8) + camera.target
+        np.testing.assert_allclose(turned.eye, expected, rtol=0, atol=1e-12)
+    # Half a turn about +y puts an eye on +z behind the object, on -z.
+    half = orbit_camera(Camera((0, 0, 3.0), (0, 0, 0), (0, 1, 0)), 2, 4)
+    np.testing.assert_allclose(half.eye, (0, 0, -3.0), atol=1e-12)
+    quarter = orbit_camera(Camera((0, 0, 3.0), (0, 0, 0), (0, 1, 0)), 1, 4)
+    np.testing.assert_allclose(quarter.eye, (3.0, 0, 0), atol=1e-12)  # right-handed about +y
+
+
+# ---- Templates and arguments ------------------------------------------------------------------
+
+def test_template_errors_are_one_line_and_write_nothing(tmp_path, meshes):
+    r = run(meshes["ball"], "-o", tmp_path / "{name}.png")
+    assert r.exit_code == 1
+    assert r.output.strip().splitlines()[-1].startswith("error: -o ")
+    assert "unknown field {name}; fields: {stem}, {shading}, {frame}, {width}, {height}" in r.output
+    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--orbit", 3, *SIZE)
+    assert r.exit_code == 1 and "would both write" in r.output and "{frame}" in r.output
+    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--shading", "gouraud,nope")
+    assert r.exit_code == 1 and "--shading: 'nope' is not one of" in r.output
+    r = run(meshes["ball"], "-o", tmp_path / "{shading}_{frame}.png", "--orbit", 2, "--shading",
+            "gouraud,phong", "--movie", tmp_path / "{stem}.gif")
+    assert r.exit_code == 1 and "would share" in r.output
+    assert "Traceback" not in r.output and os.listdir(tmp_path) == []
+    assert run(meshes["ball"], "-o", "x.png", "--orbit", 0).exit_code == 2
+    assert run("-o", "x.png").exit_code == 2
+
+
+# ---- Local runs, journal ----------------------------------------------------------------------
+
+def test_rerun_skips_current_outputs_and_force_renders_again(tmp_path, meshes):
+    template = tmp_path / "out" / "{stem}" / "{shading}_{frame:02d}.png"
+    args = (meshes["ball"], "-o", template, "--orbit", 3, "--shading", "gouraud,phong", *SIZE)
+    r = run(*args)
+    assert r.exit_code == 0, r.output
+    files = outputs(tmp_path / "out")
+    assert [os.path.relpath(f, tmp_path / "out") for f in files] == [
+        f"ball/{m}_{i:02d}.png" for m in ("gouraud", "phong") for i in range(3)]
+    first = summary_of(tmp_path / "out")
+    assert first["counts"] == {"done": 6, "skipped": 0, "failed": 0}
+    assert {j["status"] for j in first["jobs"]} == {"done"}
+    assert all(j["timings_ms"]["render"] > 0 for j in first["jobs"])
+    # The orbit moves the view: consecutive frames differ, phong differs from gouraud.
+    images = pixels(files)
+    assert not np.array_equal(images["ball/gouraud_00.png"], images["ball/gouraud_01.png"])
+    assert not np.array_equal(images["ball/gouraud_00.png"], images["ball/phong_00.png"])
+    mtimes = [os.stat(f).st_mtime_ns for f in files]
+
+    r = run(*args)
+    assert r.exit_code == 0 and summary_of(tmp_path / "out")["counts"]["skipped"] == 6
+    assert [os.stat(f).st_mtime_ns for f in files] == mtimes
+    # A changed setting re-renders; a thread count does not change the image, so not the jobs.
+    r = run(*args, "--q", 0.05, "--threads", 1)
+    assert summary_of(tmp_path / "out")["counts"] == {"done": 6, "skipped": 0, "failed": 0}
+    r = run(*args, "--q", 0.05, "--threads", 2)
+    assert summary_of(tmp_path / "out")["counts"]["skipped"] == 6
+    r = run(*args, "--q", 0.05, "--force")
+    assert summary_of(tmp_path / "out")["counts"]["done"] == 6
+    # An output the journal does not know (or that was removed) is rendered again.
+    os.remove(files[0])
+    os.remove(tmp_path / "out" / ".gouraud-batch-journal.json")
+    r = run(*args, "--q", 0.05)
+    assert summary_of(tmp_path / "out")["counts"]["done"] == 6 and os.path.isfile(files[0])
+    # A changed mesh file re-renders its jobs.
+    os.utime(meshes["ball"], ns=(time.time_ns(), time.time_ns()))
+    r = run(*args, "--q", 0.05)
+    assert summary_of(tmp_path / "out")["counts"]["done"] == 6
+
+
+def test_a_broken_input_fails_its_jobs_and_the_batch_goes_on(tmp_path, meshes):
+    bad_scene = tmp_path / "bad.toml"
+    bad_scene.write_text("[image]\nwidht = 3\n")
+    template = tmp_path / "out" / "{stem}_{shading}_{frame}.png"
+    r = run(meshes["ball"], meshes["broken"], tmp_path / "missing.obj", bad_scene,
+            meshes["ring"], "-o", template, "--orbit", 2, "--shading", "gouraud,adaptive", *SIZE)
+    assert r.exit_code == 1, r.output
+    assert "Traceback" not in r.output
+    summary = summary_of(tmp_path / "out")
+    # 5 inputs x 2 modes x 2 frames: the two good meshes' 8 done, the broken mesh's 4 failed
+    # on the worker, the missing file's and the bad scene's 4 each before rendering.
+    assert summary["counts"] == {"done": 8, "skipped": 0, "failed": 12}
+    done = sorted(os.path.basename(f) for f in outputs(tmp_path / "out"))
+    assert done == sorted(f"{s}_{m}_{i}.png" for s in ("ball", "ring")
+                          for m in ("gouraud", "adaptive") for i in range(2))
+    failed = [j for j in summary["jobs"] if j["status"] == "failed"]
+    assert len(failed) == 4 and all(j["error"].startswith(meshes["broken"]) for j in failed)
+    errors = {f["input"]: f["error"] for f in summary["inputs_failed"]}
+    assert errors[str(tmp_path / "missing.obj")] == f"{tmp_path / 'missing.obj'}: no such file"
+    assert "image.widht: unknown key" in errors[str(bad_scene)]
+    # Each error is one line of the command's output.
+    lines = [line for line in r.output.splitlines() if line.startswith("error: ")]
+    assert any(meshes["broken"] in line for line in lines)
+    assert any("image.widht" in line for line in lines)
+
+
+def test_manifest_jobs_with_globs_overrides_and_stems(tmp_path, meshes):
+    manifest = tmp_path / "jobs.toml"
+    folder = os.path.dirname(meshes["ball"])
+    manifest.write_text(f"""
+[[jobs]]
+input = "{folder}/ri*.obj"
+shading = ["gouraud", "phong"]
+width = 32
+height = 24
+
+[[jobs]]
+input = "{meshes['ball']}"
+stem = "shiny_ball"
+orbit = 2
+[jobs.material]
+ks = 0.9
+shininess = 200
+""")
+    r = run(manifest, "-o", tmp_path / "out" / "{stem}_{shading}_{frame}_{width}.png",
+            "--height", 30)
+    assert r.exit_code == 0, r.output
+    names = sorted(os.path.basename(f) for f in outputs(tmp_path / "out"))
+    assert names == ["ring_gouraud_0_32.png", "ring_phong_0_32.png", "shiny_ball_gouraud_0_800.png",
+                     "shiny_ball_gouraud_1_800.png"]
+    assert read_image(tmp_path / "out" / "ring_phong_0_32.png").shape == (30, 32, 3)
+    # The material override reached the render: a plain ball at the same size differs.
+    r = run(meshes["ball"], "-o", tmp_path / "plain" / "{stem}.png", "--width", 800,
+            "--height", 30)
+    assert not np.array_equal(read_image(tmp_path / "plain" / "ball.png"),
+                              read_image(tmp_path / "out" / "shiny_ball_gouraud_0_800.png"))
+    manifest.write_text('[[jobs]]\ninput = "x.obj"\nshadding = "phong"\n')
+    r = run(manifest, "-o", tmp_path / "bad" / "{stem}.png")
+    assert r.exit_code == 1 and "jobs[0].shadding: unknown key" in r.output
+
+
+def test_worker_processes_give_the_local_pixels(tmp_path, meshes):
+    args = ("--orbit", 4, "--shading", "gouraud,adaptive", *SIZE)
+    assert run(meshes["ring"], "-o", tmp_path / "local" / "{shading}_{frame}.png", *args
+               ).exit_code == 0
+    r = run(meshes["ring"], "-o", tmp_path / "pool" / "{shading}_{frame}.png", *args,
+            "--workers", 2)
+    assert r.exit_code == 0, r.output
+    summary = summary_of(tmp_path / "pool")
+    assert summary["counts"]["done"] == 8 and summary["ran_in"] == "2 local workers"
+    assert len({j["worker"] for j in summary["jobs"]}) >= 1
+    _assert_same_pixels(tmp_path / "local", tmp_path / "pool", 8)
+
+
+def _assert_same_pixels(a, b, count):
+    left = {os.path.relpath(p, a): read_image(p) for p in outputs(a)}
+    right = {os.path.relpath(p, b): read_image(p) for p in outputs(b)}
+    assert len(left) == count and left.keys() == right.keys()
+    for name in left:
+        assert np.array_equal(left[name], right[name]), name
+
+
+# ---- Movies -----------------------------------------------------------------------------------
+
+def test_movie_holds_the_orbit_frames(tmp_path, meshes):
+    iio = pytest.importorskip("imageio.v3")
+    r = run(meshes["ring"], "-o", tmp_path / "{stem}_{frame}.png", "--orbit", 4, *SIZE,
+            "--movie", tmp_path / "{stem}.gif")
+    assert r.exit_code == 0, r.output
+    movie = iio.imread(tmp_path / "ring.gif", index=None)
+    assert movie.shape[:3] == (4, 30, 40)
+    frames = [np.round(read_image(tmp_path / f"ring_{i}.png") * 255) for i in range(4)]
+    # GIF keeps at most 256 colours: each movie frame matches its PNG frame closely.
+    for i, frame in enumerate(frames):
+        assert np.abs(movie[i][..., :3].astype(float) - frame).mean() < 4.0
+    assert "movie: " in r.output
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio_ffmpeg
+
+    r = run(meshes["ring"], "-o", tmp_path / "{stem}_{frame}.png", "--orbit", 4, *SIZE,
+            "--movie", tmp_path / "{stem}.mp4")
+    assert r.exit_code == 0, r.output
+    assert summary_of(tmp_path)["counts"]["skipped"] == 4  # the frames were current
+    assert imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "ring.mp4"))[0] == 4
+
+
+# ---- A Dask cluster on this machine -----------------------------------------------------------
+
+@contextlib.contextmanager
+def dask_cluster(folder, workers=2):
+    """A scheduler and `workers` worker processes (1 thread each, no nanny, so a killed worker
+    stays dead) on 127.0.0.1; yields (address, {worker address: pid}); stops them all."""
+    distributed = pytest.importorskip("distributed")
+    scheduler_file = os.path.join(folder, "scheduler.json")
+    env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
+    procs = [subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--no-dashboard", "--scheduler-file",
+                               scheduler_file], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        deadline = time.monotonic() + CLUSTER_START_S
+        while not os.path.exists(scheduler_file) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for _ in range(workers):
+            procs.append(subprocess.Popen(
+                [sys.executable, "-m", "dask", "worker", "--scheduler-file", scheduler_file,
+                 "--nthreads", "1", "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with distributed.Client(scheduler_file=scheduler_file,
+                                timeout=CLUSTER_START_S) as client:
+            client.wait_for_workers(workers, timeout=CLUSTER_START_S)
+            pids = client.run(os.getpid)
+            yield client.scheduler.address, pids
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=20)
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    with dask_cluster(str(tmp_path_factory.mktemp("cluster"))) as found:
+        yield found
+
+
+def test_a_dask_cluster_gives_the_local_pixels_and_a_rerun_skips(tmp_path, meshes, cluster):
+    address, _ = cluster
+    args = ("--orbit", 4, "--shading", "gouraud,adaptive", "--threads", 1, *SIZE)
+    assert run(meshes["ring"], "-o", tmp_path / "local" / "{shading}_{frame}.png", *args
+               ).exit_code == 0
+    template = tmp_path / "dask" / "{shading}_{frame}.png"
+    t = time.monotonic()
+    r = run(meshes["ring"], "-o", template, *args, "--scheduler", address)
+    assert r.exit_code == 0, r.output
+    assert time.monotonic() - t < CLUSTER_START_S
+    summary = summary_of(tmp_path / "dask")
+    assert summary["counts"]["done"] == 8 and summary["ran_in"] == f"dask {address}"
+    assert all(j["worker"].split(":")[1] != str(os.getpid()) for j in summary["jobs"])
+    _assert_same_pixels(tmp_path / "local", tmp_path / "dask", 8)
+    r = run(meshes["ring"], "-o", template, *args, "--scheduler", address)
+    assert r.exit_code == 0 and summary_of(tmp_path / "dask")["counts"] == {
+        "done": 0, "skipped": 8, "failed": 0}
+
+
+def test_a_worker_killed_mid_batch_costs_no_frame(tmp_path, meshes):
+    from distributed import Client
+
+    from gouraud.batch import run_batch
+
+    settings = dict(width=160, height=120, threads=1)
+    local = run_batch([meshes["ring"]], str(tmp_path / "local" / "{frame}.png"),
+                      ("adaptive",), 16, settings)
+    assert local["counts"]["done"] == 16
+    with dask_cluster(str(tmp_path)) as (address, pids):
+        killed = []
+        with Client(address, timeout=CLUSTER_START_S) as watcher:
+            def on_record(record):
+                if killed:
+                    return
+                # Kill a worker that holds a task: it dies in the middle of the batch.
+                for worker, keys in watcher.processing().items():
+                    if keys:
+                        os.kill(pids[worker], signal.SIGKILL)
+                        killed.append(pids[worker])
+                        return
+
+            summary = run_batch([meshes["ring"]], str(tmp_path / "dask" / "{frame}.png"),
+                                ("adaptive",), 16, settings, scheduler=address,
+                                on_record=on_record)
+    assert len(killed) == 1
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed[0], 0)
+    assert summary["counts"] == {"done": 16, "skipped": 0, "failed": 0}
+    _assert_same_pixels(tmp_path / "local", tmp_path / "dask", 16)
+
+
+def test_scheduler_errors_are_one_line(tmp_path, meshes, monkeypatch):
+    from gouraud.batch import execute
+
+    monkeypatch.setattr(execute, "CONNECT_TIMEOUT", 2)
+    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://127.0.0.1:9")
+    assert r.exit_code == 1 and "--scheduler tcp://127.0.0.1:9: cannot connect" in r.output
+    assert "Traceback" not in r.output
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as where the extra is absent
+    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://127.0.0.1:9")
+    assert r.exit_code == 1 and "needs Dask: pip install" in r.output
+    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://x:1",
+            "--workers", 2)
+    assert r.exit_code == 1 and "give one" in r.output
