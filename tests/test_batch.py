@@ -52,8 +52,9 @@ def pixels(paths):
 
 
 def outputs(folder):
+    # A worker killed while writing may leave a temporary file (.tmp-*): not an output.
     return sorted(os.path.join(d, f) for d, _, files in os.walk(folder) for f in files
-                  if f.endswith(".png"))
+                  if f.endswith(".png") and not f.startswith(".tmp-"))
 
 
 # ---- Orbit camera ----------------------------------------------------------------------------
@@ -223,6 +224,26 @@ def test_worker_processes_give_the_local_pixels(tmp_path, meshes):
     _assert_same_pixels(tmp_path / "local", tmp_path / "pool", 8)
 
 
+def test_a_local_worker_killed_mid_batch_costs_no_frame(tmp_path, meshes):
+    from gouraud.batch import run_batch
+
+    killed = []
+
+    def on_record(record):
+        if not killed:  # the worker that sent the first result is on its next job by now
+            killed.append(int(record["worker"].rsplit(":", 1)[1]))
+            os.kill(killed[0], signal.SIGKILL)
+
+    settings = dict(width=40, height=30, threads=1)
+    summary = run_batch([meshes["ring"]], str(tmp_path / "pool" / "{frame}.png"), ("gouraud",),
+                        8, settings, workers=2, on_record=on_record)
+    assert summary["counts"] == {"done": 8, "skipped": 0, "failed": 0}
+    assert killed and killed[0] != os.getpid()
+    run_batch([meshes["ring"]], str(tmp_path / "local" / "{frame}.png"), ("gouraud",), 8,
+              settings)
+    _assert_same_pixels(tmp_path / "local", tmp_path / "pool", 8)
+
+
 def _assert_same_pixels(a, b, count):
     left = {os.path.relpath(p, a): read_image(p) for p in outputs(a)}
     right = {os.path.relpath(p, b): read_image(p) for p in outputs(b)}
@@ -281,7 +302,9 @@ def dask_cluster(folder, workers=2):
                                 timeout=CLUSTER_START_S) as client:
             client.wait_for_workers(workers, timeout=CLUSTER_START_S)
             pids = client.run(os.getpid)
-            yield client.scheduler.address, pids
+            address = client.scheduler.address
+        # No other client in this process while a batch runs (two share one event loop badly).
+        yield address, pids
     finally:
         for p in reversed(procs):
             p.terminate()
@@ -319,35 +342,34 @@ def test_a_dask_cluster_gives_the_local_pixels_and_a_rerun_skips(tmp_path, meshe
 
 
 def test_a_worker_killed_mid_batch_costs_no_frame(tmp_path, meshes):
-    from distributed import Client
-
     from gouraud.batch import run_batch
 
+
     settings = dict(width=160, height=120, threads=1)
+    frames = 24
     local = run_batch([meshes["ring"]], str(tmp_path / "local" / "{frame}.png"),
-                      ("adaptive",), 16, settings)
-    assert local["counts"]["done"] == 16
+                      ("adaptive",), frames, settings)
+    assert local["counts"]["done"] == frames
     with dask_cluster(str(tmp_path)) as (address, pids):
         killed = []
-        with Client(address, timeout=CLUSTER_START_S) as watcher:
-            def on_record(record):
-                if killed:
-                    return
-                # Kill a worker that holds a task: it dies in the middle of the batch.
-                for worker, keys in watcher.processing().items():
-                    if keys:
-                        os.kill(pids[worker], signal.SIGKILL)
-                        killed.append(pids[worker])
-                        return
 
-            summary = run_batch([meshes["ring"]], str(tmp_path / "dask" / "{frame}.png"),
-                                ("adaptive",), 16, settings, scheduler=address,
-                                on_record=on_record)
+        def on_record(record):
+            # The worker that sent the first result has its next task by now (Dask hands
+            # a one-thread worker up to two): it dies in the middle of the batch.
+            if not killed:
+                killed.append(int(record["worker"].rsplit(":", 1)[1]))
+                os.kill(killed[0], signal.SIGKILL)
+
+        summary = run_batch([meshes["ring"]], str(tmp_path / "dask" / "{frame}.png"),
+                            ("adaptive",), frames, settings, scheduler=address,
+                            on_record=on_record)
+    assert killed[0] in pids.values()
     assert len(killed) == 1
     with pytest.raises(ProcessLookupError):
         os.kill(killed[0], 0)
-    assert summary["counts"] == {"done": 16, "skipped": 0, "failed": 0}
-    _assert_same_pixels(tmp_path / "local", tmp_path / "dask", 16)
+    assert summary["counts"] == {"done": frames, "skipped": 0, "failed": 0}, [
+        j["error"] for j in summary["jobs"] if j["error"]]
+    _assert_same_pixels(tmp_path / "local", tmp_path / "dask", frames)
 
 
 def test_scheduler_errors_are_one_line(tmp_path, meshes, monkeypatch):

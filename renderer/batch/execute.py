@@ -32,17 +32,20 @@ def run_workers(jobs, workers):
     pending = {job.index: job for job in jobs}
     context = multiprocessing.get_context("spawn")
     for attempt in range(POOL_RESTARTS + 1):
-        with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-            futures = {pool.submit(render_job, job): job for job in pending.values()}
-            try:
-                for future in as_completed(futures):
-                    record = future.result()
-                    del pending[record["index"]]
-                    yield record
-                return
-            except BrokenProcessPool:
-                if attempt == POOL_RESTARTS:
-                    break
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+        try:
+            futures = [pool.submit(render_job, job) for job in pending.values()]
+            for future in as_completed(futures):
+                record = future.result()
+                del pending[record["index"]]
+                yield record
+            return
+        except BrokenProcessPool:
+            if attempt == POOL_RESTARTS:
+                break
+        finally:
+            # On Ctrl-C (or a closed generator) the queued jobs are dropped, not waited for.
+            pool.shutdown(wait=True, cancel_futures=True)
     for job in pending.values():
         yield _lost(job, "a worker process died (and the re-runs too)")
 
@@ -60,15 +63,16 @@ def run_dask(jobs, address):
     except (OSError, TimeoutError) as exc:
         raise UserError(f"--scheduler {address}: cannot connect ({exc})") from None
     try:
-        futures = client.map(render_job, jobs, pure=False,
-                             key=[f"gouraud-{job.digest}-{job.index}" for job in jobs])
-        by_key = {f.key: job for f, job in zip(futures, jobs)}
-        for future in as_completed(futures):
-            try:
-                yield future.result()
-            except Exception as exc:  # KilledWorker (too many deaths), a lost connection
-                yield _lost(by_key[future.key], f"{type(exc).__name__}: {exc}")
-            future.release()
+        with client.as_current():  # as_completed finds the client through it
+            futures = client.map(render_job, jobs, pure=False,
+                                 key=[f"gouraud-{job.digest}-{job.index}" for job in jobs])
+            by_key = {f.key: job for f, job in zip(futures, jobs)}
+            for future in as_completed(futures):
+                try:
+                    yield future.result()
+                except Exception as exc:  # KilledWorker (too many deaths), a lost connection
+                    yield _lost(by_key[future.key], f"{type(exc).__name__}: {exc}")
+                future.release()
     finally:
         client.close()
 
