@@ -4,6 +4,8 @@ import sys
 
 import click
 
+from gouraud_cli.scene_flags import _scene_settings, scene_options
+
 
 @click.command()
 @click.argument("inputs", metavar="INPUT...", nargs=-1, required=True)
@@ -34,13 +36,16 @@ import click
                    "height; needs the movie extra).")
 @click.option("--fps", type=click.IntRange(1, 240), default=24, show_default=True,
               help="Frames per second of --movie.")
+@scene_options
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def batch(inputs, template, orbit, shadings, width, height, threads, q, max_depth,
-          cull_backfaces, workers, scheduler, force, movie, fps, verbose):
+          cull_backfaces, workers, scheduler, force, movie, fps, settings, verbose,
+          **scene_flags):
     """Render every INPUT (mesh or scene files, globs, or a .toml manifest of [[jobs]]) in every
     --shading mode and --orbit frame to the -o template. Reruns skip outputs that are current."""
     import os
 
+    from gouraud import api
     from gouraud.batch import parse_shadings, run_batch
     from gouraud.errors import UserError
     from gouraud_cli.main import _exit_now, _fail, _interrupted, _is_command_process
@@ -49,8 +54,12 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
     seen_warnings = set()
 
     def on_start(count):
-        bar.append(click.progressbar(length=count, label="batch", file=sys.stderr,
-                                     show_eta=True, show_pos=True))
+        # A bar with ETA on a terminal only (elsewhere click would print its label alone).
+        if sys.stderr.isatty():
+            bar.append(click.progressbar(length=count, label="batch", file=sys.stderr,
+                                         show_eta=True, show_pos=True))
+        else:
+            bar.append(_NoBar())
         bar[0].__enter__()
 
     def on_record(record):
@@ -66,12 +75,13 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
         threads = max(1, (os.cpu_count() or 1) // workers)
     try:
         modes = parse_shadings(shadings) if shadings else ()
+        scene_settings = _scene_settings(api, scene_flags, settings)
         summary = run_batch(
             inputs, template, modes, orbit,
             dict(width=width, height=height, threads=threads, q=q, max_depth=max_depth,
                  cull_backfaces=cull_backfaces),
             workers=workers, scheduler=scheduler, force=force, movie=movie, fps=fps,
-            on_start=on_start, on_record=on_record)
+            on_start=on_start, on_record=on_record, scene_settings=scene_settings)
     except UserError as exc:
         _close(bar)
         _fail(str(exc), verbose)
@@ -100,3 +110,16 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
 def _close(bar):
     if bar:
         bar.pop().__exit__(None, None, None)
+
+
+class _NoBar:
+    """The progress bar's interface, silent (stderr is not a terminal)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def update(self, n):
+        pass

@@ -150,6 +150,25 @@ def test_rerun_skips_current_outputs_and_force_renders_again(tmp_path, meshes):
     assert summary_of(tmp_path / "out")["counts"]["done"] == 6
 
 
+def test_set_and_scene_flags_reach_every_job(tmp_path, meshes):
+    # --set and the scene flags change each job's scene as they change render's, and a bad
+    # key fails its input with the one-line error.
+    plain = tmp_path / "plain" / "{stem}.png"
+    grey = tmp_path / "grey" / "{stem}.png"
+    assert run(meshes["ball"], "-o", plain, *SIZE).exit_code == 0
+    r = run(meshes["ball"], "-o", grey, "--set", "image.background=[0.5, 0.5, 0.5]",
+            "--shininess", 8, *SIZE)
+    assert r.exit_code == 0, r.output
+    a = read_image(str(tmp_path / "plain" / "ball.png"))
+    b = read_image(str(tmp_path / "grey" / "ball.png"))
+    srgb_half = 1.055 * 0.5 ** (1 / 2.4) - 0.055  # the PNG holds sRGB values
+    assert a[0, 0].max() == 0 and abs(b[0, 0] - srgb_half).max() < 0.01
+    r = run(meshes["ball"], "-o", tmp_path / "bad" / "{stem}.png", "--set", "bogus.key=1",
+            *SIZE)
+    assert r.exit_code == 1 and "bogus" in r.output
+    assert summary_of(tmp_path / "bad")["counts"]["failed"] == 1
+
+
 def test_a_broken_input_fails_its_jobs_and_the_batch_goes_on(tmp_path, meshes):
     bad_scene = tmp_path / "bad.toml"
     bad_scene.write_text("[image]\nwidht = 3\n")

@@ -53,6 +53,7 @@ class Spec:
     orbit: int | None = None
     settings: tuple = ()     # ((key, value), ...) overriding the scene file's
     tables: tuple = ()       # ((camera, lights, material), where) scene tables from a manifest
+    scene_settings: tuple = ()  # ((dotted key, value), ...): --set and the scene flags
 
 
 def check_template(template):
@@ -84,7 +85,7 @@ def template_root(template):
     return os.path.abspath(folder or ".")
 
 
-def expand_inputs(inputs, shadings, orbit, settings):
+def expand_inputs(inputs, shadings, orbit, settings, scene_settings=()):
     """[Spec | Failed]: command-line INPUTs as files, globs or manifests (a .toml with [[jobs]])."""
     specs = []
     for item in inputs:
@@ -93,15 +94,17 @@ def expand_inputs(inputs, shadings, orbit, settings):
             matches = sorted(glob.glob(item))
             if not matches:
                 specs.append(Failed(item, f"{item}: no file matches", 1))
-            specs += [Spec(m, shadings=shadings, orbit=orbit, settings=settings)
-                      for m in matches]
+            specs += [Spec(m, shadings=shadings, orbit=orbit, settings=settings,
+                           scene_settings=scene_settings) for m in matches]
         elif _is_manifest(item):
             try:
-                specs += manifest_specs(item, shadings, orbit, settings)
+                specs += [dataclasses.replace(spec, scene_settings=scene_settings)
+                          for spec in manifest_specs(item, shadings, orbit, settings)]
             except UserError as exc:
                 specs.append(Failed(item, str(exc), 1))
         else:
-            specs.append(Spec(item, shadings=shadings, orbit=orbit, settings=settings))
+            specs.append(Spec(item, shadings=shadings, orbit=orbit, settings=settings,
+                              scene_settings=scene_settings))
     return specs
 
 
@@ -201,7 +204,7 @@ def build_jobs(specs, template):
         shadings = spec.shadings or (None,)
         frames = spec.orbit or 0
         try:
-            scene = load_input(spec.input)
+            scene = load_input(spec.input, spec.scene_settings)
             if spec.tables:
                 scene = _with_tables(scene, *spec.tables)
             scene = with_overrides(scene, **dict(spec.settings), outputs=("color",))

@@ -18,18 +18,20 @@ JOURNAL_EVERY = 1.0
 
 
 def run_batch(inputs, template, shadings=(), orbit=None, settings=None, workers=None,
-              scheduler=None, force=False, movie=None, fps=24, on_start=None, on_record=None):
+              scheduler=None, force=False, movie=None, fps=24, on_start=None, on_record=None,
+              scene_settings=()):
     """Render every (input, shading, frame) to `template` and return the summary (the content
     of batch.json, plus its path). inputs: mesh or scene files, globs, manifests. settings:
     {width, height, q, max_depth, threads, cull_backfaces} for every job (None: not given).
     workers: local worker processes (None: this process); scheduler: a Dask address. on_start
-    (count to render) and on_record(record) report progress."""
+    (count to render) and on_record(record) report progress. scene_settings: (dotted key,
+    value) pairs applied to every input's scene (io.scene.apply_settings: --set)."""
     if workers is not None and scheduler is not None:
         raise UserError("--workers and --scheduler: give one (the cluster has its own workers)")
     check_template(template)
     started = time.time()
     settings = tuple(sorted((k, v) for k, v in (settings or {}).items() if v is not None))
-    specs = expand_inputs(inputs, tuple(shadings or ()), orbit, settings)
+    specs = expand_inputs(inputs, tuple(shadings or ()), orbit, settings, tuple(scene_settings))
     jobs, failed_inputs = build_jobs(specs, template)
     movie_plan = None
     if movie is not None:

@@ -1,0 +1,88 @@
+"""The options that change the scene (view, material, light, any key by --set), shared by
+render, compare and batch."""
+import click
+
+
+class Triple(click.ParamType):
+    """Three comma-separated numbers ("0.8,0.2,0.1"); with grey=True one number means grey."""
+    name = "R,G,B"
+
+    def __init__(self, grey=True, nonzero=False, minimum=None):
+        self.grey, self.nonzero, self.minimum = grey, nonzero, minimum
+        if not grey:
+            self.name = "X,Y,Z"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, (tuple, list)):
+            return tuple(value)
+        try:
+            parts = [float(x) for x in str(value).split(",")]
+        except ValueError:
+            self.fail(f"'{value}' is not {self.name} numbers", param, ctx)
+        if len(parts) == 1 and self.grey:
+            parts = parts * 3
+        if len(parts) != 3 or not all(abs(x) < float("inf") for x in parts):
+            self.fail(f"'{value}' is not three finite numbers {self.name}", param, ctx)
+        if self.minimum is not None and min(parts) < self.minimum:
+            self.fail(f"'{value}': components must be >= {self.minimum:g}", param, ctx)
+        if self.nonzero and not any(parts):
+            self.fail(f"'{value}' is the zero vector", param, ctx)
+        return tuple(parts)
+
+
+def _settings(ctx, param, values):
+    """--set values as KEY=VALUE strings; a missing '=' is a usage error (exit 2)."""
+    for text in values:
+        if "=" not in text or not text.split("=", 1)[0].strip():
+            raise click.BadParameter(f"'{text}' is not KEY=VALUE (e.g. --set render.q=0.01)")
+    return values
+
+
+SCENE_FLAGS = ("up", "azimuth", "elevation", "fov", "background", "color", "ks", "shininess",
+               "light_dir")
+
+
+def scene_options(command):
+    """The options that change the scene (view, material, light, any key by --set), shared by
+    render and compare; their values reach the command as `scene_flags` and `settings`."""
+    options = [
+        click.option("--up", type=click.Choice(["+x", "-x", "+y", "-y", "+z", "-z"]),
+                     help="World axis shown upwards (camera.up) [default: +y; scans and CAD "
+                          "files are often +z]."),
+        click.option("--azimuth", type=click.FloatRange(-360, 360), metavar="DEG",
+                     help="Turn the automatic camera about the up axis, towards the screen's "
+                          "right (camera.azimuth) [default: 0: from +Z, or from -Y if up is z]."),
+        click.option("--elevation", type=click.FloatRange(-90, 90, min_open=True,
+                                                          max_open=True), metavar="DEG",
+                     help="Raise the automatic camera towards the up axis (camera.elevation) "
+                          "[default: 0]."),
+        click.option("--fov", type=click.FloatRange(0, 180, min_open=True, max_open=True),
+                     metavar="DEG", help="Vertical field of view (camera.fov_y) [default: 40]."),
+        click.option("--background", type=Triple(minimum=0.0),
+                     help="Background, linear RGB or one grey value (image.background) "
+                          "[default: 0,0,0]."),
+        click.option("--color", type=Triple(minimum=0.0),
+                     help="Albedo of every object, linear RGB or one grey value "
+                          "(objects[*].material.color) [default: 0.8]."),
+        click.option("--ks", type=click.FloatRange(0, 1e6),
+                     help="Specular coefficient of every object [default: 0.35]."),
+        click.option("--shininess", type=click.FloatRange(min=0),
+                     help="Blinn-Phong exponent of every object [default: 64]."),
+        click.option("--light-dir", type=Triple(grey=False, nonzero=True),
+                     help="Light the scene with one white directional light travelling along "
+                          "X,Y,Z (world axes; replaces the scene's lights) [default for a bare "
+                          "mesh: from the upper left in front, as the camera sees it]."),
+        click.option("--set", "settings", multiple=True, metavar="KEY=VALUE", callback=_settings,
+                     help="Set any scene key by its dotted name, checked as in a scene file "
+                          "(repeatable; applied after the flags above), e.g. --set render.q=0.01 "
+                          "--set 'lights[0].intensity=2' --set 'objects[*].material.kd=0.5'."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _scene_settings(api, flags, settings):
+    """(dotted key, value) pairs of the scene flags then the --set values (UserError on a value
+    that is not TOML)."""
+    return (api.flag_settings(**flags) + [api.parse_setting(text) for text in settings])
