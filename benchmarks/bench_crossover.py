@@ -493,7 +493,18 @@ def main(quick, lights_text, res_text, names, repeats, threads, q_text, out_dir,
         md = run(chosen, lights, resolutions, repeats, threads, _floats(q_text), out_dir,
                  common.command_line(__file__), resume,
                  plots=not no_plots)
+    if not names and os.path.abspath(out_dir) == os.path.abspath(common.DEFAULT_OUT):
+        readme_block(out_dir, "bench_crossover-quick" if quick else "bench_crossover")
     click.echo(md)
+
+
+def readme_block(out_dir, name):
+    """This run's figures block (the table and where adaptive wins) in benchmarks/README.md."""
+    from readme_block import write_figures_block
+
+    headers, records = read_jsonl(os.path.join(out_dir, "crossover.jsonl"))
+    body = markdown(headers, records).split("\n", 3)[3]  # without its title and context line
+    write_figures_block(name, headers[-1], [], body)
 
 
 if __name__ == "__main__":
