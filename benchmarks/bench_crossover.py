@@ -505,6 +505,34 @@ def readme_block(out_dir, name):
     headers, records = read_jsonl(os.path.join(out_dir, "crossover.jsonl"))
     body = markdown(headers, records).split("\n", 3)[3]  # without its title and context line
     write_figures_block(name, headers[-1], [], body)
+    if name == "bench_crossover":
+        write_figures_block("crossover-summary", headers[-1], [], summary(records),
+                            readme=os.path.join(common.PROJECT, "README.md"))
+
+
+def summary(records):
+    """Markdown lines: per mesh, the range of phong / adaptive and where adaptive wins."""
+    lines = ["| mesh | triangles | adaptive faster in | phong / adaptive (min - max) | "
+             "best case | worst case |", "|---|---:|---:|---:|---|---|"]
+    meshes = sorted({r["mesh"] for r in records},
+                    key=lambda m: next(r["triangles"] for r in records if r["mesh"] == m))
+    def label(r):
+        return (f"{r['lights']} light{'s' if r['lights'] != 1 else ''}, "
+                f"{r['width']}x{r['height']}")
+    for m in meshes:
+        rows = [r for r in records if r["mesh"] == m
+                and r["methods"]["adaptive"]["phong_over"] is not None]
+        if not rows:
+            continue
+        ratio = [r["methods"]["adaptive"]["phong_over"] for r in rows]
+        best, worst = rows[int(np.argmax(ratio))], rows[int(np.argmin(ratio))]
+        lines.append(f"| {m} | {rows[0]['triangles']:,} | {sum(x > 1 for x in ratio)} of "
+                     f"{len(rows)} | {min(ratio):.2f} - {max(ratio):.2f} | {label(best)} | "
+                     f"{label(worst)} |")
+    wins = sum((r["methods"]["adaptive"]["phong_over"] or 0) > 1 for r in records)
+    lines += ["", f"Adaptive is faster than phong in {wins} of {len(records)} configurations "
+                  "(work = split + prepare + raster + shade, medians of interleaved runs)."]
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -208,3 +208,15 @@ def test_crossover_error_masks(crossover_bench):
     assert e["max_abs"] == 0.5 and e["max_abs_interior"] == 0.25
     assert math.isclose(e["rmse"], math.sqrt((0.5 ** 2 + 0.25 ** 2) / 75))
     assert math.isnan(crossover_bench.max_abs(image, reference, np.zeros((7, 7), bool)))
+
+
+def test_crossover_summary_counts_wins_per_mesh(crossover_bench, crossover_run):
+    # The README's summary lines: one row per mesh, wins counted from the records themselves.
+    _, (_, records) = crossover_run
+    text = crossover_bench.summary(records)
+    for mesh in crossover_bench.QUICK_MESHES:
+        rows = [r for r in records if r["mesh"] == mesh]
+        wins = sum(r["methods"]["adaptive"]["phong_over"] > 1 for r in rows)
+        assert f"| {mesh} | {rows[0]['triangles']:,} | {wins} of {len(rows)} |" in text
+    total = sum(r["methods"]["adaptive"]["phong_over"] > 1 for r in records)
+    assert f"faster than phong in {total} of {len(records)} configurations" in text
