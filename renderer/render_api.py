@@ -136,19 +136,11 @@ def _is_trimesh(value):
 
 def _with_settings(scene, camera, lights, material, shading, width, height, background, ambient,
                    q, max_depth, cull_backfaces):
-    from .io.scene import _Checker, checked_settings, with_overrides
+    from .io.scene import _Checker, scene_tables_changes, with_overrides
 
     where = "render()"
-    camera, lights, material = checked_settings(where, camera, lights, material)
+    changes = scene_tables_changes(scene, where, camera, lights, material)
     check = _Checker(where)
-    changes = {}
-    if camera is not None:
-        changes["camera"] = camera
-    if lights is not None:
-        changes["lights"] = lights
-    if material is not None:
-        changes["objects"] = tuple(dataclasses.replace(o, material=material)
-                                   for o in scene.objects)
     if background is not None:
         changes["background"] = check.color(list(np.asarray(background, float)), "background")
     if ambient is not None:

@@ -234,18 +234,9 @@ def build_jobs(specs, template):
 
 
 def _with_tables(scene, tables, where):
-    from ..io.scene import checked_settings
+    from ..io.scene import scene_tables_changes
 
-    camera, lights, material = checked_settings(where, *tables)
-    changes = {}
-    if camera is not None:
-        changes["camera"] = camera
-    if lights is not None:
-        changes["lights"] = lights
-    if material is not None:
-        changes["objects"] = tuple(dataclasses.replace(o, material=material)
-                                   for o in scene.objects)
-    return dataclasses.replace(scene, **changes)
+    return dataclasses.replace(scene, **scene_tables_changes(scene, where, *tables))
 
 
 def _source_stats(scene):

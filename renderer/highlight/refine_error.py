@@ -175,19 +175,8 @@ def _mirror_peak(P, T, E, S, sg):
         qx = S[1] + k * (E[0] - 2.0 * d_eye * nx - S[1])
         qy = S[2] + k * (E[1] - 2.0 * d_eye * ny - S[2])
         qz = S[3] + k * (E[2] - 2.0 * d_eye * nz - S[3])
-    # Barycentrics of q in the plane (2 x 2 Gram system).
-    wx, wy, wz = qx - P[0], qy - P[1], qz - P[2]
-    g11 = ux * ux + uy * uy + uz * uz
-    g12 = ux * vx + uy * vy + uz * vz
-    g22 = vx * vx + vy * vy + vz * vz
-    r1 = wx * ux + wy * uy + wz * uz
-    r2 = wx * vx + wy * vy + wz * vz
-    det = g11 * g22 - g12 * g12
-    if not (det > 0.0):
-        return -1.0, -1.0
-    u = (g22 * r1 - g12 * r2) / det
-    v = (g11 * r2 - g12 * r1) / det
-    if u >= 0.0 and v >= 0.0 and u + v <= 1.0:
+    u, v, ok = _plane_barycentrics(P, qx, qy, qz)
+    if ok and u >= 0.0 and v >= 0.0 and u + v <= 1.0:
         return u, v
     return -1.0, -1.0
 
@@ -234,6 +223,17 @@ def _gauss_newton_peak(P, T, E, S, sg):
 def _foot(P, x, y, z):
     """Barycentric (u, v) of the point of face P nearest to (x, y, z)'s projection on its plane,
     clamped into the face (the centroid for a degenerate face)."""
+    u, v, ok = _plane_barycentrics(P, x, y, z)
+    if not ok:
+        return 1.0 / 3.0, 1.0 / 3.0
+    u = min(max(u, 0.0), 1.0)
+    return u, min(max(v, 0.0), 1.0 - u)
+
+
+@njit
+def _plane_barycentrics(P, x, y, z):
+    """(u, v, ok): barycentrics of (x, y, z)'s projection on the plane of face P (the 2 x 2 Gram
+    system); ok is False for a degenerate face."""
     ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
     vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
     wx, wy, wz = x - P[0], y - P[1], z - P[2]
@@ -244,10 +244,8 @@ def _foot(P, x, y, z):
     r2 = wx * vx + wy * vy + wz * vz
     det = g11 * g22 - g12 * g12
     if not (det > 0.0):
-        return 1.0 / 3.0, 1.0 / 3.0
-    u = min(max((g22 * r1 - g12 * r2) / det, 0.0), 1.0)
-    v = min(max((g11 * r2 - g12 * r1) / det, 0.0), 1.0 - u)
-    return u, v
+        return -1.0, -1.0, False
+    return (g22 * r1 - g12 * r2) / det, (g11 * r2 - g12 * r1) / det, True
 
 
 @njit

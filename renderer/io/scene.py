@@ -273,6 +273,20 @@ def checked_settings(where, camera=None, lights=None, material=None):
     return camera, lights, material
 
 
+def scene_tables_changes(scene, where, camera=None, lights=None, material=None):
+    """{field: value} replacing scene's camera, lights and every object's material with the
+    given tables, checked by checked_settings (None: keep the scene's)."""
+    camera, lights, material = checked_settings(where, camera, lights, material)
+    changes = {}
+    if camera is not None:
+        changes["camera"] = camera
+    if lights is not None:
+        changes["lights"] = lights
+    if material is not None:
+        changes["objects"] = tuple(replace(o, material=material) for o in scene.objects)
+    return changes
+
+
 def _as_toml(value):
     """value with tuples and numpy arrays as lists and numpy scalars as Python numbers, as
     tomllib would give them."""
