@@ -6,6 +6,7 @@ import pytest
 from hypothesis import example, given, settings, strategies as st
 
 from gouraud.highlight import refine as rf
+from gouraud.highlight.common import unit_copy
 from gouraud.highlight import refine_error as re_
 from gouraud.kernels.lighting import make_lights, make_materials
 from gouraud.types import (Camera, Light, Material, RenderSettings, Scene, SceneObject,
@@ -276,7 +277,7 @@ def test_refinement_matches_twin(crease, q, depth):
     eye = np.array([0.2, 0.1, 4.0])
     vm, fm = np.zeros(len(p), np.int32), np.zeros(len(f), np.int32)
     r = rf.split_refine(p, n, vm, f, fm, materials, lights, eye, q, depth)
-    want, capped = naive.refine(p, rf._unit_normals(n), f, depth, rf.budget_triangles(len(f)),
+    want, capped = naive.refine(p, unit_copy(n), f, depth, rf.budget_triangles(len(f)),
                                 twin_requests(materials, lights, eye, q, fm))
     # Within an input face, pieces come in creation order (kernel) or in place (twin).
     got = sorted(kernel_pieces(r), key=lambda pc: (pc[2], pc[0]))

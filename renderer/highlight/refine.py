@@ -28,7 +28,7 @@ from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_
 from .refine_error import estimate_over, face_over, lighting_arrays
 from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
-from .common import coerce_inputs
+from .common import coerce_inputs, unit_copy
 
 # Passes by default. Each pass halves the pieces where the error is above q, and Gouraud's
 # error on a piece falls about 4x per halving; 6 passes bring the accuracy cases
@@ -106,7 +106,7 @@ def refine_tables(positions, faces, normals=None):
     arrays = (position_id, edge_p0, edge_p1, face_edge) + edge_faces(face_edge, len(edge_p0))
     if normals is None:
         return RefineTables(arrays, source)
-    unit = _unit_normals(np.ascontiguousarray(normals, np.float64).reshape(-1, 3))
+    unit = unit_copy(np.ascontiguousarray(normals, np.float64).reshape(-1, 3))
     cones, clusters = face_cones(positions, unit, faces)
     return RefineTables(arrays, source, normals, unit, cones, clusters)
 
@@ -818,14 +818,6 @@ def _emit(f, fv, fe, mids, half_a, half_b, vp, vid, n_f, n_e, e0, e1, esplit, n_
     return n_f + 3, n_e + 2
 
 
-@njit
-def _unit_normals(normals):
-    out = np.empty_like(normals)
-    for i in range(normals.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2] = unit3(normals[i, 0], normals[i, 1], normals[i, 2])
-    return out
-
-
 # ---------------------------------------------------------------------------------------------
 # Python wrapper
 # ---------------------------------------------------------------------------------------------
@@ -856,7 +848,7 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
             and getattr(tables, "faces", None) is source_faces):
         unit, (order, clusters) = tables.unit_normals, tables.clusters
     else:
-        unit = _unit_normals(normals)
+        unit = unit_copy(normals)
         cones, (order, clusters) = face_cones(positions, unit, faces)
     n_v0, n_f0 = positions.shape[0], faces.shape[0]
     budget = budget_triangles(n_f0)

@@ -427,6 +427,16 @@ def estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vecto
                      two_sided, scale, eye, q) > q
 
 
+@njit_inline
+def _face_values(p, nt, i0, i1, i2, eye):
+    """The face and the eye as tuples of floats (the sampling's P, T, E)."""
+    return ((p[i0, 0], p[i0, 1], p[i0, 2], p[i1, 0], p[i1, 1], p[i1, 2], p[i2, 0], p[i2, 1],
+             p[i2, 2]),
+            (nt[i0, 0], nt[i0, 1], nt[i0, 2], nt[i1, 0], nt[i1, 1], nt[i1, 2], nt[i2, 0],
+             nt[i2, 1], nt[i2, 2]),
+            (eye[0], eye[1], eye[2]))
+
+
 @njit
 def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, two_sided,
               scale, eye, stop):
@@ -434,11 +444,7 @@ def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, t
     error is likeliest to exceed stop), then the lattice."""
     n_l = light_kind.shape[0]
     n_sides = 2 if two_sided[m] else 1
-    P = (p[i0, 0], p[i0, 1], p[i0, 2], p[i1, 0], p[i1, 1], p[i1, 2], p[i2, 0], p[i2, 1],
-         p[i2, 2])
-    T = (nt[i0, 0], nt[i0, 1], nt[i0, 2], nt[i1, 0], nt[i1, 1], nt[i1, 2], nt[i2, 0],
-         nt[i2, 1], nt[i2, 2])
-    E = (eye[0], eye[1], eye[2])
+    P, T, E = _face_values(p, nt, i0, i1, i2, eye)
     n_exp = shininess[m]
 
     # Vertex values, as Gouraud lights them (unit normals, H at each vertex).
@@ -527,11 +533,7 @@ def _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shinin
     face (_bump_max), summed over the candidate lights, the larger side counting."""
     n_l = light_kind.shape[0]
     n_sides = 2 if two_sided[m] else 1
-    P = (p[i0, 0], p[i0, 1], p[i0, 2], p[i1, 0], p[i1, 1], p[i1, 2], p[i2, 0], p[i2, 1],
-         p[i2, 2])
-    T = (nt[i0, 0], nt[i0, 1], nt[i0, 2], nt[i1, 0], nt[i1, 1], nt[i1, 2], nt[i2, 0],
-         nt[i2, 1], nt[i2, 2])
-    E = (eye[0], eye[1], eye[2])
+    P, T, E = _face_values(p, nt, i0, i1, i2, eye)
     n_exp = shininess[m]
     best = 0.0
     for side in range(n_sides):
