@@ -37,6 +37,11 @@ LATTICE = 3
 # Peak searches: the closed-form peak for H at a first guess, then once more with H where
 # that put it (H turns little across a face that is a candidate at all).
 PEAK_ITERATIONS = 2
+# ... and where it has not settled by then, up to PEAK_ITERATIONS_MAX in all while the point
+# still moves by CONVERGED_MOVE or more (the iteration converges where H turns more slowly
+# across the face than the normals do, as on nearly every face that is a candidate at all).
+PEAK_ITERATIONS_MAX = 8
+CONVERGED_MOVE = 1e-4
 # ... settled when the second iteration moved it by less than SETTLED_MOVE (barycentric, |du| +
 # |dv|); else (H turning about as fast across the face as the normals) Gauss-Newton
 # (GN_ITERATIONS steps, finite differences of FD_STEP in barycentric units) takes over.
@@ -80,7 +85,7 @@ def lighting_arrays(materials, lights, q):
     return kind, vector, shininess, two_sided, scale, cos_thr
 
 
-@njit
+@njit_inline
 def _halfway(S, E, px, py, pz):
     """(H, L) at p, as blinn_phong forms them."""
     if S[0] == LIGHT_DIRECTIONAL:
@@ -279,17 +284,32 @@ def _gauss_newton_from(P, T, E, S, sg, u, v):
     return -1.0, -1.0
 
 
+@njit_inline
+def _clamped(u, v):
+    """(u, v) moved into the face: negative barycentrics to 0, then scaled onto u + v <= 1."""
+    u = max(u, 0.0)
+    v = max(v, 0.0)
+    total = u + v
+    if total > 1.0:
+        return u / total, v / total
+    return u, v
+
+
 @njit
 def _interior_peak(P, T, E, S, sg):
     """(u, v) of the highlight's peak inside the face for one light and side sg, or (-1, -1):
-    the Cramer solution with H at the centroid, then with H at that point; where that does not
-    settle (H turning fast across the face), Gauss-Newton; where the normals are (nearly)
-    coplanar, the mirror point of the face's plane."""
+    the Cramer solution with H at the centroid, then with H at that point (clamped into the
+    face), iterated while it moves; where that does not settle (H turning about as fast
+    across the face as the normals), Gauss-Newton; where the normals are (nearly) coplanar,
+    the mirror point of the face's plane."""
     u = 1.0 / 3.0
     v = 1.0 / 3.0
     moved = 0.0
-    for _ in range(PEAK_ITERATIONS):
-        px, py, pz, _, _, _ = _point(P, T, u, v)
+    for it in range(PEAK_ITERATIONS_MAX):
+        # H where the face is nearest the last solution: a peak far outside the face then
+        # settles at once (H beyond the face's extrapolated positions would keep it moving).
+        cu, cv = _clamped(u, v)
+        px, py, pz, _, _, _ = _point(P, T, cu, cv)
         hx, hy, hz, _, _, _ = _halfway(S, E, px, py, pz)
         u_new, v_new, ok = _solve_peak(T, sg * hx, sg * hy, sg * hz)
         if not ok:
@@ -303,14 +323,20 @@ def _interior_peak(P, T, E, S, sg):
                            > _cos_nh(P, T, E, S, sg, u, v)):
                 return gu, gv
             return u, v
-        moved = abs(u_new - u) + abs(v_new - v)
+        nu, nv = _clamped(u_new, v_new)
+        moved = abs(nu - cu) + abs(nv - cv)
         u = u_new
         v = v_new
-    inside = u >= 0.0 and v >= 0.0 and u + v <= 1.0
-    if moved < SETTLED_MOVE:
-        # H changes too little across the face to move the peak much: where the closed form
-        # put it is the answer (outside, the edges and the lattice cover the face).
-        return (u, v) if inside else (-1.0, -1.0)
+        if it + 1 == PEAK_ITERATIONS and moved < SETTLED_MOVE:
+            # H changes too little across the face to move the peak much: where the closed
+            # form put it is the answer (outside, the edges and the lattice cover the face).
+            return (u, v) if (u >= 0.0 and v >= 0.0 and u + v <= 1.0) else (-1.0, -1.0)
+        if it + 1 > PEAK_ITERATIONS and moved < CONVERGED_MOVE:
+            break
+    if moved < CONVERGED_MOVE and u >= 0.0 and v >= 0.0 and u + v <= 1.0:
+        # The iteration settled on a zero of the mismatch inside the face: the peak, which
+        # Gauss-Newton's first start would also reach (at some 15 times the cost).
+        return u, v
     return _gauss_newton_peak(P, T, E, S, sg)
 
 
