@@ -58,16 +58,21 @@ def _errors_at(b, p3, nt3, m, materials, lights, eye):
     return worst
 
 
-def refine(positions, unit_normals, faces, max_depth, budget, requests):
+def refine(positions, unit_normals, faces, max_depth, budget, requests, two_sided=False,
+           stats=None):
     """The conforming refinement, brute force, from the kernel's unit normals (so the Phong
     normals of new vertices, sums and halvings of them, are the same bits). requests(face_positions (A, 3, 3),
-    face_phong_normals (A, 3, 3), face_index (A,)) -> (A,) bool decides which faces of a pass
-    request their edges. Returns a list of pieces, each ((p0, p1, p2), (nt0, nt1, nt2), input
-    face) as tuples of floats, grouped by input face, and whether the budget stopped it."""
+    face_phong_normals (A, 3, 3), face_index (A,)) -> ((A,) bool, models) decides which faces
+    of a pass request their edges; models[i] is face i's quadratic model (refine_error's row:
+    per (light, side) the bump's edge-midpoint values) or None. A piece of a modelled face is
+    decided from its parent's quadratic instead (model_of_piece, model_error). Returns a list
+    of pieces, each ((p0, p1, p2), (nt0, nt1, nt2), input face) as tuples of floats, grouped by
+    input face, and whether the budget stopped it. stats (a dict), if given, gets
+    "by_model": how many decisions came from a model."""
     def key(p):
         return tuple(float(c) + 0.0 for c in p)
 
-    pieces = [[(tuple(map(tuple, positions[f])), tuple(map(tuple, unit_normals[f])), i)]
+    pieces = [[(tuple(map(tuple, positions[f])), tuple(map(tuple, unit_normals[f])), i, None)]
               for i, f in enumerate(faces)]
     new = [pc for group in pieces for pc in group]
     leaves = len(faces)
@@ -75,8 +80,20 @@ def refine(positions, unit_normals, faces, max_depth, budget, requests):
     for _ in range(max_depth):
         if not new:
             break
-        asked = requests(np.array([pc[0] for pc in new]), np.array([pc[1] for pc in new]),
-                         np.array([pc[2] for pc in new]))
+        fresh = [i for i, pc in enumerate(new) if pc[3] is None]
+        asked = [None] * len(new)
+        if fresh:
+            got, models = requests(np.array([new[i][0] for i in fresh]),
+                                   np.array([new[i][1] for i in fresh]),
+                                   np.array([new[i][2] for i in fresh]))
+            for i, r, model in zip(fresh, got, models):
+                asked[i] = bool(r)
+                new[i] = new[i][:3] + (model,)
+        for i, pc in enumerate(new):
+            if asked[i] is None:
+                asked[i] = model_error(pc[3], two_sided) > requests.q
+                if stats is not None:
+                    stats["by_model"] = stats.get("by_model", 0) + 1
         split = set()
         for pc, r in zip(new, asked):
             if r:
@@ -85,21 +102,65 @@ def refine(positions, unit_normals, faces, max_depth, budget, requests):
         if not split:
             break
         count = sum(sum(frozenset((key(p[k]), key(p[(k + 1) % 3]))) in split for k in range(3))
-                    for group in pieces for p, _, _ in group)
+                    for group in pieces for p, _, _, _ in group)
         if leaves + count > budget:
             capped = True
             break
         leaves += count
+        # The models found this pass, by piece (the records in `pieces` are the same tuples
+        # before the update).
+        updated = {(pc[0], pc[2]): pc[3] for pc in new}
         new = []
         for g, group in enumerate(pieces):
             out = []
             for pc in group:
-                made = split_face(pc, split, key)
-                out += made
+                model = updated.get((pc[0], pc[2]), pc[3])
+                pc = pc[:3] + (model,)
+                made = split_face(pc[:3], split, key)
                 if len(made) > 1:
+                    made = [m + (None if model is None else model_of_piece(model, pc[0], m[0]),)
+                            for m in made]
                     new += made
+                else:
+                    made = [pc]
+                out += made
             pieces[g] = out
-    return [pc for group in pieces for pc in group], capped
+    return [pc[:3] for group in pieces for pc in group], capped
+
+
+def quadratic_bump(model_row, b):
+    """The model's bump at barycentrics b (K, 3), per column triple: 4 (e01 b0 b1 + e12 b1 b2 +
+    e20 b2 b0), the quadratic that vanishes at the vertices and is e_k at edge k's
+    midpoint. Returns (K, pairs)."""
+    e = np.asarray(model_row, np.float64).reshape(-1, 3)
+    return 4.0 * (np.outer(b[:, 0] * b[:, 1], e[:, 0]) + np.outer(b[:, 1] * b[:, 2], e[:, 1])
+                  + np.outer(b[:, 2] * b[:, 0], e[:, 2]))
+
+
+def model_of_piece(model_row, parent_positions, piece_positions):
+    """The model of a piece of a modelled face: its corners' barycentrics in the parent
+    (least squares in the parent's plane, snapped to halves: pieces' corners are corners or
+    edge midpoints), and the parent's quadratic evaluated at the piece's corners and edge
+    midpoints (midpoint value minus the mean of the ends: the linear part cancels)."""
+    a = np.array(parent_positions, np.float64)
+    x = np.array(piece_positions, np.float64)
+    basis = np.stack([a[1] - a[0], a[2] - a[0]], axis=1)
+    uv = np.linalg.lstsq(basis, (x - a[0]).T, rcond=None)[0].T
+    uv = np.round(uv * 2.0) / 2.0
+    b = np.stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)
+    corners = quadratic_bump(model_row, b)
+    mids = quadratic_bump(model_row, 0.5 * (b + np.roll(b, -1, axis=0)))
+    e = mids - 0.5 * (corners + np.roll(corners, -1, axis=0))
+    return e.T.reshape(-1)
+
+
+def model_error(model_row, two_sided, level=240):
+    """The error a model gives: per side the sum over lights of the bump's largest magnitude
+    over the face (dense lattice), the larger side."""
+    b = dense_barycentrics(level)
+    bump = np.abs(quadratic_bump(model_row, b)).max(axis=0).reshape(-1, 2)
+    sides = bump.sum(axis=0)
+    return float(sides[0] if not two_sided else sides.max())
 
 
 def split_face(piece, split, key):

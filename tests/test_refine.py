@@ -261,24 +261,34 @@ def twin_requests(materials, lights, eye, q, face_material):
         nt = fnt.reshape(-1, 3)
         faces = np.arange(len(pos), dtype=np.int32).reshape(-1, 3)
         kind, vector, shin, two, scale, cthr = re_.lighting_arrays(materials, lights, q)
-        out = np.empty(len(faces))
-        re_.face_errors(pos, nt, faces, face_material[root].astype(np.int32), kind, vector,
-                        shin, two, scale, cthr, eye, q, out)
-        return out > q
+        over = np.zeros(len(faces), np.bool_)
+        modelled = np.zeros(len(faces), np.bool_)
+        model = np.zeros((len(faces), re_.model_width(len(kind))))
+        re_.face_models(pos, nt, faces, face_material[root].astype(np.int32), kind, vector,
+                        shin, two, scale, cthr, eye, q, over, modelled, model)
+        return over, [model[i].copy() if modelled[i] else None for i in range(len(faces))]
+    requests.q = q
     return requests
 
 
 @pytest.mark.parametrize("crease", [False, True])
-@pytest.mark.parametrize("q, depth", [(0.02, 4), (0.002, 3), (0.0, 2)])
-def test_refinement_matches_twin(crease, q, depth):
-    p, n, f = sphere_mesh(1, crease)
-    materials = material(200.0)
+@pytest.mark.parametrize("q, depth, subdivisions, shininess, two_sided", [
+    (0.02, 4, 1, 200.0, False), (0.002, 3, 1, 200.0, False), (0.0, 2, 1, 200.0, False),
+    # Small faces against the highlight: most decisions after the first come from models.
+    (0.002, 4, 3, 60.0, False), (0.001, 3, 2, 30.0, True)])
+def test_refinement_matches_twin(crease, q, depth, subdivisions, shininess, two_sided):
+    p, n, f = sphere_mesh(subdivisions, crease)
+    materials = material(shininess, two_sided=two_sided)
     lights = lights_of([("directional", (-0.3, -0.2, -1.0)), ("point", (0.5, 0.4, 2.0))])
     eye = np.array([0.2, 0.1, 4.0])
     vm, fm = np.zeros(len(p), np.int32), np.zeros(len(f), np.int32)
     r = rf.split_refine(p, n, vm, f, fm, materials, lights, eye, q, depth)
+    stats = {}
     want, capped = naive.refine(p, unit_copy(n), f, depth, rf.budget_triangles(len(f)),
-                                twin_requests(materials, lights, eye, q, fm))
+                                twin_requests(materials, lights, eye, q, fm), two_sided,
+                                stats)
+    if subdivisions > 1:
+        assert stats.get("by_model", 0) > 100
     # Within an input face, pieces come in creation order (kernel) or in place (twin).
     got = sorted(kernel_pieces(r), key=lambda pc: (pc[2], pc[0]))
     want = sorted(want, key=lambda pc: (pc[2], pc[0]))

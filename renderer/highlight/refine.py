@@ -8,6 +8,10 @@ Method (issue 12, replacing split_adaptive's per-edge sampling):
   passes, each deciding on the previous pass's pieces only (a face left whole sees the same
   data next pass, so its answer would not change); a request may still split an older
   neighbour, whose pieces then join the next pass.
+- A face small against its highlight gets a quadratic model when it is estimated
+  (refine_error: Gouraud's error bump from its edge midpoints); its pieces, at any depth, are
+  decided from that model with no new samples, so such a face's depth is in effect decided
+  in one go. A piece of an unmodelled face is estimated afresh.
 - Edges are geometric: keyed by welded position ids (refine_tables), so both sides of a crease
   (equal positions, different normals) decide together. The new vertex sits at the edge's
   midpoint, computed from the same position values on both sides (the same bits); each
@@ -25,7 +29,8 @@ from ..jit import njit, njit_inline, njit_parallel
 from ..kernels.lighting import unit3
 from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
                            CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone)
-from .refine_error import estimate_over, face_over, lighting_arrays
+from .refine_error import (child_model, estimate_over, face_over, lighting_arrays, model_error,
+                           model_width)
 from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
 from .common import coerce_inputs, unit_copy
@@ -261,11 +266,12 @@ def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge, edge_face_
 @njit
 def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                 eye, q, out):
+                 eye, q, out, model, modelled):
     """out[order[lo:hi]] (lo a multiple of CLUSTER): whether input face f requests its edges,
     from its cone (built at load): the bound first, the estimate only where the bound exceeds
-    q; a cluster of faces whose common cone the range bound rejects (for their common
-    material) skips the faces' own tests."""
+    q (modelled[f]: model[f] holds the face's quadratic model); a cluster of faces whose
+    common cone the range bound rejects (for their common material) skips the faces' own
+    tests."""
     for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
         first = c * CLUSTER
         last = min(first + CLUSTER, hi)
@@ -285,12 +291,13 @@ def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
                 continue
         _first_faces(first, last, cones, order, positions, unit_normals, faces, face_material,
                      light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                     out)
+                     out, model, modelled)
 
 
 @njit
 def _first_faces(lo, hi, cones, order, positions, unit_normals, faces, face_material,
-                 light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+                 light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
+                 model, modelled):
     """_first_range's per-face test for faces order[lo..hi - 1]."""
     for i in range(lo, hi):
         f = order[i]
@@ -298,15 +305,20 @@ def _first_faces(lo, hi, cones, order, positions, unit_normals, faces, face_mate
             cones[f, 0], cones[f, 1], cones[f, 2], cones[f, 3], cones[f, 4], cones[f, 5],
             cones[f, 6], cones[f, 7], cones[f, 8], cones[f, 9], face_material[f], light_kind,
             light_vector, shininess, two_sided, scale, cos_thr, eye)
-        out[f] = bound > q and estimate_over(
-            positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
-            mask, quadratic, light_kind, light_vector, shininess, two_sided, scale, eye, q)
+        if bound > q:
+            out[f] = estimate_over(
+                positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2],
+                face_material[f], mask, quadratic, light_kind, light_vector, shininess,
+                two_sided, scale, eye, q, model, f)
+            modelled[f] = quadratic
+        else:
+            out[f] = False
 
 
 @njit_parallel
 def _first_requests(cones, order, clusters, positions, unit_normals, faces, face_material,
                     light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                    out):
+                    out, model, modelled):
     """_first_range over every input face, in parallel chunks (one call per chunk: passing the
     arrays per face would count references on every call)."""
     n = faces.shape[0]
@@ -314,37 +326,44 @@ def _first_requests(cones, order, clusters, positions, unit_normals, faces, face
         start = c * REQUEST_CHUNK
         _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
                      positions, unit_normals, faces, face_material, light_kind, light_vector,
-                     shininess, two_sided, scale, cos_thr, eye, q, out)
+                     shininess, two_sided, scale, cos_thr, eye, q, out, model, modelled)
 
 
 @njit
 def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_material,
-                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out):
+                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
+                  model, modelled):
     _first_range(0, faces.shape[0], cones, order, clusters, positions, unit_normals, faces,
                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                 eye, q, out)
+                 eye, q, out, model, modelled)
 
 
 @njit
 def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                   shininess, two_sided, scale, cos_thr, eye, q, out):
-    """out[lo:hi]: whether face record f requests its edges (estimated error > q)."""
+                   shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fhas):
+    """out[lo:hi]: whether face record f requests its edges (estimated error > q): from its
+    model where it has one (a piece of a modelled face), else by face_over (which may give it
+    one)."""
     for f in range(lo, hi):
-        out[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], face_material[froot[f]],
-                           light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                           eye, q)
+        m = face_material[froot[f]]
+        if fhas[f]:
+            out[f] = model_error(fmodel, f, 2 if two_sided[m] else 1) > q
+        else:
+            out[f], fhas[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], m, light_kind,
+                                        light_vector, shininess, two_sided, scale, cos_thr,
+                                        eye, q, fmodel, f)
 
 
 @njit_parallel
 def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                       shininess, two_sided, scale, cos_thr, eye, q, out):
+                       shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fhas):
     """_request_range in parallel over chunks of face records."""
     n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
     for c in prange(n_chunks):
         start = lo + c * REQUEST_CHUNK
         _request_range(start, min(start + REQUEST_CHUNK, hi), fv, froot, face_material, vp, vn,
                        light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                       out)
+                       out, fmodel, fhas)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -362,8 +381,8 @@ def _dist2(vp, a, b):
 @njit
 def _refine(positions, unit_normals, vertex_material, faces, face_material, position_id,
             edge_p0, edge_p1, face_edge, edge_face_start, edge_face, first_request,
-            light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, max_depth,
-            budget):
+            first_model, first_modelled, light_kind, light_vector, shininess, two_sided, scale,
+            cos_thr, eye, q, max_depth, budget):
     """The whole multi-pass refinement (module docstring), level 1 decided by first_request.
     Only the faces it touches become records (a working set: requested faces, and the faces
     beside an edge some record splits), with their own vertex copies; the other input faces
@@ -400,6 +419,9 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
     fdep = np.empty(cap, np.int8)
     dead = np.empty(cap, np.bool_)
     request = np.empty(cap, np.bool_)
+    # Quadratic models (refine_error): whether a record has one, and its row.
+    fhas = np.empty(cap, np.bool_)
+    fmodel = np.empty((cap, first_model.shape[1]))
     in_set = np.zeros(n_f0, np.bool_)
     n_f = 0
     # Geometric edges (the input's first): end ids, split state (0 whole, 1 requested,
@@ -432,8 +454,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                     first_split_edges += 1
                     n_touch += edge_face_start[e + 1] - edge_face_start[e]
     need = n_touch + n_req
-    fv, fe, froot, fcls, fdep, dead, request = _grown_faces(fv, fe, froot, fcls, fdep, dead,
-                                                            request, need, n_f)
+    fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel = _grown_faces(
+        fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, need, n_f)
     vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall,
                                                           3 * need, n_v)
     for f in range(n_f0):
@@ -446,7 +468,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                         n_f, n_v = _add_face(g, faces, face_edge, positions, unit_normals,
                                              vertex_material, position_id, in_set, local, fv,
                                              fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
-                                             vkey, vglob, n_f, n_v)
+                                             vkey, vglob, first_model, first_modelled,
+                                             fmodel, fhas, n_f, n_v)
     for f in range(n_f):
         request[f] = first_request[froot[f]]
 
@@ -467,11 +490,11 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
             if hi - lo >= PARALLEL_MIN_FACES:
                 _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                    light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                                   request)
+                                   request, fmodel, fhas)
             else:
                 _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                               request)
+                               request, fmodel, fhas)
             # An input edge requested for the first time brings the input faces beside it.
             n_touch = 0
             for f in range(lo, hi):
@@ -484,8 +507,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                             if e < n_e0:
                                 n_touch += edge_face_start[e + 1] - edge_face_start[e]
             if n_touch > 0:
-                fv, fe, froot, fcls, fdep, dead, request = _grown_faces(
-                    fv, fe, froot, fcls, fdep, dead, request, n_f + n_touch, n_f)
+                fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel = _grown_faces(
+                    fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, n_f + n_touch, n_f)
                 vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(
                     vp, vn, vm, vid, vkey, vglob, vfall, n_v + 3 * n_touch, n_v)
                 for f in range(lo, hi):
@@ -500,7 +523,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                                             g, faces, face_edge, positions, unit_normals,
                                             vertex_material, position_id, in_set, local, fv,
                                             fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
-                                            vkey, vglob, n_f, n_v)
+                                            vkey, vglob, first_model, first_modelled,
+                                            fmodel, fhas, n_f, n_v)
         if n_split_edges == 0:
             break
 
@@ -519,8 +543,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
         leaves += added
         vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob,
                                                               vfall, n_v + added, n_v)
-        fv, fe, froot, fcls, fdep, dead, request = _grown_faces(
-            fv, fe, froot, fcls, fdep, dead, request, n_f + added + dying, n_f)
+        fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel = _grown_faces(
+            fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, n_f + added + dying, n_f)
         need_e = n_e + 2 * n_split_edges + added
         e0 = _grown1(e0, need_e, n_e)
         e1 = _grown1(e1, need_e, n_e)
@@ -612,6 +636,13 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                 fcls[i] = cls
                 fdep[i] = level
                 dead[i] = False
+                fhas[i] = fhas[f]
+                if fhas[f]:
+                    # The piece's model from its parent's (its corners' barycentrics there).
+                    a0, a2 = _corner(fv, mids, f, fv[i, 0])
+                    b0, b2 = _corner(fv, mids, f, fv[i, 1])
+                    c0, c2 = _corner(fv, mids, f, fv[i, 2])
+                    child_model(fmodel, f, i, a0, a2, b0, b2, c0, c2)
         lo = n_f_before
         hi = n_f
         depth_reached = level
@@ -620,10 +651,27 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                    froot, fcls, fdep, dead, in_set, n_f, depth_reached, capped)
 
 
+@njit_inline
+def _corner(fv, mids, f, x):
+    """Barycentrics (b0, b2) in face record f of its vertex or edge midpoint x (mids[k]: the
+    vertex on edge k, or -1)."""
+    if x == fv[f, 0]:
+        return 1.0, 0.0
+    if x == fv[f, 1]:
+        return 0.0, 0.0
+    if x == fv[f, 2]:
+        return 0.0, 1.0
+    if x == mids[0]:
+        return 0.5, 0.0
+    if x == mids[1]:
+        return 0.0, 0.5
+    return 0.5, 0.5
+
+
 @njit
 def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, position_id,
               in_set, local, fv, fe, froot, fcls, fdep, dead, vp, vn, vm, vid, vkey, vglob,
-              n_f, n_v):
+              first_model, first_modelled, fmodel, fhas, n_f, n_v):
     """Input face g as a new whole record (room for it and its vertices made by the caller);
     returns (n_f, n_v)."""
     in_set[g] = True
@@ -647,6 +695,10 @@ def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, pos
     fcls[n_f] = 0
     fdep[n_f] = 0
     dead[n_f] = False
+    fhas[n_f] = first_modelled[g]
+    if first_modelled[g]:
+        for c in range(fmodel.shape[1]):
+            fmodel[n_f, c] = first_model[g, c]
     return n_f + 1, n_v
 
 
@@ -726,10 +778,11 @@ def _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall, need, used):
 
 
 @njit
-def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, need, used):
+def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, need, used):
     return (_grown2(fv, need, used), _grown2(fe, need, used), _grown1(froot, need, used),
             _grown1(fcls, need, used), _grown1(fdep, need, used), _grown1(dead, need, used),
-            _grown1(request, need, used))
+            _grown1(request, need, used), _grown1(fhas, need, used),
+            _grown2(fmodel, need, used))
 
 
 @njit
@@ -854,10 +907,15 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     budget = budget_triangles(n_f0)
     kind, vector, shininess, two_sided, scale, cos_thr = lighting_arrays(materials, lights, q)
     first_request = np.zeros(n_f0, np.bool_)
+    # Rows are written only for the faces the bound leaves (np.empty: untouched pages cost
+    # nothing).
+    first_model = np.empty((n_f0, model_width(len(kind))))
+    first_modelled = np.zeros(n_f0, np.bool_)
     if max_depth > 0 and len(kind):
         decide = _first_requests if n_f0 >= PARALLEL_MIN_FACES else _first_serial
         decide(cones, order, clusters, positions, unit, faces, face_material, kind, vector,
-               shininess, two_sided, scale, cos_thr, eye, q, first_request)
+               shininess, two_sided, scale, cos_thr, eye, q, first_request, first_model,
+               first_modelled)
     if not first_request.any():
         # Nothing to refine: the input as it is.
         stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,
@@ -867,8 +925,8 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
                            np.arange(n_f0, dtype=np.int32), np.zeros(n_f0, np.int8),
                            np.zeros(n_f0, np.int8), stats)
     (new_p, new_n, new_m, out_faces, parent, cls, depth, depth_reached, capped) = _refine(
-        positions, unit, vertex_material, faces, face_material, *arrays, first_request, kind,
-        vector, shininess, two_sided, scale, cos_thr, eye, q, np.int64(max_depth),
+        positions, unit, vertex_material, faces, face_material, *arrays, first_request,
+        first_model, first_modelled, kind, vector, shininess, two_sided, scale, cos_thr, eye, q, np.int64(max_depth),
         np.int64(budget))
     first = np.zeros(n_f0, np.int8)
     first[parent] = cls

@@ -415,40 +415,45 @@ def _edge_search(P, T, E, S, sg, k):
 
 @njit_inline
 def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
-               cos_thr, eye, stop):
+               cos_thr, eye, stop, model):
     """Estimated largest |Phong - Gouraud| of the specular term over face (i0, i1, i2) of
     material m (module docstring); returns as soon as the estimate exceeds `stop` (inf: the
-    full estimate). 0 where the rejection test rules every light out."""
+    full estimate). 0 where the rejection test rules every light out. model: a
+    (1, model_width(L)) scratch row for the quick form."""
     mask, _, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess,
                                     two_sided, scale, cos_thr, eye)
     if mask == 0 and light_kind.shape[0] <= MASK_LIGHTS:
         return 0.0
     if quadratic:
         return _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
-                               two_sided, scale, eye)
+                               two_sided, scale, eye, model, 0)
     return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
                      two_sided, scale, eye, stop)
 
 
 @njit_inline
 def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
-              cos_thr, eye, q):
-    """Whether face (i0, i1, i2)'s estimated error exceeds q, the refinement's decision: never
-    where refine_bound's bound is <= q, else estimate_over. (Inlined into the caller's loop;
-    the sampling, for the faces left, is a call.)"""
+              cos_thr, eye, q, model, row):
+    """(over, modelled): whether face (i0, i1, i2)'s estimated error exceeds q, the
+    refinement's decision (never where refine_bound's bound is <= q, else estimate_over), and
+    whether model[row] now holds its quadratic model. (Inlined into the caller's loop; the
+    sampling, for the faces left, is a call.)"""
     mask, bound, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector,
                                         shininess, two_sided, scale, cos_thr, eye)
-    return bound > q and estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind,
-                                       light_vector, shininess, two_sided, scale, eye, q)
+    if not bound > q:
+        return False, False
+    return (estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector,
+                          shininess, two_sided, scale, eye, q, model, row), quadratic)
 
 
 @njit
 def estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector, shininess,
-                  two_sided, scale, eye, q):
-    """Whether face_error's estimate exceeds q, given face_bound's mask and quadratic."""
+                  two_sided, scale, eye, q, model, row):
+    """Whether face_error's estimate exceeds q, given face_bound's mask and quadratic (then
+    also writing the face's quadratic model to model[row])."""
     if quadratic:
         return _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
-                               two_sided, scale, eye) > q
+                               two_sided, scale, eye, model, row) > q
     return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
                      two_sided, scale, eye, q) > q
 
@@ -550,23 +555,35 @@ def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, t
     return best
 
 
+# A face's quadratic model: per (light j, side) the bump's values at its edge midpoints
+# (e01, e12, e20) at columns 6 j + 3 side + (0, 1, 2); zeros for pairs the mask rules out.
+# Phong's value being nearly quadratic over such a face, the model also gives Gouraud's error
+# over any piece of it (child_model): the refinement decides a modelled face's pieces from it,
+# with no new samples, as deciding the depth a face needs in one go.
+
+def model_width(n_lights):
+    """Columns of a model row for n_lights lights (at least 1)."""
+    return max(1, 6 * min(int(n_lights), MASK_LIGHTS))
+
+
 @njit
 def _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
-                    two_sided, scale, eye):
+                    two_sided, scale, eye, model, row):
     """face_error for a face small against its highlight (refine_bound's `quadratic`): Phong's
     value is nearly quadratic over it, so Gouraud's error is the quadratic bump that vanishes at
     the vertices, fixed by its values e_k at the edge midpoints; its largest magnitude over the
-    face (_bump_max), summed over the candidate lights, the larger side counting."""
+    face (_bump_max), summed over the candidate lights, the larger side counting
+    (model_error). Writes the face's model to model[row]."""
     n_l = light_kind.shape[0]
     n_sides = 2 if two_sided[m] else 1
     P, T, E = _face_values(p, nt, i0, i1, i2, eye)
     n_exp = shininess[m]
-    best = 0.0
+    for c in range(model.shape[1]):
+        model[row, c] = 0.0
     for side in range(n_sides):
         sg = 1.0 if side == 0 else -1.0
-        total = 0.0
         for j in range(n_l):
-            if j < MASK_LIGHTS and not (mask >> (2 * j + side)) & 1:
+            if not (mask >> (2 * j + side)) & 1:
                 continue
             S = (float(light_kind[j]), light_vector[j, 0], light_vector[j, 1],
                  light_vector[j, 2])
@@ -574,12 +591,47 @@ def _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shinin
             f0 = _value(P, T, E, S, s, n_exp, sg, 0.0, 0.0)
             f1 = _value(P, T, E, S, s, n_exp, sg, 1.0, 0.0)
             f2 = _value(P, T, E, S, s, n_exp, sg, 0.0, 1.0)
-            e01 = _value(P, T, E, S, s, n_exp, sg, 0.5, 0.0) - 0.5 * (f0 + f1)
-            e12 = _value(P, T, E, S, s, n_exp, sg, 0.5, 0.5) - 0.5 * (f1 + f2)
-            e20 = _value(P, T, E, S, s, n_exp, sg, 0.0, 0.5) - 0.5 * (f2 + f0)
-            total += _bump_max(e01, e12, e20)
+            o = 6 * j + 3 * side
+            model[row, o] = _value(P, T, E, S, s, n_exp, sg, 0.5, 0.0) - 0.5 * (f0 + f1)
+            model[row, o + 1] = _value(P, T, E, S, s, n_exp, sg, 0.5, 0.5) - 0.5 * (f1 + f2)
+            model[row, o + 2] = _value(P, T, E, S, s, n_exp, sg, 0.0, 0.5) - 0.5 * (f2 + f0)
+    return model_error(model, row, n_sides)
+
+
+@njit_inline
+def model_error(model, row, n_sides):
+    """The error a model row gives: per side the sum over lights of _bump_max, the larger
+    side."""
+    best = 0.0
+    for side in range(n_sides):
+        total = 0.0
+        for o in range(3 * side, model.shape[1] - 2, 6):
+            total += _bump_max(model[row, o], model[row, o + 1], model[row, o + 2])
         best = max(best, total)
     return best
+
+
+@njit_inline
+def _model_at(e01, e12, e20, d0, d2):
+    """The bump's midpoint value on a segment of barycentric direction d = (d0, -d0 - d2, d2)
+    of the face: -(1/8) d^T A d for the quadratic's form A, which e01, e12, e20 (d = v1 - v0,
+    v2 - v1, v0 - v2) fix. With d = a (v1 - v0) + b (v2 - v1): a = -d0, b = d2."""
+    a = -d0
+    b = d2
+    return a * a * e01 + b * b * e12 + a * b * (e20 - e01 - e12)
+
+
+@njit_inline
+def child_model(model, parent, child, a0, a2, b0, b2, c0, c2):
+    """model[child] = the model of face parent's piece with corners at barycentrics a, b, c of
+    the parent (components 0 and 2 given; piece edges a-b, b-c, c-a)."""
+    for o in range(0, model.shape[1] - 2, 3):
+        e01 = model[parent, o]
+        e12 = model[parent, o + 1]
+        e20 = model[parent, o + 2]
+        model[child, o] = _model_at(e01, e12, e20, b0 - a0, b2 - a2)
+        model[child, o + 1] = _model_at(e01, e12, e20, c0 - b0, c2 - b2)
+        model[child, o + 2] = _model_at(e01, e12, e20, a0 - c0, a2 - c2)
 
 
 @njit_inline
@@ -615,10 +667,11 @@ def _bump_max(e01, e12, e20):
 def face_errors(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
                 scale, cos_thr, eye, stop, out):
     """out (F,) float64: face_error of every face (the tests' entry point)."""
+    model = np.empty((1, max(1, 6 * min(light_kind.shape[0], MASK_LIGHTS))))
     for f in range(faces.shape[0]):
         out[f] = face_error(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
                             light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye,
-                            stop)
+                            stop, model)
 
 
 @njit
@@ -626,13 +679,25 @@ def face_bounds(p, nt, faces, face_material, light_kind, light_vector, shininess
                 scale, cos_thr, eye, masks, bounds, quadratic, over, q):
     """Per face: refine_bound.face_bound (mask, bound, quadratic) and face_over (the tests'
     entry point)."""
+    model = np.empty((1, max(1, 6 * min(light_kind.shape[0], MASK_LIGHTS))))
     for f in range(faces.shape[0]):
         masks[f], bounds[f], quadratic[f] = face_bound(
             p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f], light_kind,
             light_vector, shininess, two_sided, scale, cos_thr, eye)
-        over[f] = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
-                            light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                            eye, q)
+        over[f], _ = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
+                               light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                               eye, q, model, 0)
+
+
+@njit
+def face_models(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
+                scale, cos_thr, eye, q, over, modelled, model):
+    """Per face: face_over's (over, modelled) and its model row in model (F, model_width(L))
+    (the tests' entry point)."""
+    for f in range(faces.shape[0]):
+        over[f], modelled[f] = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2],
+                                         face_material[f], light_kind, light_vector, shininess,
+                                         two_sided, scale, cos_thr, eye, q, model, f)
 
 
 @njit
