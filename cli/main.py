@@ -6,7 +6,7 @@ import threading
 
 import click
 
-from gouraud.modes import DEFAULT_MODE, ROWS
+from gouraud.modes import DEFAULT_MODE, REFERENCE, ROWS
 
 MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
 
@@ -66,28 +66,25 @@ def _interrupted(exc):
     sys.exit(128 + signal.SIGINT)
 
 
-COMPILE_NOTICE = "compiling kernels (first run only; cached afterwards)..."
+# Extra outputs as the compile notice names them.
+OUTPUT_WORDS = {"debug_splits": "the split view", "depth": "depth", "normals": "normals",
+                "error": "the error map"}
 
 
-def _compile_notice():
-    """A timer that says so on stderr when the kernels take long to get ready (compiling on a
-    first run rather than loading from the cache); start() it before, cancel() it after."""
-    return threading.Timer(0.7, lambda: click.echo(COMPILE_NOTICE, err=True))
+def _compile_notice(modes, outputs=()):
+    """The line printed when the first kernel starts compiling (a kernel used for the first time:
+    Numba has it in no cache), naming what compiles: each mode and extra output has kernels of
+    its own, so a first run in another mode compiles again."""
+    what = f"{', '.join(dict.fromkeys(modes))} shading"
+    extra = [OUTPUT_WORDS.get(k, k) for k in outputs if k != "color"]
+    if extra:
+        what += " and " + ", ".join(extra)
+    return f"compiling kernels for {what} (each on its first use only; cached on disk afterwards)..."
 
 
-class _QuietProgress:
-    """compare's progress off a terminal: nothing, except the compile notice."""
-
-    def __init__(self):
-        self.notice = None
-
-    def __call__(self, step):
-        if self.notice is not None:
-            self.notice.cancel()
-            self.notice = None
-        if step.startswith("compiling"):
-            self.notice = _compile_notice()
-            self.notice.start()
+def _say(line):
+    """A callable that prints line on stderr."""
+    return lambda: click.echo(line, err=True)
 
 
 from gouraud_cli.scene_flags import (SCENE_FLAGS, Triple, _scene_settings,  # noqa: E402,F401
@@ -180,14 +177,11 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
             click.echo(api.explain(scene), err=True)
         api.set_threads(scene.render.threads)
 
-        # Say so when the kernels compile rather than load from the cache (a first run).
-        notice = _compile_notice()
-        notice.start()
-        try:
+        # Say so when kernels compile rather than load from the cache (their first use).
+        with api.on_first_compile(_say(_compile_notice([scene.render.shading],
+                                                       scene.render.outputs))):
             compile_ms = api.warm_up(scene)
-        finally:
-            notice.cancel()
-        result = api.render(scene)
+            result = api.render(scene)
         with api.all_or_nothing():  # a failed write changes none of the outputs
             write_ms = api.write_outputs(result, output, extra_outputs)
             stats = api.finish_stats(result, scene, compile_ms, write_ms, output)
@@ -267,13 +261,10 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
                     rows = api.compare(scene, methods, out_dir,
                                        progress=lambda step: bar.update(1, step),
                                        repeats=repeats, with_flip=flip, warn=notes.append)
-            else:
-                quiet = _QuietProgress()
-                try:
-                    rows = api.compare(scene, methods, out_dir, progress=quiet,
-                                       repeats=repeats, with_flip=flip, warn=notes.append)
-                finally:
-                    quiet("done")
+            else:  # no bar to show its "compiling" step: the notice instead
+                with api.on_first_compile(_say(_compile_notice(methods + [REFERENCE]))):
+                    rows = api.compare(scene, methods, out_dir, repeats=repeats,
+                                       with_flip=flip, warn=notes.append)
     except UserError as exc:
         _fail(str(exc), verbose)
     except KeyboardInterrupt as exc:

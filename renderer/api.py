@@ -10,6 +10,7 @@ from .errors import UserError
 from .io.atomic import all_or_nothing, write_json  # noqa: F401  (re-exported for the CLI)
 from .io.image import check_writable, warm_up_encoder, write_image
 from .io.mesh_file import PLAIN_FORMATS, mesh_extensions
+from .jit import on_first_compile  # noqa: F401  (re-exported for the CLI)
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)
 from .warmup import warm_up as warm_up_pipeline
 from .io.scene import (flag_settings, load_scene, parse_setting, scene_for_mesh,  # noqa: F401

@@ -1,5 +1,9 @@
 """The Numba presets every kernel uses: one fastmath set, on-disk caching."""
+import contextlib
+
 import numba
+from numba.core.caching import FunctionCache
+from numba.core.runtime.nrt import rtsys
 
 # Numba's OpenMP threads wait actively (spin) by libgomp's default. The `gouraud` command asks
 # for passive waiting (cli/main.py: OMP_WAIT_POLICY); the library sets no process-wide setting.
@@ -16,10 +20,66 @@ FASTMATH = {"nsz", "arcp", "contract", "afn"}
 ERROR_MODEL = "numpy"
 PRESET = dict(cache=True, fastmath=FASTMATH, nogil=True, error_model=ERROR_MODEL)
 
-njit = numba.njit(**PRESET)
-njit_parallel = numba.njit(**PRESET, parallel=True)
+
+
+class _LoadingCache(FunctionCache):
+    """Numba's on-disk cache, loading a cached kernel without first refreshing the compiler's
+    registries. Numba's own load_overload refreshes them before every load, and the first
+    refresh imports and registers all of Numba's typing and lowering libraries (random,
+    polynomial, typed containers, ...): about 170-300 ms, two fifths of a warm `gouraud render`,
+    for nothing a cached kernel uses. Loading needs only the runtime's symbols (NRT); a cache
+    miss compiles as before, and compiling refreshes the registries itself."""
+
+    def load_overload(self, sig, target_context):
+        rtsys.initialize(target_context)
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+
+
+# Only where Numba's cache has the private methods the override calls (0.60 to 0.68 do).
+_FAST_LOAD = all(hasattr(FunctionCache, name)
+                 for name in ("_load_overload", "_guard_against_spurious_io_errors"))
+
+
+def _preset(**options):
+    """A decorator: numba.njit with PRESET and options, loading from the cache as above."""
+    decorate = numba.njit(**PRESET, **options)
+
+    def jit(func):
+        dispatcher = decorate(func)
+        if _FAST_LOAD and type(getattr(dispatcher, "_cache", None)) is FunctionCache:
+            dispatcher._cache.__class__ = _LoadingCache
+        return dispatcher
+
+    return jit
+
+
+njit = _preset()
+njit_parallel = _preset(parallel=True)
 # For small helpers taking arrays, called per face or per pixel: inlined at Numba's IR level, so
 # no call passes the arrays (a call increments and decrements each array's reference count, and
 # on several threads those shared counters cost more than the work). Reading an array field of
 # a tuple in a hot loop is counted the same way, so callers bind such fields once, outside.
-njit_inline = numba.njit(**PRESET, inline="always")
+njit_inline = _preset(inline="always")
+
+
+@contextlib.contextmanager
+def on_first_compile(callback):
+    """Within the block, call callback() once, when the first kernel starts compiling (a cache
+    miss: loading a cached kernel does not count), so a caller can say why it waits."""
+    from numba.core import event
+
+    class Once(event.Listener):
+        def __init__(self):
+            self.called = False
+
+        def on_start(self, e):
+            if not self.called:
+                self.called = True
+                callback()
+
+        def on_end(self, e):
+            pass
+
+    with event.install_listener("numba:compile", Once()):
+        yield

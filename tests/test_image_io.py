@@ -69,3 +69,28 @@ def test_png_round_trip(tmp_path, rng):
     write_image(path, x)
     back = np.round(read_image(path) * 255).astype(np.uint8)
     np.testing.assert_array_equal(back, naive.to_8bit(x))
+
+
+def test_png_of_a_render_decodes_to_its_pixels(tmp_path):
+    # The written file, decoded by OpenImageIO, holds exactly the rendered image's sRGB code
+    # values (PNG_SETTINGS' compression level and filter are lossless), and says it is sRGB.
+    from gouraud import api
+    from tests.conftest import SCENES
+
+    scene = api.with_overrides(api.load_input(f"{SCENES}/shapes.toml"), width=640, height=360)
+    result = api.render(scene)
+    path = tmp_path / "shapes.png"
+    api.write_outputs(result, str(path))
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    try:
+        decoded = np.asarray(inp.read_image(oiio.UINT8))
+        colour_space = inp.spec().getattribute("oiio:ColorSpace")
+    finally:
+        inp.close()
+    expected = naive.to_8bit(result.image)
+    assert len(np.unique(expected.reshape(-1, 3), axis=0)) > 100  # a real picture, not a flat one
+    np.testing.assert_array_equal(decoded, expected)
+    assert b"sRGB" in path.read_bytes()[:256]  # the sRGB chunk, before the image data
+    assert "srgb" in colour_space.lower()

@@ -143,7 +143,10 @@ def write_image(path, rgb, data=False, channel_names=None):
     spec = oiio.ImageSpec(width, height, channels, fmt)
     if channel_names is not None:
         spec.channelnames = tuple(channel_names)
-    if not data:
+    if not data and ext != ".png":
+        # PNG goes without: OpenImageIO's PNG writer marks every file sRGB (sRGB, gAMA, cHRM
+        # chunks; the same bytes either way), and naming a colour space sets up its colour
+        # management on first use: 35 ms of a warm CLI render.
         spec.attribute("oiio:ColorSpace", "sRGB" if fmt == oiio.UINT8 else "lin_rec709")
     if ext == ".png":
         for key, value in PNG_SETTINGS.items():

@@ -513,6 +513,10 @@ def load_mesh(path):
     parts = plain if plain is not None else _parts_trimesh(path, notes)
     positions, normals, faces, albedo = _concatenate(path, parts)
     mesh, report = clean_mesh(path, positions, normals, faces, albedo)
+    if plain is not None and path.lower().endswith(".obj"):
+        # The plain OBJ reader accepts no file naming a material (mtllib / usemtl): nothing to
+        # search for, and a second pass over the text costs a fifth of the load.
+        return mesh, report
     return mesh, report._replace(ignored=tuple(_unused_content(path, notes)))
 
 
