@@ -1,15 +1,21 @@
 #!/usr/bin/env python
 """Wall-clock of the whole `gouraud render` command, as a user sees it: Python start, imports,
-kernel cache, load, render, write. Issue 7 targets: warm (kernels cached) under 1.5 s, cold
-(empty Numba cache) under 30 s, for the full-resolution bunny at 1920x1080.
+kernel cache, load, render, write. Issue 13 targets: warm (kernels cached) at most 0.6 s, cold
+(empty Numba cache) at most 10 s for one mode, for the full-resolution bunny at 1920x1080.
 
     python benchmarks/bench_startup.py [--repeats 9] [--cold-repeats 1] [--mesh PATH]
+                                       [--baseline OTHER_GOURAUD] [--png-repeats 7]
 
 Method: each run is a fresh subprocess timed from spawn to exit. Cold runs use a new, empty
 NUMBA_CACHE_DIR each; warm runs share one cache directory that a cold run filled first (so the
-figures do not depend on, or disturb, the kernels cached next to the sources). Then a breakdown:
-the renderer's stage timings (--stats-json, medians over the warm runs), what remains for Python
-start-up and imports, and the largest imports from `python -X importtime`.
+figures do not depend on, or disturb, the kernels cached next to the sources). The children run
+without PYTHONDONTWRITEBYTECODE (a user's Python caches bytecode; with it set, every run
+compiles the project's sources again). --baseline: another `gouraud` executable (e.g. an older
+checkout's venv) whose warm runs are interleaved with this one's, for a ratio from one run.
+Then a breakdown: the renderer's stage timings (--stats-json, medians over the warm runs), what
+remains for Python start-up and imports, the largest imports from `python -X importtime`, and
+the PNG encoder's time and size by zlib level on this render (the write's trade-off). Default
+runs write their figures block into benchmarks/README.md (readme_block.py).
 """
 import json
 import os
@@ -65,6 +71,50 @@ def spread(values):
     return f"median {statistics.median(values):.3f} s (min {min(values):.3f}, max {max(values):.3f}, n={len(values)})"
 
 
+# PNG encodes compared: (label, png:filter or None for libpng's adaptive choice, zlib level).
+PNG_CASES = [("adaptive filters, level 6 (OpenImageIO's default)", None, 6)] + [
+    (f"Up filter, level {level}", 0x20, level) for level in (1, 2, 3, 4, 6)]
+
+
+def png_tradeoff(mesh, width, height, shading, repeats, folder):
+    """[(label, median ms, KB, chosen)] of OpenImageIO PNG encodes of one render's 8-bit pixels,
+    each case timed `repeats` times interleaved; every file decodes to the same pixels."""
+    import OpenImageIO as oiio
+    import numpy as np
+
+    from gouraud import api
+    from gouraud.io import image as image_io
+
+    scene = api.with_overrides(api.load_input(mesh), width=width, height=height, shading=shading)
+    api.warm_up(scene)
+    pixels = image_io.to_8bit(api.render(scene).image)
+    times = {c: [] for c in PNG_CASES}
+    sizes = {}
+    path = os.path.join(folder, "tradeoff.png")
+    for _ in range(repeats):
+        for case in PNG_CASES:
+            spec = oiio.ImageSpec(width, height, 3, oiio.UINT8)
+            if case[1] is not None:
+                spec.attribute("png:filter", case[1])
+            spec.attribute("png:compressionLevel", case[2])
+            t = time.perf_counter()
+            out = oiio.ImageOutput.create(path)
+            ok = out.open(path, spec) and out.write_image(pixels)
+            ok = out.close() and ok
+            times[case].append((time.perf_counter() - t) * 1e3)
+            if not ok:
+                raise SystemExit(f"PNG write failed: {out.geterror()}")
+            sizes[case] = os.path.getsize(path)
+            inp = oiio.ImageInput.open(path)
+            same = np.array_equal(inp.read_image(oiio.UINT8), pixels)
+            inp.close()
+            if not same:
+                raise SystemExit(f"{case[0]}: the PNG does not decode to the pixels written")
+    chosen = (image_io.PNG_SETTINGS.get("png:filter"), image_io.PNG_SETTINGS["png:compressionLevel"])
+    return [(c[0], statistics.median(times[c]), sizes[c] / 1e3, (c[1], c[2]) == chosen)
+            for c in PNG_CASES]
+
+
 @click.command()
 @click.option("--mesh", default=DEFAULT_MESH, show_default=True)
 @click.option("--width", type=int, default=1920, show_default=True)
@@ -73,16 +123,29 @@ def spread(values):
 @click.option("--repeats", type=click.IntRange(min=1), default=9, show_default=True,
               help="Warm runs.")
 @click.option("--cold-repeats", type=click.IntRange(min=0), default=1, show_default=True,
-              help="Cold runs (each compiles every kernel: 15-40 s on 2 cores).")
+              help="Cold runs (each compiles every kernel the mode uses: 15-60 s on 2 cores).")
+@click.option("--baseline", help="Another gouraud executable, timed warm interleaved with this one.")
+@click.option("--png-repeats", type=click.IntRange(min=0), default=7, show_default=True,
+              help="Encodes per PNG case (0: skip the PNG trade-off).")
 @click.option("--top", type=int, default=12, show_default=True, help="Imports listed.")
-def main(mesh, width, height, shading, repeats, cold_repeats, top):
+@click.option("--readme/--no-readme", default=None,
+              help="Write the figures block into benchmarks/README.md [default: yes for the "
+                   "default mesh, size and mode].")
+def main(mesh, width, height, shading, repeats, cold_repeats, baseline, png_repeats, top,
+         readme):
+    t_run = time.perf_counter()
+    default_case = (mesh, width, height, shading) == (DEFAULT_MESH, 1920, 1080, "gouraud")
     if mesh == DEFAULT_MESH and not os.path.isfile(mesh):
         from tests.mesh_generators import stand_in_path
 
         mesh = stand_in_path("stanford-bunny.obj")  # its generated stand-in
         print(f"note: {DEFAULT_MESH} not found (GOURAUD_TEST_MESHES); timing {mesh} instead")
+        default_case = False
     if not os.path.isfile(mesh):
         raise SystemExit(f"{mesh}: not found")
+    from bench_split import command_line, run_context
+
+    ctx = run_context(command_line(__file__), None)
     work = tempfile.mkdtemp(prefix="bench-startup-")
     cache = os.path.join(work, "numba-cache")
     base = gouraud_command()
@@ -90,10 +153,18 @@ def main(mesh, width, height, shading, repeats, cold_repeats, top):
             "--shading", shading, "-o", os.path.join(work, "out.png"),
             "--stats-json", os.path.join(work, "stats.json")]
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # see the module docstring
+    lines = []
+
+    def say(line=""):
+        print(line)
+        lines.append(line)
+
     print(f"machine: {platform.node()}, {os.cpu_count()} cores, {platform.platform()}, "
           f"Python {platform.python_version()}; load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    print(f"command: NUMBA_CACHE_DIR=<dir> {' '.join(base + args)}")
+    say(f"Command: `NUMBA_CACHE_DIR=<dir> gouraud {' '.join(args[:-4])}` "
+        "(fresh process each run, spawn to exit; bytecode cached)")
 
     # Cold: an empty cache each time; the last one leaves the cache the warm runs use.
     cold = []
@@ -102,29 +173,40 @@ def main(mesh, width, height, shading, repeats, cold_repeats, top):
         seconds, _ = run(base + args, env, work)
         if i < cold_repeats:
             cold.append(seconds)
+    if baseline:
+        run([baseline] + args, env, work)  # fills the baseline's own cache entries
     if cold:
-        print(f"cold (empty NUMBA_CACHE_DIR): {spread(cold)}  [target < 30 s]")
+        say(f"- cold (empty NUMBA_CACHE_DIR): {spread(cold)}")
 
-    warm, stats = [], []
+    warm, stats, warm_base = [], [], []
     for _ in range(repeats):
         seconds, _ = run(base + args, env, work)
         warm.append(seconds)
         with open(os.path.join(work, "stats.json")) as fh:
             stats.append(json.load(fh))
-    print(f"warm (kernels cached): {spread(warm)}  [target < 1.5 s]")
+        if baseline:
+            warm_base.append(run([baseline] + args, env, work)[0])
+    say(f"- warm (kernels cached): {spread(warm)}")
+    if baseline:
+        say(f"- warm, baseline `{baseline}` interleaved: {spread(warm_base)}; this one / "
+            f"baseline {statistics.median(warm) / statistics.median(warm_base):.2f}")
 
     # Where the time goes: the renderer's own stage timings, and the rest.
     stages = {k: statistics.median(s["timings_ms"][k] for s in stats)
               for k in stats[0]["timings_ms"]}
     compile_ms = statistics.median(s["compile_ms"] for s in stats)
-    print("\nbreakdown of a warm run (medians, ms):")
+    say("")
+    say("Breakdown of a warm run (medians, ms):")
+    say("")
+    say("| part | ms |")
+    say("|---|---:|")
     for k in ("load", "prepare", "split", "raster", "shade", "write"):
         if k in stages:
-            print(f"  {k:10s} {stages[k]:8.1f}")
-    print(f"  {'kernels':10s} {compile_ms:8.1f}   (compile/cache: loading the cached kernels)")
+            say(f"| {k} | {stages[k]:.1f} |")
+    say(f"| kernels (loading the cached kernels, warm-up renders) | {compile_ms:.1f} |")
     accounted = stages["total"] + compile_ms
-    print(f"  {'rest':10s} {statistics.median(warm) * 1e3 - accounted:8.1f}   (Python start-up, "
-          "imports, scene set-up, CLI; wall median minus the above)")
+    say(f"| rest (Python start-up, imports, scene set-up, CLI: wall median minus the above) | "
+        f"{statistics.median(warm) * 1e3 - accounted:.1f} |")
 
     # Imports, from one more warm run under -X importtime.
     script = base[1:] if base[0] == sys.executable else base  # the gouraud script is Python
@@ -138,9 +220,37 @@ def main(mesh, width, height, shading, repeats, cold_repeats, top):
     print("largest single modules (self ms):")
     for self_us, cum_us, _, name in sorted(rows, key=lambda r: -r[0])[:top]:
         print(f"  {self_us / 1e3:8.1f}  {name}")
-    heavy = [m for m in ("trimesh", "scipy", "OpenImageIO", "numba") if any(r[3] == m for r in rows)]
-    print(f"heavy packages imported: {', '.join(heavy) or 'none'}")
+    heavy = [m for m in ("trimesh", "scipy", "OpenImageIO", "numba", "dask", "matplotlib")
+             if any(r[3] == m for r in rows)]
+    say("")
+    say(f"Imports (`python -X importtime`, one warm run): {sum(r[1] for r in top_level) / 1e3:.0f} ms "
+        f"in {len(rows)} modules; heavy packages imported: {', '.join(heavy) or 'none'}.")
+
+    if png_repeats:
+        say("")
+        say(f"PNG encode of this {width}x{height} render by OpenImageIO (median of {png_repeats}, "
+            "interleaved; every file decodes to the same pixels; * the renderer's setting):")
+        say("")
+        say("| PNG settings | ms | KB |")
+        say("|---|---:|---:|")
+        for label, ms, kb, chosen in png_tradeoff(mesh, width, height, shading, png_repeats, work):
+            say(f"| {label}{' *' if chosen else ''} | {ms:.1f} | {kb:.0f} |")
     shutil.rmtree(work, ignore_errors=True)
+
+    if readme if readme is not None else default_case:
+        from readme_block import write_figures_block
+
+        ctx["duration_s"] = time.perf_counter() - t_run
+        ctx["threads"] = os.cpu_count()
+        warm_s = statistics.median(warm)
+        targets = [("warm bunny render to a 1920x1080 PNG <= 0.6 s wall", warm_s <= 0.6,
+                    f"median {warm_s:.3f} s")]
+        if cold and shading == "gouraud":
+            cold_s = statistics.median(cold)
+            targets.append(("cold: the first gouraud render <= 10 s from an empty cache",
+                            cold_s <= 10.0, f"median {cold_s:.1f} s"))
+        write_figures_block("bench_startup", ctx, targets, "\n".join(lines))
+        print("wrote the bench_startup block into benchmarks/README.md")
 
 
 if __name__ == "__main__":

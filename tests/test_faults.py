@@ -29,7 +29,7 @@ SCENE = os.path.join(SCENES, "shapes.toml")
 BIG = ("--width", "640", "--height", "480")
 SMALL = ("--width", "64", "--height", "48")
 NO_SPACE = "no space left on device"
-# The notice the CLI prints when loading the kernel cache takes a moment (a busy machine).
+# The notice the CLI prints when a kernel compiles (its first use: an empty cache).
 COMPILE_NOTICE = "compiling kernels"
 
 
