@@ -17,9 +17,10 @@ from ..errors import UserError
 from ..jit import njit_parallel
 
 # PNG: one filter (Up, 0x20) at zlib level 3 instead of libpng's per-row filter search at
-# OpenImageIO's level 6. Measured on three 1920x1080 renders (bunny gouraud and phong, shapes
-# scene; median of 7 writes on 2 cores): 20-31 ms instead of 74-104 ms, files 20-34% larger
-# (bunny 160 KB instead of 134 KB). Level 1 saves 3-10 ms more for 10% more size. Lossless.
+# OpenImageIO's level 6: about a fifth of the time for files 20-34% larger. Levels 1-3 are
+# zlib's fast matcher and cost about the same (most of the time is the filter pass and CRCs,
+# level 0 is no faster); 3 gives the smallest files of the three; 4 and up switch to lazy
+# matching, about twice the time. bench_startup.py measures the table on the bunny. Lossless.
 PNG_SETTINGS = {"png:filter": 0x20, "png:compressionLevel": 3}
 
 LINEAR_HALF = {".exr"}
