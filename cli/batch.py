@@ -4,7 +4,7 @@ import sys
 
 import click
 
-from gouraud_cli.scene_flags import _scene_settings, scene_options
+from gouraud_cli.scene_flags import _scene_settings, cull_option, scene_options
 
 
 @click.command()
@@ -23,8 +23,7 @@ from gouraud_cli.scene_flags import _scene_settings, scene_options
 @click.option("--q", "q", type=click.FloatRange(min=0.0),
               help="Highlight threshold for paper/adaptive, in units of pixel value.")
 @click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
-@click.option("--cull-backfaces/--no-cull-backfaces", default=None,
-              help="Skip triangles facing away from the camera.")
+@cull_option
 @click.option("--workers", type=click.IntRange(min=1),
               help="Run the jobs in N local worker processes (default: this process).")
 @click.option("--scheduler", metavar="ADDRESS",

@@ -90,8 +90,8 @@ class _QuietProgress:
             self.notice.start()
 
 
-from gouraud_cli.scene_flags import (SCENE_FLAGS, Triple, _scene_settings,  # noqa: E402,F401
-                                     _settings, scene_options)
+from gouraud_cli.scene_flags import (DEFAULT_CULL, SCENE_FLAGS, Triple,  # noqa: E402,F401
+                                     _scene_settings, _settings, cull_option, scene_options)
 
 
 def _fail(message, verbose):
@@ -137,8 +137,7 @@ def main(ctx):
 @click.option("--max-depth", type=click.IntRange(0, 16),
               help="Refinement passes of adaptive [default: the scene's, else "
                    f"{DEFAULT_MAX_DEPTH}].")
-@click.option("--cull-backfaces/--no-cull-backfaces", default=None,
-              help="Skip triangles facing away from the camera [default: the scene's, else no].")
+@cull_option
 @click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
@@ -154,7 +153,8 @@ def main(ctx):
 @click.option("--error-map", type=click.Path(dir_okay=False),
               help="Also write a heat map of |image - phong| (renders the Phong reference).")
 @click.option("--explain", is_flag=True,
-              help="Print the effect plan: what will be simulated and what is skipped, and why.")
+              help="Print the effect plan: what was simulated and what was skipped, and why "
+                   "(back-face culling included).")
 @scene_options
 @click.option("--verbose", is_flag=True, help="Show tracebacks (for bug reports).")
 def render(input_path, output, shading, width, height, threads, q, max_depth, cull_backfaces,
@@ -176,8 +176,6 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
             output = os.path.splitext(os.path.basename(input_path))[0] + ".png"
         extra_outputs = api.output_paths(scene, output, flags)
         api.check_outputs(output, stats_json, *extra_outputs.values())
-        if explain:
-            click.echo(api.explain(scene), err=True)
         api.set_threads(scene.render.threads)
 
         # Say so when the kernels compile rather than load from the cache (a first run).
@@ -188,6 +186,8 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         finally:
             notice.cancel()
         result = api.render(scene)
+        if explain:
+            click.echo(api.explain(result), err=True)
         with api.all_or_nothing():  # a failed write changes none of the outputs
             write_ms = api.write_outputs(result, output, extra_outputs)
             stats = api.finish_stats(result, scene, compile_ms, write_ms, output)

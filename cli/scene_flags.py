@@ -2,6 +2,18 @@
 render, compare and batch."""
 import click
 
+# render.cull_backfaces' default as the help states it (gouraud.types.CULL_AUTO, kept equal by
+# tests/test_help.py; written out so that --help imports no numpy).
+DEFAULT_CULL = "auto"
+
+# --cull-backfaces: a render setting, not a scene flag, shared by render and batch.
+cull_option = click.option(
+    "--cull-backfaces/--no-cull-backfaces", default=None,
+    help="Skip triangles facing away from the camera; --no-cull-backfaces draws them [default: "
+         f"the scene's render.cull_backfaces, else {DEFAULT_CULL}: cull only where every "
+         "object is closed, consistently wound, outward and one-sided and is seen from "
+         "outside, which leaves the image unchanged; --explain says which].")
+
 
 class Triple(click.ParamType):
     """Three comma-separated numbers ("0.8,0.2,0.1"); with grey=True one number means grey."""

@@ -168,7 +168,7 @@ def compare_table(rows):
     return "\n".join(lines)
 
 
-def explain(scene):
-    from .plan import plan_effects
-
-    return plan_effects(scene).explain()
+def explain(result):
+    """The effect plan a render followed (RenderResult), as `--explain` prints it: decided in
+    full only once the mesh and camera are known (back-face culling)."""
+    return result.extras["plan"].explain()

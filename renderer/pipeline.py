@@ -10,7 +10,7 @@ from .kernels.raster import bin_triangles, rasterize, setup_triangles
 from .memory import check_fits
 from .modes import REFERENCE
 from .outputs import extra_outputs, needs_visibility
-from .plan import plan_effects
+from .plan import backface_culling, plan_effects
 from .stats import render_stats
 from .surface import light_surface, shade_pixels, split_surface, split_warnings
 from .types import RenderResult, WorldMesh  # noqa: F401  (WorldMesh: importable from here)
@@ -37,8 +37,8 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
     with _stage(timings, "load"):
         source = load_world(scene, warnings, meshes) if world is None else world
     with _stage(timings, "prepare"):
-        plan = plan_effects(scene)
         camera = frame_camera(scene, source)
+        plan = plan_effects(scene).with_culling(*backface_culling(scene, source, camera))
         eye = np.asarray(camera.eye, np.float64)
         arrays = scene_arrays(scene, plan.active_lights)
     world, split = source, None
@@ -51,7 +51,7 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
         check_fits(width, height, len(world.faces), len(world.positions), scene.source)
         clip_pos = clip_positions(camera, width / height, world.positions)
     with _stage(timings, "raster"):
-        tris = setup_triangles(clip_pos, world.faces, width, height, settings.cull_backfaces)
+        tris = setup_triangles(clip_pos, world.faces, width, height, plan.cull_backfaces)
         bins = bin_triangles(tris, width, height)
     if len(tris.face) == 0:
         warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
@@ -64,6 +64,7 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
             vis = rasterize(tris, width, height, bins)
     reference = render_reference(scene, source) if plan.phong_reference else None
     extras = extra_outputs(plan, scene, image, vis, world, split, reference, camera)
+    extras["plan"] = plan  # what ran and why (`--explain`)
     timings["total"] = (time.perf_counter() - t_start) * 1e3
     stats = render_stats(scene, plan, camera, source, split, lighting, tris, covered, timings)
     return RenderResult(image, stats, warnings, extras)

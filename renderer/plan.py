@@ -1,9 +1,11 @@
 """The effect plan: which effects a scene and command call for, derived once, followed by the
 pipeline, and reported (what ran as `effects`, what did not and why as `skipped`)."""
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .types import CULL_AUTO
 from .kernels.lighting import TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR
 from .modes import LIGHT_FACE, LIGHT_PIXEL, LIGHT_VERTEX, MODES, SPLIT_NONE, Mode
 
@@ -26,16 +28,34 @@ class EffectPlan:
     two_sided: bool
     outputs: tuple            # image outputs written: "color" first
     phong_reference: bool     # also render the Phong reference (for the error map)
+    # Back-face culling is decided once the mesh and camera are known (with_culling); until
+    # then it is off and unexplained.
+    cull_backfaces: bool = False
+    cull_reason: str = ""
+
+    def with_culling(self, cull, reason):
+        """The plan with the back-face culling decision (backface_culling) in it."""
+        if cull:
+            return replace(self, effects=self.effects + (CULLING,), cull_backfaces=True,
+                           cull_reason=reason)
+        return replace(self, skipped=self.skipped + ((CULLING, reason),), cull_backfaces=False,
+                       cull_reason=reason)
 
     def as_dict(self):
         return {"effects": list(self.effects),
                 "skipped": [{"effect": e, "reason": r} for e, r in self.skipped]}
 
     def explain(self):
-        """Human-readable plan, one effect a line (for `gouraud render --explain`)."""
-        lines = ["effects:"] + [f"  + {e}" for e in self.effects]
+        """Human-readable plan, one effect a line (for `gouraud render --explain`); an effect
+        that runs for a reason (back-face culling) says it."""
+        why = {CULLING: self.cull_reason} if self.cull_backfaces else {}
+        lines = ["effects:"] + [f"  + {e}: {why[e]}" if e in why else f"  + {e}"
+                                for e in self.effects]
         lines += ["skipped:"] + [f"  - {e}: {r}" for e, r in self.skipped]
         return "\n".join(lines)
+
+
+CULLING = "backface_culling"
 
 
 def _specular_material(material):
@@ -135,3 +155,59 @@ def plan_effects(scene):
                       active_lights=tuple(active), terms=terms, split_objects=split_objects,
                       per_pixel_lighting=mode.per_pixel_lighting, classify_highlights=classify,
                       two_sided=two_sided, outputs=outputs, phong_reference=reference)
+
+
+def backface_culling(scene, world, camera):
+    """(cull, reason): whether the raster drops back faces, and why, for a validated Scene, its
+    WorldMesh (as loaded: world.shapes) and the Camera it is seen with.
+
+    An explicit render.cull_backfaces wins. "auto" culls only where that cannot change the
+    image: every object closed, consistently wound and outward (types.Closure.solid), with a
+    one-sided material, and wholly beyond the near plane's reach, so the eye is outside it and
+    no near-plane cut opens it. Seen from outside such a solid, a ray enters it through a front
+    face before any back face (back faces can only tie at shared silhouette edges)."""
+    setting = scene.render.cull_backfaces
+    if setting != CULL_AUTO:
+        return bool(setting), ("forced on (cull_backfaces = true)" if setting
+                               else "forced off (cull_backfaces = false)")
+    why = _culling_unsafe(scene, world, camera)
+    if why:
+        return False, f"{why} (auto)"
+    return True, ("every object is closed, consistently wound and outward, and seen from "
+                  "outside (auto)")
+
+
+def _culling_unsafe(scene, world, camera):
+    """Why auto culling could change the image, naming the first object it concerns, or None."""
+    shapes = world.shapes
+    if shapes is None or len(shapes) != len(scene.objects):
+        return "the mesh was given as arrays, so its closure is not known"
+    # Every point of the near plane's rectangle in the frustum lies within this distance of the
+    # eye; an object farther than that from the eye is neither around it nor cut by the plane.
+    tan_y = math.tan(math.radians(camera.fov_y) / 2)
+    tan_x = tan_y * scene.width / scene.height
+    near_reach = camera.near * math.sqrt(1.0 + tan_x * tan_x + tan_y * tan_y)
+    eye = np.asarray(camera.eye, np.float64)
+    for index, (obj, shape) in enumerate(zip(scene.objects, shapes)):
+        name = f"object {index} ({shape.name})"
+        c = shape.closure
+        if obj.material.two_sided:
+            return f"{name}: its material is two-sided"
+        if c is None:
+            return f"{name}: its closure is not known"
+        if c.open_edges:
+            return f"{name}: {c.open_edges} open edges"
+        if c.non_manifold_edges:
+            return f"{name}: {c.non_manifold_edges} non-manifold edges"
+        if c.inconsistent_edges:
+            return f"{name}: {c.inconsistent_edges} edges with inconsistent winding"
+        if not c.solid:
+            return (f"{name}: {c.inward_parts} of its {c.parts} parts wound inside out or "
+                    "enclosing no volume")
+        gap = np.maximum(np.maximum(shape.box_lo - eye, eye - shape.box_hi), 0.0)
+        distance = float(np.sqrt(gap @ gap))
+        if distance == 0.0:
+            return f"{name}: the eye is inside its bounding box"
+        if not distance > near_reach:
+            return f"{name}: the near plane reaches into its bounding box"
+    return None

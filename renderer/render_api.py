@@ -82,7 +82,8 @@ def render(source=None, world=None, keep_visibility=False, out=None, *, vertices
     (for a bare mesh: a key light from the upper left). material: a Material or a dict of
     [objects.material] keys (color, ka, kd, ks, shininess, specular_color, two_sided), applied
     to every object. shading, width, height, q, max_depth, cull_backfaces: as the command's
-    flags; background: linear RGB; ambient: linear RGB (colour times intensity).
+    flags (cull_backfaces: True, False or "auto", where None keeps the scene's, by default
+    "auto"); background: linear RGB; ambient: linear RGB (colour times intensity).
     Values are checked as a scene file's are: a bad one raises gouraud.UserError naming it.
     warn: also issue the mesh warnings (repairs, a mesh outside the view) as Python warnings.
     """
@@ -156,7 +157,7 @@ def _with_settings(scene, camera, lights, material, shading, width, height, back
     if q is not None:
         check.number(q, "q", 0.0)
     if cull_backfaces is not None:
-        check.boolean(cull_backfaces, "cull_backfaces")
+        check.cull(cull_backfaces, "cull_backfaces")
     scene = dataclasses.replace(scene, **changes) if changes else scene
     return with_overrides(scene, width=width, height=height, shading=shading, q=q,
                           max_depth=max_depth, cull_backfaces=cull_backfaces)

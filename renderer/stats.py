@@ -17,6 +17,7 @@ def render_stats(scene, plan, camera, source_world, split, lighting, tris, cover
     if plan.mode.highlight_faces:
         stats["highlight_faces"] = int(lighting.face_flag.sum())
     stats.update(plan.as_dict())
+    stats.update(backfaces_culled=plan.cull_backfaces, backface_culling=plan.cull_reason)
     stats.update(lighting_terms=terms_name(plan.terms), shading=plan.mode.name,
                  width=scene.width, height=scene.height,
                  triangles_in=len(source_world.faces),

@@ -8,12 +8,44 @@ import numpy as np
 from .modes import DEFAULT_MODE
 
 
+# RenderSettings.cull_backfaces: cull where that cannot change the image (plan.backface_culling).
+CULL_AUTO = "auto"
+
+
+class Closure(NamedTuple):
+    """Whether a mesh bounds solids, over positions welded by exact equality (so seams and
+    creases join): the view-independent facts that make back-face culling safe
+    (geometry.mesh.mesh_closure, found once at load)."""
+    open_edges: int          # geometric edges used by one face
+    non_manifold_edges: int  # geometric edges used by more than two faces
+    inconsistent_edges: int  # directed edges used more than once (two faces wind them alike)
+    parts: int = 0           # edge-connected parts; counted only when closed and consistent
+    inward_parts: int = 0    # parts among them enclosing zero or negative signed volume
+
+    @property
+    def closed(self):
+        """Every geometric edge is used by exactly two faces."""
+        return self.open_edges == 0 and self.non_manifold_edges == 0
+
+    @property
+    def consistent(self):
+        """No two faces traverse an edge in the same direction."""
+        return self.inconsistent_edges == 0
+
+    @property
+    def solid(self):
+        """Closed, consistently wound and every part outward: from outside its volume only
+        front faces are ever nearest."""
+        return self.closed and self.consistent and self.parts > 0 and self.inward_parts == 0
+
+
 class MeshData(NamedTuple):
     """One mesh file, object space; faces counter-clockwise seen from the front."""
     positions: np.ndarray  # (V, 3) float64
     normals: np.ndarray    # (V, 3) float64, unit
     faces: np.ndarray      # (F, 3) int32
     albedo: np.ndarray | None = None  # (V, 3) float64 linear vertex colours from the file
+    closure: Closure | None = None    # None: not known (the arrays did not come from a load)
 
 
 class LoadReport(NamedTuple):
@@ -61,6 +93,17 @@ class WorldMesh(NamedTuple):
     # (V, 3) float64 linear albedo per vertex where some object's file has vertex colours (the
     # others' vertices carry their material's colour), else None: the material's colour.
     vertex_albedo: np.ndarray | None = None
+    # One ObjectShape per scene object (load_world), for the back-face culling decision; None:
+    # not known (a world built from arrays), so back faces are culled only when asked.
+    shapes: tuple | None = None
+
+
+class ObjectShape(NamedTuple):
+    """One scene object as the back-face culling decision sees it (plan.backface_culling)."""
+    name: str                # its mesh file's name, for messages
+    closure: Closure | None  # its mesh's Closure (winding as placed: a mirror flips both)
+    box_lo: np.ndarray       # (3,) float64 world-space bounding box
+    box_hi: np.ndarray       # (3,) float64
 
 
 class SplitResult(NamedTuple):
@@ -155,7 +198,7 @@ class RenderSettings:
     q: float = 0.02
     max_depth: int | None = None     # None: the adaptive method's measured default
     threads: int | None = None       # None: all cores
-    cull_backfaces: bool = False
+    cull_backfaces: bool | str = CULL_AUTO  # True, False or CULL_AUTO
     outputs: tuple = ("color",)
     depth_kind: str = "camera"       # the depth output: "camera" (linear) or "window" (0..1)
 

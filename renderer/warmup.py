@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .geometry.mesh import part_labels
 from .modes import MODES
 from .pipeline import render
 from .types import Camera, WorldMesh
@@ -48,4 +49,6 @@ def warm_up(scene):
         from .highlight import warm_up_splits
 
         warm_up_splits()
+    # Loading a closed mesh finds its parts with the loader's one kernel.
+    part_labels(np.zeros(1, np.int32), np.zeros(1, np.int32), np.int64(1))
     return (time.perf_counter() - t) * 1e3

@@ -1,5 +1,7 @@
 """The scene as arrays: its objects placed in one world-space mesh, its materials and lights as
 the kernels take them, the camera that frames it and the projection to clip space."""
+import os
+
 import numpy as np
 
 from .geometry import camera as cam
@@ -8,7 +10,7 @@ from .io.mesh_file import load_mesh
 from .kernels.clip import to_clip
 from .kernels.lighting import make_lights, make_materials, unit_rows
 from .modes import MODES
-from .types import SceneArrays, WorldMesh
+from .types import ObjectShape, SceneArrays, WorldMesh
 
 
 def load_world(scene, warnings, meshes=None):
@@ -17,6 +19,7 @@ def load_world(scene, warnings, meshes=None):
     loaded with its LoadReport (arrays given in code), read from no file."""
     cache = {}
     parts = []
+    shapes = []
     for index, obj in enumerate(scene.objects):
         if obj.mesh not in cache:
             mesh, report = (meshes[obj.mesh] if meshes and obj.mesh in meshes
@@ -33,6 +36,9 @@ def load_world(scene, warnings, meshes=None):
         albedo = (mesh.albedo if mesh.albedo is not None
                   else np.tile(np.asarray(obj.material.color, np.float64), (len(positions), 1)))
         parts.append((positions, normals, faces, index, albedo, mesh.albedo is not None))
+        # The closure holds as placed: a mirror reverses the faces, so the winding stays outward.
+        shapes.append(ObjectShape(os.path.basename(obj.mesh), mesh.closure,
+                                  positions.min(axis=0), positions.max(axis=0)))
     offsets = np.cumsum([0] + [len(p[0]) for p in parts])
     world = WorldMesh(
         np.concatenate([p[0] for p in parts]),
@@ -41,7 +47,8 @@ def load_world(scene, warnings, meshes=None):
         np.concatenate([np.full(len(p[0]), p[3], np.int32) for p in parts]),
         np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]),
         vertex_albedo=(np.concatenate([p[4] for p in parts]) if any(p[5] for p in parts)
-                       else None))
+                       else None),
+        shapes=tuple(shapes))
     if MODES[scene.render.shading].edge_table:
         world = with_edge_table(world)
     return world

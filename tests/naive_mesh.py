@@ -1,5 +1,5 @@
 """Slow, plain-numpy twins of the mesh code (welding, smooth normals, the edge table, edge
-defects) and the mesh measurements the tests check results with."""
+defects and parts) and the mesh measurements the tests check results with."""
 from collections import Counter
 
 import numpy as np
@@ -35,11 +35,53 @@ def edges(faces, n_vertices):
 
 
 def edge_defects(faces):
-    """(non-manifold edges: undirected edges used by more than 2 faces, inconsistently wound
-    edges: directed edges used more than once), by counting every edge."""
+    """(open edges: undirected edges used by one face, non-manifold edges: used by more than 2
+    faces, inconsistently wound edges: directed edges used more than once), by counting every
+    edge (twin of geometry.mesh.closure's counts, faces given in position ids)."""
     directed = Counter((int(f[k]), int(f[(k + 1) % 3])) for f in faces for k in range(3))
     undirected = Counter(tuple(sorted(e)) for e in directed.elements())
-    return sum(c > 2 for c in undirected.values()), sum(c > 1 for c in directed.values())
+    return (sum(c == 1 for c in undirected.values()), sum(c > 2 for c in undirected.values()),
+            sum(c > 1 for c in directed.values()))
+
+
+def part_labels(a, b, n):
+    """Twin of geometry.mesh.part_labels: (labels (n,), count) by breadth-first search from each
+    unvisited node in index order."""
+    neighbours = [[] for _ in range(n)]
+    for x, y in zip(a, b):
+        neighbours[x].append(y)
+        neighbours[y].append(x)
+    labels = np.full(n, -1)
+    count = 0
+    for v in range(n):
+        if labels[v] >= 0:
+            continue
+        labels[v] = count
+        queue = [v]
+        while queue:
+            x = queue.pop()
+            for y in neighbours[x]:
+                if labels[y] < 0:
+                    labels[y] = count
+                    queue.append(y)
+        count += 1
+    return labels, count
+
+
+def part_volumes(positions, faces):
+    """Signed volume of each edge-connected part of a closed mesh (faces over welded positions),
+    parts numbered as part_labels numbers faces: the divergence theorem summed per part with
+    np.linalg.det of (p0, p1, p2) / 6, no centring."""
+    sides = {}
+    for f, face in enumerate(faces):
+        for k in range(3):
+            sides.setdefault(tuple(sorted((int(face[k]), int(face[(k + 1) % 3])))), []).append(f)
+    pairs = [fs for fs in sides.values() if len(fs) == 2]
+    labels, count = part_labels([p[0] for p in pairs], [p[1] for p in pairs], len(faces))
+    volume = np.zeros(count)
+    for f, face in enumerate(faces):
+        volume[labels[f]] += np.linalg.det(positions[face]) / 6.0
+    return volume
 
 
 def weld(positions, normals, faces):

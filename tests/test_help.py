@@ -23,10 +23,14 @@ def test_stated_defaults_are_the_library_defaults():
     assert (cli.DEFAULT_WIDTH, cli.DEFAULT_HEIGHT) == (scene.width, scene.height)
     assert cli.DEFAULT_Q == settings.q
     assert cli.DEFAULT_MAX_DEPTH == highlight.DEFAULT_REFINE_DEPTH
+    assert cli.DEFAULT_CULL == settings.cull_backfaces
     text = " ".join(help_text("render").split())
     for phrase in (f"else {scene.width}]", f"else {scene.height}]", f"else {settings.q}]",
-                   f"else {highlight.DEFAULT_REFINE_DEPTH}]", f"else {settings.shading}]"):
+                   f"else {highlight.DEFAULT_REFINE_DEPTH}]", f"else {settings.shading}]",
+                   f"render.cull_backfaces, else {settings.cull_backfaces}:"):
         assert phrase in text
+    assert f"render.cull_backfaces, else {settings.cull_backfaces}:" in " ".join(
+        help_text("batch").split())
     assert "[default: 3; 1<=x<=100]" in " ".join(help_text("compare").split())
 
 

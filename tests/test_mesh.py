@@ -434,15 +434,23 @@ def test_slices_do_not_change_the_result(tmp_path, monkeypatch, rng):
         assert np.array_equal(a, b)
 
 
-def test_edge_defect_counts_against_counting_every_edge(rng):
-    from gouraud.geometry.mesh import edge_defects
+def test_edge_defect_counts_against_counting_every_edge(rng, monkeypatch):
+    from gouraud.geometry import mesh as mesh_module
 
-    faces = rng.integers(0, 12, (200, 3))
+    # Dense faces over 12 vertices (crowded edges) and sparse ones over 60 (open edges).
+    faces = np.concatenate([rng.integers(0, 12, (150, 3)), rng.integers(0, 60, (60, 3))])
     faces = faces[(faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2])
                   & (faces[:, 0] != faces[:, 2])]
     expected = naive_mesh.edge_defects(faces)
-    assert expected[0] > 0 and expected[1] > 0  # random faces have both defects
-    assert edge_defects(faces) == expected
+    assert min(expected) > 0  # random faces have every defect
+    ids, positions = np.arange(60), np.zeros((60, 3))
+    cross = np.ones((len(faces), 3))  # read only by a closed mesh's volumes
+    found = mesh_module.closure(faces, ids, 60, positions, cross)
+    assert found[:3] == expected
+    # The keys without face bits (meshes over the bit budget) count the same; and slices of 7.
+    monkeypatch.setattr(mesh_module, "KEY_BITS", 8)
+    monkeypatch.setattr(mesh_module, "CHUNK", 7)
+    assert mesh_module.closure(faces, ids, 60, positions, cross) == found
 
 
 def test_the_memory_benchmark_torus_loads_clean(tmp_path):

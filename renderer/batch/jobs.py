@@ -148,8 +148,8 @@ def manifest_specs(path, shadings, orbit, settings):
         if "q" in job:
             job_settings["q"] = check.number(job["q"], f"{key}.q", 0.0)
         if "cull_backfaces" in job:
-            job_settings["cull_backfaces"] = check.boolean(job["cull_backfaces"],
-                                                           f"{key}.cull_backfaces")
+            job_settings["cull_backfaces"] = check.cull(job["cull_backfaces"],
+                                                        f"{key}.cull_backfaces")
         job_settings.update({k: v for k, v in given.items() if v is not None})
         job_shadings = shadings or _manifest_shadings(check, job.get("shading"), f"{key}.shading")
         job_orbit = orbit if orbit is not None else (

@@ -2,8 +2,8 @@
 
 faces (F, 3) int32; side k of face f joins v_k and v_{(k+1) % 3}. An undirected edge is
 (lo, hi) = (min, max) of its endpoints, and tables list edges sorted by (lo, hi). The split
-(highlight/) and uniform subdivision (subdivide.py) read this table; the mesh checks
-(mesh.edge_defects) sort its keys (edge_key) instead, which needs less memory at load.
+(highlight/) and uniform subdivision (subdivide.py) read this table; the mesh checks at load
+(mesh.closure) sort its keys (edge_key) instead, which needs less memory and no kernel.
 """
 import numpy as np
 

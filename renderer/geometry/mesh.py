@@ -1,11 +1,12 @@
-"""Mesh repair: face and smooth normals, defect counts, normal repair and welding.
+"""Mesh repair: face and smooth normals, edge defects and closure, normal repair and welding.
 
 Arrays: positions (V, 3) float64, normals (V, 3) float64 unit, faces (F, 3) int32.
 """
 import numpy as np
 
 from ..errors import UserError
-from ..types import LoadReport, MeshData
+from ..jit import njit
+from ..types import Closure, LoadReport, MeshData
 from .edges import edge_key
 
 
@@ -163,40 +164,152 @@ def _rotate_min_first(faces):
     return np.take_along_axis(faces, idx, axis=1)
 
 
-def edge_defects(faces):
-    """(non-manifold edge count, inconsistently wound edge count) over vertex indices: an
-    undirected edge used by more than two faces; a directed edge used twice (its two faces
-    disagree on the winding)."""
-    n = np.int64(faces.max()) + 1
-    # One int64 key per edge side (edges.edge_key; a directed edge a -> b is a * n + b): a 1-D
-    # sort, far cheaper than np.unique over rows or a full edge table. Filled a slice at a time
-    # into one buffer (directed edges, then undirected) and sorted in place: the only full-size
-    # array.
-    keys = np.empty(3 * len(faces), np.int64)
-    counts = []
-    for directed, limit in ((True, 1), (False, 2)):
+# Bits of closure's int64 keys (the sign bit left out).
+KEY_BITS = 63
+
+# A part whose signed volume is at most this fraction of the sum of its faces' |volume_terms|
+# encloses nothing: a two-sided fin pair cancels to rounding (~1e-16), while a solid's ratio is
+# of order 1 (exactly 1 for a convex one around the centre).
+VOLUME_RTOL = 1e-9
+
+
+def volume_terms(positions, faces, cross):
+    """(F,) float64 six times the signed volume of the tetrahedron each face spans with the
+    centre c of the positions' box: (p0 - c) . cross, cross (F, 3) = (p1 - p0) x (p2 - p0). Over
+    a closed part they sum to six times its volume, positive when its faces wind counter-
+    clockwise seen from outside (the divergence theorem); c keeps the terms small for a mesh far
+    from the origin."""
+    centred = positions - (positions.min(axis=0) + positions.max(axis=0)) / 2
+    out = np.empty(len(faces))
+    for rows in _chunks(len(faces)):
+        first = faces[rows, 0]
+        # Column by column: 3x faster than gathering (n, 3) rows for einsum.
+        out[rows] = (centred[first, 0] * cross[rows, 0] + centred[first, 1] * cross[rows, 1]
+                     + centred[first, 2] * cross[rows, 2])
+    return out
+
+
+def closure(faces, position_id, n_positions, positions, cross):
+    """Closure of faces (F, 3) int whose vertex v sits at position id position_id[v] (int,
+    < n_positions; vertices of equal positions share one) of positions (V, 3); cross (F, 3) the
+    faces' (p1 - p0) x (p2 - p0) (volume_terms, needed only for a closed, consistent mesh).
+
+    One int64 key per face side, sorted once: the undirected geometric edge (edges.edge_key of
+    its two position ids), then its direction (1 from the higher id to the lower), then, where
+    the bits allow (under about 2.6M faces), the face. Counting equal keys gives the edge uses;
+    in a closed, consistent mesh each edge is then two keys in a row, so the face bits pair the
+    faces across every edge, and a union-find of those pairs gives the parts whose volumes are
+    summed. (Above the bit budget, parts join at shared positions instead of edges, which
+    differs only for solids touching at a single vertex.)"""
+    n_faces = len(faces)
+    n = np.int64(max(int(n_positions), 1))
+    face_bits = max((n_faces - 1).bit_length(), 1)
+    packed = (int(n * n - 1).bit_length() + 1 + face_bits) <= KEY_BITS
+    shift = face_bits if packed else 0
+    # Filled a slice at a time into one buffer and sorted in place: the only full-size array.
+    keys = np.empty(3 * n_faces, np.int64)
+    for rows in _chunks(n_faces):
+        ids = position_id[faces[rows]].astype(np.int64)
+        face = np.arange(rows.start, rows.stop, dtype=np.int64)
         for corner in range(3):
-            for rows in _chunks(len(faces)):
-                a = faces[rows, corner].astype(np.int64)
-                b = faces[rows, (corner + 1) % 3].astype(np.int64)
-                at = slice(corner * len(faces) + rows.start, corner * len(faces) + rows.stop)
-                keys[at] = a * n + b if directed else edge_key(a, b, n)
-        keys.sort()
-        counts.append(_max_run_over(keys, limit))
-    inconsistent, non_manifold = counts
-    return non_manifold, inconsistent
+            a, b = ids[:, corner], ids[:, (corner + 1) % 3]
+            key = edge_key(a, b, n)
+            key *= 2
+            key += a > b
+            if packed:
+                key <<= shift
+                key |= face
+            keys[corner * n_faces + rows.start:corner * n_faces + rows.stop] = key
+    keys.sort()
+    edges, shared, crowded = _run_counts(keys, shift + 1, (0, 1, 2))
+    (repeated,) = _run_counts(keys, shift, (1,))
+    result = Closure(open_edges=edges - shared, non_manifold_edges=crowded,
+                     inconsistent_edges=repeated)
+    if not (result.closed and result.consistent) or n_faces == 0:
+        return result
+    if packed:
+        mask = np.int64((1 << shift) - 1)
+        labels, parts = part_labels((keys[0::2] & mask).astype(np.int32),
+                                    (keys[1::2] & mask).astype(np.int32), np.int64(n_faces))
+    else:
+        del keys
+        ids = position_id[faces].astype(np.int32)
+        vertex_part, parts = part_labels(np.concatenate([ids[:, 0], ids[:, 0]]),
+                                         np.concatenate([ids[:, 1], ids[:, 2]]), n)
+        labels = vertex_part[ids[:, 0]]
+    terms = volume_terms(positions, faces, cross)
+    volume = np.bincount(labels, terms, parts)
+    scale = np.bincount(labels, np.abs(terms), parts)
+    inward = int(np.count_nonzero(~(volume > VOLUME_RTOL * scale)))
+    return result._replace(parts=int(parts), inward_parts=inward)
 
 
-def _max_run_over(sorted_keys, limit):
-    """How many distinct keys occur more than `limit` times in a sorted array: a run longer than
-    limit has its first element equal to the one `limit` places on."""
-    if len(sorted_keys) <= limit:
-        return 0
-    long_run = sorted_keys[limit:] == sorted_keys[:-limit]
-    run_start = np.empty(len(long_run), bool)
-    run_start[0] = True
-    np.not_equal(sorted_keys[1:len(long_run)], sorted_keys[:len(long_run) - 1], out=run_start[1:])
-    return int(np.count_nonzero(long_run & run_start))
+def mesh_closure(positions, faces):
+    """Closure of a mesh given as arrays (positions (V, 3) float64, faces (F, 3) int, no zero-
+    area faces), as load_mesh finds it for a file."""
+    positions = np.ascontiguousarray(positions, np.float64).reshape(-1, 3)
+    faces = np.ascontiguousarray(faces).reshape(-1, 3)
+    unique, position_id = unique_rows(positions + 0.0)  # -0.0 and 0.0 are one position
+    return closure(faces, position_id, len(unique), positions, _face_cross(positions, faces))
+
+
+def _run_counts(sorted_keys, shift, limits):
+    """For the sorted values v = sorted_keys >> shift: per limit, how many distinct values occur
+    more than `limit` times (0: how many distinct values). A run longer than limit has its first
+    element equal to the one `limit` places on. A slice at a time, so no full-size temporary."""
+    n = len(sorted_keys)
+    counts = [0] * len(limits)
+    for rows in _chunks(n):
+        i, j = rows.start, rows.stop
+        values = sorted_keys[max(i - 1, 0):min(j + max(limits), n)] >> shift
+        off = 1 if i > 0 else 0  # values[off + t] is element i + t
+        here = values[off:off + j - i]
+        start = np.ones(j - i, bool)
+        if i > 0:
+            np.not_equal(here, values[:j - i], out=start)
+        else:
+            np.not_equal(here[1:], here[:-1], out=start[1:])
+        for c, limit in enumerate(limits):
+            if limit == 0:
+                counts[c] += int(np.count_nonzero(start))
+                continue
+            ahead = values[off + limit:off + limit + j - i]
+            m = len(ahead)
+            counts[c] += int(np.count_nonzero(start[:m] & (ahead == here[:m])))
+    return counts
+
+
+@njit
+def part_labels(a, b, n):
+    """(labels (n,) int32, count): the connected parts of n nodes joined by the pairs a[i] -
+    b[i] (int32 arrays), numbered 0.. in order of their lowest node. Union-find with path
+    halving; a root is always its set's lowest node, so labels follow node order."""
+    parent = np.arange(n)
+    for i in range(a.shape[0]):
+        x = np.int64(a[i])
+        y = np.int64(b[i])
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        while parent[y] != y:
+            parent[y] = parent[parent[y]]
+            y = parent[y]
+        if x < y:
+            parent[y] = x
+        elif y < x:
+            parent[x] = y
+    labels = np.empty(n, np.int32)
+    count = 0
+    for v in range(n):
+        root = v
+        while parent[root] != root:
+            root = parent[root]
+        if root == v:
+            labels[v] = count
+            count += 1
+        else:
+            labels[v] = labels[root]  # root < v: labelled already
+    return labels, count
 
 
 def weld(positions, normals, faces):
@@ -257,7 +370,6 @@ def clean_mesh(path, positions, normals, faces, albedo=None):
     if duplicates:
         faces, cross, area2 = faces[keep], cross[keep], area2[keep]
     del keep
-    non_manifold, inconsistent = edge_defects(faces)
     # Unreferenced vertices carry no shading and would only inflate the counts below.
     used = np.zeros(len(positions), bool)
     used[faces.reshape(-1)] = True
@@ -268,12 +380,14 @@ def clean_mesh(path, positions, normals, faces, albedo=None):
         albedo = albedo[used] if albedo is not None else None
     del used
 
+    unique, merged = unique_rows(positions)
+    # Edge defects and closure over welded positions: the surface as it is drawn, seams joined.
+    shape = closure(faces, merged, len(unique), positions, cross)
     # face_normals(positions, faces), from the same cross product, in place (every face left
     # has area2 > 0).
     fn = cross
     fn /= area2[:, None]
     del cross, area2
-    unique, merged = unique_rows(positions)
     if not had_file_normals:
         normals = _smooth_normals(positions, faces, fn, merged, len(unique))
     else:
@@ -290,6 +404,6 @@ def clean_mesh(path, positions, normals, faces, albedo=None):
     else:
         positions, rows, faces = _weld(np.hstack([normals, albedo]), faces, unique, merged)
         normals, albedo = np.ascontiguousarray(rows[:, :3]), np.ascontiguousarray(rows[:, 3:])
-    return (MeshData(positions, normals, faces, albedo),
+    return (MeshData(positions, normals, faces, albedo, shape),
             LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
-                       non_manifold, inconsistent))
+                       shape.non_manifold_edges, shape.inconsistent_edges))

@@ -13,8 +13,8 @@ import numpy as np
 from ..errors import UserError
 from ..modes import SHADING_MODES
 from ..geometry.camera import key_light_direction
-from ..types import (Camera, Framing, Light, Material, RenderSettings, Scene,  # noqa: F401
-                     SceneObject)
+from ..types import (CULL_AUTO, Camera, Framing, Light, Material,  # noqa: F401
+                     RenderSettings, Scene, SceneObject)
 
 # Upper bound of every colour component, intensity and ka/kd/ks. Images are float32 (max
 # 3.4e38): a product of a few such factors must stay far inside it, and no real scene needs a
@@ -94,6 +94,13 @@ class _Checker:
     def boolean(self, value, key):
         if not isinstance(value, bool):
             self.fail(key, f"expected true or false, got {_kind(value)}")
+        return value
+
+    def cull(self, value, key):
+        """A cull_backfaces setting: true, false or "auto" (types.CULL_AUTO)."""
+        if not (isinstance(value, bool) or value == CULL_AUTO):
+            self.fail(key, f'expected true, false or "{CULL_AUTO}", got {_kind(value)}'
+                      + (f" '{value}'" if isinstance(value, str) else ""))
         return value
 
     def choice(self, value, key, choices):
@@ -331,8 +338,8 @@ def _render_settings(check, raw):
         max_depth=(check.integer(r["max_depth"], "render.max_depth", 0, 16)
                    if "max_depth" in r else None),
         threads=(check.integer(r["threads"], "render.threads", 1, 1024) if "threads" in r else None),
-        cull_backfaces=check.boolean(r.get("cull_backfaces", d.cull_backfaces),
-                                     "render.cull_backfaces"),
+        cull_backfaces=check.cull(r.get("cull_backfaces", d.cull_backfaces),
+                                  "render.cull_backfaces"),
         outputs=outputs,
         depth_kind=check.choice(r.get("depth_kind", d.depth_kind), "render.depth_kind",
                                 DEPTH_KINDS))
