@@ -4,6 +4,7 @@
     python benchmarks/bench_peer.py --quick   # one sphere, 2 resolutions, 1 and 2 threads (<1 min)
     python benchmarks/bench_peer.py           # the issue's scenes + a sphere sweep at 1920x1080
     python benchmarks/bench_peer.py --full    # more repeats, the sweep at both resolutions
+    python benchmarks/bench_peer.py --cull    # the issue's rows, back faces drawn and culled
 
 Needs the peer: `apt-get install libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri`, `pip install -e
 ".[peers]"`; without it the script says so in one line and exits with status 1.
@@ -33,6 +34,12 @@ Method of measurement
   (target >= 2: ours at least twice as fast); ours per covered pixel and per input triangle
   (ns, total time divided by each); ours 2-thread vs 1-thread speed-up on 3840x2160 phong
   (target >= 1.8; medians from the two workers, so from one run but two processes).
+- --cull: every case also with back faces culled on both sides (ours: cull_backfaces "auto",
+  which culls these closed, outward meshes seen from outside, recorded as backfaces_culled;
+  llvmpipe: GL_CULL_FACE), all configurations interleaved in the same rounds; the report adds
+  culled / drawn per renderer and the ratio with both culling. Without --quick or --full it
+  runs the issue's rows (spheres of 5,120, 81,920 and 1,310,720 triangles, the torus) at
+  1920x1080 and 3840x2160.
 - Correctness: PSNR (peak 1, linear) of ours vs GL, phong vs phong and gouraud vs gouraud, over
   pixels covered in both and on no silhouette (3x3 neighbourhood coverage mixed in either image:
   peer_gl.interior_mask); `mismatch` counts pixels whose coverage differs off silhouettes.
@@ -72,6 +79,7 @@ from gouraud.io.atomic import write_text  # noqa: E402
 from gouraud.pipeline import render  # noqa: E402
 from gouraud.warmup import warm_up  # noqa: E402
 from gouraud.types import WorldMesh  # noqa: E402
+from gouraud.world import with_shapes  # noqa: E402
 from gouraud.io.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene,  # noqa: E402
                             SceneObject)
 
@@ -156,7 +164,7 @@ class Case:
 
 
 def _scenes(resolutions, threads, names=("sphere_5120", "sphere_81920", "torus_16384")):
-    levels = {"sphere_5120": 4, "sphere_81920": 6}
+    levels = {"sphere_5120": 4, "sphere_81920": 6, "sphere_1310720": 8}
     out = []
     for t in threads:
         for w, h in resolutions:
@@ -188,11 +196,21 @@ def config_full(threads):
     return config_default(threads, ((1920, 1080), (3840, 2160)), repeats=11, name="full")
 
 
-CONFIGS = dict(quick=config_quick, default=config_default, full=config_full)
+def config_cull(threads):
+    return dict(name="cull", repeats=7, cases=_scenes(
+        ((1920, 1080), (3840, 2160)), threads,
+        names=("sphere_5120", "sphere_81920", "sphere_1310720", "torus_16384")))
+
+
+CONFIGS = dict(quick=config_quick, default=config_default, full=config_full, cull=config_cull)
+# Back-face culling of each configuration: ours' cull_backfaces and GL_CULL_FACE.
+CULL_SETTINGS = {"off": (False, False), "auto": ("auto", True)}
 
 
 def case_world(case):
-    return icosphere(case.levels) if case.mesh == "sphere" else torus_world()
+    """The case's mesh with its closure (world.with_shapes), so "auto" can judge it."""
+    world = icosphere(case.levels) if case.mesh == "sphere" else torus_world()
+    return with_shapes(world, (case.name,))
 
 
 def case_scene(case, shading):
@@ -213,14 +231,19 @@ def compare_images(ours, ours_covered, gl):
                 mismatch=peer_gl.coverage_mismatch_off_silhouette(ours_covered, gl.covered))
 
 
-def run_case(case, repeats, peer, world, color_format):
-    """Records (one per shading) for one case: both renderers' times, interleaved."""
+def run_case(case, repeats, peer, world, color_format, culls=("off",)):
+    """Records (one per shading and cull setting) for one case: both renderers' times,
+    interleaved."""
+    from gouraud.io.scene import with_overrides
+
     configs = []
     for shading in SHADINGS:
-        scene = case_scene(case, shading)
-        configs.append(dict(shading=shading, scene=scene,
-                            inputs=peer_gl.peer_inputs(scene, world), ours=[], wall=[], gl=[],
-                        stages=[]))
+        for cull in culls:
+            ours_cull, gl_cull = CULL_SETTINGS[cull]
+            scene = with_overrides(case_scene(case, shading), cull_backfaces=ours_cull)
+            configs.append(dict(shading=shading, cull=cull, gl_cull=gl_cull, scene=scene,
+                                inputs=peer_gl.peer_inputs(scene, world), ours=[], wall=[],
+                                gl=[], stages=[]))
     # Warm: one untimed render each; these give the correctness images (GL's always read from
     # RGBA32F, whatever format is timed: an 8-bit image would measure its own quantization).
     for c in configs:
@@ -229,9 +252,11 @@ def run_case(case, repeats, peer, world, color_format):
         # frame adds its page faults: about 4 ms at 1920x1080, 16 ms at 3840x2160 here).
         c["frame"] = np.empty((c["scene"].height, c["scene"].width, 3), np.float32)
         render(c["scene"], world=world, out=c["frame"])   # warm the configuration that is timed
-        frame = peer.render_inputs(c["shading"], c["inputs"], read=True, color_format="rgba32f")
+        frame = peer.render_inputs(c["shading"], c["inputs"], read=True, color_format="rgba32f",
+                                   cull=c["gl_cull"])
         if color_format != "rgba32f":
-            peer.render_inputs(c["shading"], c["inputs"], color_format=color_format)  # warm
+            peer.render_inputs(c["shading"], c["inputs"], color_format=color_format,
+                               cull=c["gl_cull"])  # warm
         c["check"] = compare_images(image, covered, frame)
         c["gl_read_ms"] = frame.read_ms
         c["gl_pixels_covered"] = int(frame.covered.sum())
@@ -250,7 +275,8 @@ def run_case(case, repeats, peer, world, color_format):
                 c["stages"].append(timings)
                 del result
                 c["gl"].append(peer.render_inputs(c["shading"], c["inputs"],
-                                                  color_format=color_format).ms)
+                                                  color_format=color_format,
+                                                  cull=c["gl_cull"]).ms)
     finally:
         gc.enable()
     records = []
@@ -261,6 +287,7 @@ def run_case(case, repeats, peer, world, color_format):
         records.append(dict(
             record="run", group=case.group, scene=case.name, width=case.width,
             height=case.height, threads=case.threads, shading=c["shading"], repeats=repeats,
+            cull=c["cull"], backfaces_culled=s["backfaces_culled"], gl_cull_face=c["gl_cull"],
             triangles=s["triangles_in"], triangles_rasterized=s.get("triangles_rasterized"),
             pixels_covered=pixels, coverage=pixels / (case.width * case.height),
             gl_pixels_covered=c["gl_pixels_covered"],
@@ -275,7 +302,7 @@ def run_case(case, repeats, peer, world, color_format):
     return records
 
 
-def worker(config_name, threads, out_path, color_format):
+def worker(config_name, threads, out_path, color_format, culls=("off",)):
     """Run every case of the config for one thread count; write JSONL records to out_path."""
     from gouraud.api import set_threads
 
@@ -304,7 +331,7 @@ def worker(config_name, threads, out_path, color_format):
             world_key = key
         print(f"  [T={threads}] {i + 1}/{len(cases)} {case.name} {case.width}x{case.height}",
               file=sys.stderr, flush=True)
-        records += run_case(case, config["repeats"], peer, world, color_format)
+        records += run_case(case, config["repeats"], peer, world, color_format, culls)
     info["worker_s"] = round(time.perf_counter() - t, 1)
     peer.release()
     write_text(out_path, "".join(json.dumps(_jsonable(r)) + "\n" for r in records))
@@ -381,16 +408,17 @@ def report(head, workers, records):
         lines.append(f"- worker T={w['threads']}: numba threads {w['numba_threads']} "
                      f"({w['threading_layer']}), LP_NUM_THREADS={w['lp_num_threads']}, "
                      f"compile/cache {w['compile_ms']} ms, {w['worker_s']} s")
-    lines += ["", "| scene | tris | resolution | cov | T | shading | ours ms | llvmpipe ms | "
-              "ratio | >= 2 | ours ns/px | ours ns/tri | PSNR dB | mismatch |",
-              "|---|---:|---|---:|---:|---|---:|---:|---:|---|---:|---:|---:|---:|"]
+    lines += ["", "| scene | tris | resolution | cov | T | shading | cull | ours ms | "
+              "llvmpipe ms | ratio | >= 2 | ours ns/px | ours ns/tri | PSNR dB | mismatch |",
+              "|---|---:|---|---:|---:|---|---|---:|---:|---:|---|---:|---:|---:|---:|"]
     order = {"scenes": 0, "sweep": 1}
     for r in sorted(records, key=lambda r: (order[r["group"]], r["scene"].startswith("torus"),
                                             r["triangles"], r["width"] * r["height"],
-                                            r["threads"], r["shading"])):
+                                            r["threads"], r["shading"], _cull(r))):
         lines.append(
             f"| {r['scene']} | {r['triangles']} | {r['width']}x{r['height']} "
-            f"| {r['coverage']:.0%} | {r['threads']} | {r['shading']} | {_ms(r['ours_ms'])} "
+            f"| {r['coverage']:.0%} | {r['threads']} | {r['shading']} | {_cull_label(r)} "
+            f"| {_ms(r['ours_ms'])} "
             f"| {_ms(r['gl_ms'])} | {r['ratio']:.2f} | "
             f"{'yes' if r['ratio'] >= TARGET_RATIO else 'no'} "
             f"| {_fmt(r['ours_ns_per_pixel'], '.1f')} | {_fmt(r['ours_ns_per_triangle'], '.0f')} "
@@ -399,9 +427,11 @@ def report(head, workers, records):
     lines += ["", f"Ratio target (llvmpipe/ours >= {TARGET_RATIO:g}): met in {met} of "
               f"{len(records)} rows."]
 
+    lines += _culling_section(records)
     lines += ["", f"Ours 2-thread vs 1-thread speed-up, 3840x2160 phong (target >= "
-              f"{TARGET_THREAD_SPEEDUP:g}; llvmpipe's alongside):", ""]
-    by = {(r["scene"], r["width"], r["height"], r["shading"], r["threads"]): r for r in records}
+              f"{TARGET_THREAD_SPEEDUP:g}; llvmpipe's alongside; back faces drawn):", ""]
+    by = {(r["scene"], r["width"], r["height"], r["shading"], r["threads"]): r for r in records
+          if _cull(r) == "off"}
     rows = sorted({k[0] for k in by if k[1:4] == (3840, 2160, "phong")})
     any_row = False
     for name in rows:
@@ -428,7 +458,46 @@ def report(head, workers, records):
     return "\n".join(lines) + "\n"
 
 
-def run(config_name, threads, out_dir, color_format, argv):
+def _cull(record):
+    return record.get("cull", "off")   # records from before --cull drew every face
+
+
+def _cull_label(record):
+    """'off', or 'auto' with whether ours did cull ('auto: no' would mean it judged the mesh
+    unsafe, so the row compares nothing)."""
+    if _cull(record) == "off":
+        return "off"
+    return f"auto{'' if record.get('backfaces_culled') else ' (not culled)'}"
+
+
+def _culling_section(records):
+    """Markdown lines: per row with both settings, culled / drawn time for each renderer and
+    the ratio with both culling."""
+    pairs = {}
+    for r in records:
+        key = (r["scene"], r["triangles"], r["width"], r["height"], r["threads"], r["shading"])
+        pairs.setdefault(key, {})[_cull(r)] = r
+    rows = [(k, v["off"], v["auto"]) for k, v in sorted(pairs.items(), key=lambda kv: kv[0][1:])
+            if "off" in v and "auto" in v]
+    if not rows:
+        return []
+    lines = ["", "Back-face culling, culled against drawn (medians of the same interleaved "
+             "rounds; ours: cull_backfaces auto, llvmpipe: GL_CULL_FACE):", "",
+             "| scene | resolution | T | shading | ours drawn ms | ours culled ms | ours x "
+             "| llvmpipe drawn ms | llvmpipe culled ms | llvmpipe x | ratio, both culled | >= 2 |",
+             "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---|"]
+    for (scene, _, w, h, t, shading), off, on in rows:
+        ours_x = off["ours_ms"]["median"] / on["ours_ms"]["median"]
+        gl_x = off["gl_ms"]["median"] / on["gl_ms"]["median"]
+        lines.append(f"| {scene} | {w}x{h} | {t} | {shading} | {off['ours_ms']['median']:.1f} "
+                     f"| {on['ours_ms']['median']:.1f} | {ours_x:.2f} "
+                     f"| {off['gl_ms']['median']:.1f} | {on['gl_ms']['median']:.1f} "
+                     f"| {gl_x:.2f} | {on['ratio']:.2f} "
+                     f"| {'yes' if on['ratio'] >= TARGET_RATIO else 'no'} |")
+    return lines
+
+
+def run(config_name, threads, out_dir, color_format, argv, culls=("off",)):
     """Parent: check the peer, run one worker per thread count, write JSONL and Markdown."""
     try:
         probe = peer_gl.create_context()
@@ -450,8 +519,8 @@ def run(config_name, threads, out_dir, color_format, argv):
             path = os.path.join(tmp, f"worker{t}.jsonl")
             env = dict(os.environ, LP_NUM_THREADS=str(t))
             cmd = ([sys.executable, os.path.abspath(__file__), "--worker", "--threads", str(t),
-                    "--worker-out", path, "--color-format", color_format]
-                   + ([f"--{config_name}"] if config_name != "default" else []))
+                    "--worker-out", path, "--color-format", color_format,
+                    "--config", config_name] + (["--cull"] if "auto" in culls else []))
             print(f"worker: {t} thread(s) (LP_NUM_THREADS={t})", file=sys.stderr, flush=True)
             done = subprocess.run(cmd, env=env)
             if done.returncode != 0:
@@ -484,6 +553,10 @@ def main(argv=None):
                       help="sphere_5120 at 1920x1080 and 3840x2160, 3 repeats (< 1 min)")
     mode.add_argument("--full", action="store_const", const="full", dest="config",
                       help="11 repeats, the sphere sweep at both resolutions")
+    p.add_argument("--cull", action="store_true",
+                   help="also cull back faces on both sides, interleaved with drawing them "
+                        "(without --quick/--full: the issue's rows at both resolutions)")
+    p.add_argument("--config", choices=sorted(CONFIGS), help=argparse.SUPPRESS)
     p.add_argument("--threads", default="1,2",
                    help="comma-separated thread counts for both renderers (default 1,2)")
     p.add_argument("--color-format", choices=sorted(peer_gl.COLOR_FORMATS), default="rgba32f",
@@ -492,7 +565,8 @@ def main(argv=None):
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--worker-out", help=argparse.SUPPRESS)
     args = p.parse_args(argv[1:])
-    config = args.config or "default"
+    config = args.config or ("cull" if args.cull else "default")
+    culls = ("off", "auto") if args.cull else ("off",)
     try:
         threads = [int(t) for t in args.threads.split(",")]
         if any(t < 1 for t in threads):
@@ -500,9 +574,9 @@ def main(argv=None):
     except ValueError:
         p.error(f"--threads: expected positive integers like 1,2, got {args.threads!r}")
     if args.worker:
-        worker(config, threads[0], args.worker_out, args.color_format)
+        worker(config, threads[0], args.worker_out, args.color_format, culls)
         return 0
-    return run(config, threads, args.out, args.color_format, argv)
+    return run(config, threads, args.out, args.color_format, argv, culls)
 
 
 if __name__ == "__main__":

@@ -13,8 +13,9 @@ Conventions matched (README "Conventions", renderer/shading.py `blinn_phong`):
   do. GL's window row 0 is the bottom: the image is flipped on read-back so row 0 is the top.
 - Visibility: depth test GL_LESS (ours: less-than, on a tie the earlier triangle wins, which is
   GL's draw order too), cleared to 1; a depth24 attachment (ours compares float NDC z, so
-  near-coplanar ties may resolve differently). No face culling. Front = counter-clockwise in
-  NDC, GL's default glFrontFace(GL_CCW) in window space, which has the same handedness.
+  near-coplanar ties may resolve differently). No face culling unless asked (bench_peer
+  --cull). Front = counter-clockwise in NDC, GL's default glFrontFace(GL_CCW) in window space,
+  which has the same handedness.
 - Lighting: the GLSL `blinn_phong` below is a line-by-line port of shading.blinn_phong:
   ambient ka*Ia*albedo + per light Il*(kd*albedo*N.L + ks*specular_color*max(0, N.H)^n),
   specular only where N.L > 0, N.L clamped to 1, N.H clamped to [0, 1], 0^0 = 1, local viewer,
@@ -306,10 +307,11 @@ class GLPeer:
         put("m_two_sided", materials[:, L.MAT_TWO_SIDED], "i4", MAX_MATERIALS)
 
     def render(self, shading, clip_from_world, eye, materials, lights, ambient, background,
-               width, height, read=False, color_format="rgba32f"):
+               width, height, read=False, color_format="rgba32f", cull=False):
         """Draw the uploaded mesh once; GLFrame. shading: "gouraud" | "phong"; clip_from_world
         (4, 4); eye (3,); materials, lights: kernels/lighting.py's tables; ambient (3,)
-        colour * intensity; background linear RGB. Timed: clear + draw + ctx.finish() (uniforms
+        colour * intensity; background linear RGB; cull: GL_CULL_FACE on back faces
+        (counter-clockwise is front, as ours). Timed: clear + draw + ctx.finish() (uniforms
         are set before the clock starts); the read-back, if asked for, is timed apart."""
         import moderngl
 
@@ -322,7 +324,12 @@ class GLPeer:
         fbo = self._framebuffer(width, height, color_format)
         fbo.use()
         self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE)
+        if cull:
+            self.ctx.enable(moderngl.CULL_FACE)
+            self.ctx.front_face = "ccw"
+            self.ctx.cull_face = "back"
+        else:
+            self.ctx.disable(moderngl.CULL_FACE)
         self.ctx.depth_func = "<"
         bg = tuple(float(c) for c in background)
         vao = self._vaos[shading]
@@ -346,11 +353,11 @@ class GLPeer:
         image = np.ascontiguousarray(rgba[..., :3], np.float32)
         return GLFrame(ms, image, rgba[..., 3] > 0.5, read_ms)
 
-    def render_inputs(self, shading, inputs, read=False, color_format="rgba32f"):
+    def render_inputs(self, shading, inputs, read=False, color_format="rgba32f", cull=False):
         """render() with a PeerInputs."""
         return self.render(shading, inputs.clip_from_world, inputs.eye, inputs.materials,
                            inputs.lights, inputs.ambient, inputs.background, inputs.width,
-                           inputs.height, read=read, color_format=color_format)
+                           inputs.height, read=read, color_format=color_format, cull=cull)
 
 
 # ---- Comparing the peer's image with ours ---------------------------------------------------

@@ -181,7 +181,7 @@ def _culling_unsafe(scene, world, camera):
     """Why auto culling could change the image, naming the first object it concerns, or None."""
     shapes = world.shapes
     if shapes is None or len(shapes) != len(scene.objects):
-        return "the mesh was given as arrays, so its closure is not known"
+        return "the world was built in code without its shapes (world.with_shapes)"
     # Every point of the near plane's rectangle in the frustum lies within this distance of the
     # eye; an object farther than that from the eye is neither around it nor cut by the plane.
     tan_y = math.tan(math.radians(camera.fov_y) / 2)

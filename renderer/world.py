@@ -6,6 +6,7 @@ import numpy as np
 
 from .geometry import camera as cam
 from .geometry.camera import auto_camera
+from .geometry.mesh import mesh_closure
 from .io.mesh_file import load_mesh
 from .kernels.clip import to_clip
 from .kernels.lighting import make_lights, make_materials, unit_rows
@@ -52,6 +53,21 @@ def load_world(scene, warnings, meshes=None):
     if MODES[scene.render.shading].edge_table:
         world = with_edge_table(world)
     return world
+
+
+def with_shapes(world, names=None):
+    """The world with one ObjectShape per object (numbered by face_material; names: one each,
+    for messages), each closure found from the arrays as load_mesh finds a file's: for worlds
+    built in code, so that automatic back-face culling can judge them."""
+    shapes = []
+    for index in range(int(world.face_material.max()) + 1 if len(world.faces) else 0):
+        faces = world.faces[world.face_material == index]
+        used = np.unique(faces)
+        positions = world.positions[used]
+        shapes.append(ObjectShape(names[index] if names else f"object {index}",
+                                  mesh_closure(positions, np.searchsorted(used, faces)),
+                                  positions.min(axis=0), positions.max(axis=0)))
+    return world._replace(shapes=tuple(shapes))
 
 
 def with_edge_table(world):

@@ -131,6 +131,23 @@ def test_part_labels_kernel_against_its_twin(rng):
     assert len(part_labels.signatures) == 1
 
 
+def test_a_world_built_in_code_gets_its_shapes():
+    from gouraud.types import WorldMesh
+    from gouraud.world import with_shapes
+
+    sphere, torus = gen.icosphere(2), gen.torus(12, 6)
+    positions = np.concatenate([sphere.positions, torus.positions + [3.0, 0.0, 0.0]])
+    faces = np.concatenate([sphere.faces, torus.faces[:, ::-1] + len(sphere.positions)])
+    material = np.repeat([0, 1], [len(sphere.faces), len(torus.faces)]).astype(np.int32)
+    world = WorldMesh(positions, positions.copy(), faces.astype(np.int32),
+                      np.zeros(len(positions), np.int32), material)
+    assert world.shapes is None
+    shapes = with_shapes(world, ("ball", "ring")).shapes
+    assert [s.name for s in shapes] == ["ball", "ring"]
+    assert shapes[0].closure.solid and not shapes[1].closure.solid  # the ring is inside out
+    np.testing.assert_array_equal(shapes[1].box_lo, positions[len(sphere.positions):].min(0))
+
+
 def test_closure_is_the_same_loaded_in_slices(tmp_path, monkeypatch):
     from gouraud.geometry import mesh as mesh_module
 

@@ -114,6 +114,35 @@ def test_gl_peer_matches_ours(peer, scenes, name, shading):
 
 
 @pytest.mark.parametrize("shading", ["phong", "gouraud"])
+def test_both_cull_the_closed_sphere_and_draw_the_same(peer, bench_peer, shading):
+    # bench_peer --cull: ours "auto" (the benchmark world carries its closure) and GL_CULL_FACE
+    # both drop the back faces, and neither image changes for it.
+    from gouraud.io.scene import with_overrides
+
+    case = bench_peer.Case("scenes", "sphere", 4, 320, 240, 1)
+    world = bench_peer.case_world(case)
+    scene = bench_peer.case_scene(case, shading)
+    culled = with_overrides(scene, cull_backfaces="auto")
+    ours, covered, stats = peer_gl.render_ours_with_coverage(culled, world)
+    drawn, _, drawn_stats = peer_gl.render_ours_with_coverage(scene, world)
+    assert stats["backfaces_culled"] and not drawn_stats["backfaces_culled"]
+    assert stats["triangles_rasterized"] < drawn_stats["triangles_rasterized"]
+    np.testing.assert_array_equal(ours, drawn)
+    peer.upload_world(world)
+    inputs = peer_gl.peer_inputs(culled, world)
+    gl_culled = peer.render_inputs(shading, inputs, read=True, cull=True)
+    gl_drawn = peer.render_inputs(shading, inputs, read=True)
+    np.testing.assert_array_equal(gl_culled.image, gl_drawn.image)
+    interior = peer_gl.interior_mask(covered, gl_culled.covered)
+    assert peer_gl.masked_psnr(ours, gl_culled.image, interior) >= tol.PEER_GL_PSNR_DB
+    # GL_CULL_FACE does cull: seen from inside, every face is a back face.
+    inside = with_overrides(dataclasses.replace(
+        scene, camera=dataclasses.replace(scene.camera, eye=(0.0, 0.0, 0.2), near=0.01)))
+    frame = peer.render_inputs(shading, peer_gl.peer_inputs(inside, world), read=True, cull=True)
+    assert not frame.covered.any()
+
+
+@pytest.mark.parametrize("shading", ["phong", "gouraud"])
 def test_gl_peer_comparison_can_fail(peer, scenes, shading):
     # A slightly wrong shininess (60 for 64) on the GL side must fall below the bar, and so
     # must ignoring the bowl's two-sided material (its inside lit with N instead of -N).
