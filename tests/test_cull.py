@@ -292,6 +292,19 @@ def test_the_command_explains_and_reports_culling(tmp_path):
     assert json.loads((tmp_path / "t.json").read_text())["backfaces_culled"] is False
 
 
+def test_batch_manifests_take_the_same_values(tmp_path):
+    from gouraud.batch.jobs import manifest_specs
+
+    manifest = tmp_path / "jobs.toml"
+    manifest.write_text('[[jobs]]\ninput = "x.obj"\ncull_backfaces = "auto"\n'
+                        '[[jobs]]\ninput = "y.obj"\ncull_backfaces = false\n')
+    specs = manifest_specs(str(manifest), None, None, {})
+    assert [dict(s.settings)["cull_backfaces"] for s in specs] == [CULL_AUTO, False]
+    manifest.write_text('[[jobs]]\ninput = "x.obj"\ncull_backfaces = "yes"\n')
+    with pytest.raises(UserError, match=r"jobs\[0\]\.cull_backfaces"):
+        manifest_specs(str(manifest), None, None, {})
+
+
 def test_the_command_rejects_a_bad_scene_value(tmp_path):
     r = CliRunner().invoke(main, ["render", f"{SCENES}/torus.toml", "-o", str(tmp_path / "t.png"),
                                   "--set", "render.cull_backfaces=maybe"])
