@@ -1,14 +1,17 @@
 """The scene as arrays: its objects placed in one world-space mesh, its materials and lights as
 the kernels take them, the camera that frames it and the projection to clip space."""
+import os
+
 import numpy as np
 
 from .geometry import camera as cam
 from .geometry.camera import auto_camera
+from .geometry.mesh import mesh_closure
 from .io.mesh_file import load_mesh
 from .kernels.clip import to_clip
 from .kernels.lighting import make_lights, make_materials, unit_rows
 from .modes import MODES
-from .types import SceneArrays, WorldMesh
+from .types import ObjectShape, SceneArrays, WorldMesh
 
 
 def load_world(scene, warnings, meshes=None):
@@ -17,6 +20,7 @@ def load_world(scene, warnings, meshes=None):
     loaded with its LoadReport (arrays given in code), read from no file."""
     cache = {}
     parts = []
+    shapes = []
     for index, obj in enumerate(scene.objects):
         if obj.mesh not in cache:
             mesh, report = (meshes[obj.mesh] if meshes and obj.mesh in meshes
@@ -33,6 +37,9 @@ def load_world(scene, warnings, meshes=None):
         albedo = (mesh.albedo if mesh.albedo is not None
                   else np.tile(np.asarray(obj.material.color, np.float64), (len(positions), 1)))
         parts.append((positions, normals, faces, index, albedo, mesh.albedo is not None))
+        # The closure holds as placed: a mirror reverses the faces, so the winding stays outward.
+        shapes.append(ObjectShape(os.path.basename(obj.mesh), mesh.closure,
+                                  positions.min(axis=0), positions.max(axis=0)))
     offsets = np.cumsum([0] + [len(p[0]) for p in parts])
     world = WorldMesh(
         np.concatenate([p[0] for p in parts]),
@@ -41,10 +48,26 @@ def load_world(scene, warnings, meshes=None):
         np.concatenate([np.full(len(p[0]), p[3], np.int32) for p in parts]),
         np.concatenate([np.full(len(p[2]), p[3], np.int32) for p in parts]),
         vertex_albedo=(np.concatenate([p[4] for p in parts]) if any(p[5] for p in parts)
-                       else None))
+                       else None),
+        shapes=tuple(shapes))
     if MODES[scene.render.shading].edge_table:
         world = with_edge_table(world)
     return world
+
+
+def with_shapes(world, names=None):
+    """The world with one ObjectShape per object (numbered by face_material; names: one each,
+    for messages), each closure found from the arrays as load_mesh finds a file's: for worlds
+    built in code, so that automatic back-face culling can judge them."""
+    shapes = []
+    for index in range(int(world.face_material.max()) + 1 if len(world.faces) else 0):
+        faces = world.faces[world.face_material == index]
+        used = np.unique(faces)
+        positions = world.positions[used]
+        shapes.append(ObjectShape(names[index] if names else f"object {index}",
+                                  mesh_closure(positions, np.searchsorted(used, faces)),
+                                  positions.min(axis=0), positions.max(axis=0)))
+    return world._replace(shapes=tuple(shapes))
 
 
 def with_edge_table(world):
