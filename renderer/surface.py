@@ -15,8 +15,10 @@ def split_surface(plan, world, arrays, eye, settings):
     faces of plan.split_objects are classified; the others pass through whole."""
     from . import highlight
 
-    chosen = np.isin(world.face_material, np.asarray(plan.split_objects, np.int32))
-    every = bool(chosen.all())
+    split_object = np.zeros(len(arrays.materials), np.bool_)
+    split_object[np.asarray(plan.split_objects, np.int64)] = True
+    chosen = None if split_object.all() else split_object[world.face_material]
+    every = chosen is None or bool(chosen.all())
     faces = world.faces if every else world.faces[chosen]
     face_material = world.face_material if every else world.face_material[chosen]
     args = (world.positions, world.normals, world.vertex_material, faces, face_material,

@@ -350,6 +350,25 @@ def test_budget_caps_a_runaway_refinement():
     assert rf.cap_warning(dict(r.stats, split_capped=False)) is None
 
 
+def test_tables_skip_checks_only_for_the_arrays_they_checked():
+    # A second frame with the loader's own arrays skips the O(V + F) checks; any other array,
+    # even of equal shape, is checked again.
+    p, n, f = sphere_mesh(1, False)
+    rest = (np.zeros(len(f), np.int32), material(200.0),
+            lights_of([("directional", (-0.3, -0.2, -1.0))]), np.array([0.0, 0.0, 4.0]), 0.01, 3)
+    tables = rf.refine_tables(p, f, n)
+    assert not tables.mesh_checked
+    first = rf.split_refine(p, n, np.zeros(len(p), np.int32), f, *rest, tables=tables)
+    assert tables.mesh_checked
+    again = rf.split_refine(p, n, np.zeros(len(p), np.int32), f, *rest, tables=tables)
+    for x, y in zip(first[:-1], again[:-1]):
+        assert np.array_equal(x, y)
+    bad = p.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="positions must be finite"):
+        rf.split_refine(bad, n, np.zeros(len(p), np.int32), f, *rest, tables=tables)
+
+
 def test_tables_given_or_not_and_mismatch():
     p, n, f = sphere_mesh(1, True)
     args = (p, n, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32), material(200.0),

@@ -126,8 +126,9 @@ def threads_for(items, ns_per_item):
 
 
 def coerce_inputs(positions, normals, vertex_material, faces, face_material, materials, lights,
-                  eye, q):
-    """Validate and coerce the inputs to the one dtype/layout every kernel sees."""
+                  eye, q, mesh_checked=False):
+    """Validate and coerce the inputs to the one dtype/layout every kernel sees. mesh_checked:
+    these positions, normals and faces passed before (the O(V + F) checks are skipped)."""
     positions = np.ascontiguousarray(positions, np.float64).reshape(-1, 3)
     normals = np.ascontiguousarray(normals, np.float64).reshape(-1, 3)
     vertex_material = np.ascontiguousarray(vertex_material, np.int32).reshape(-1)
@@ -141,13 +142,13 @@ def coerce_inputs(positions, normals, vertex_material, faces, face_material, mat
         raise ValueError("positions, normals and vertex_material must have one row per vertex")
     if face_material.shape[0] != n_f:
         raise ValueError("face_material must have one entry per face")
-    if n_f and (faces.min() < 0 or faces.max() >= n_v):
+    if not mesh_checked and n_f and (faces.min() < 0 or faces.max() >= n_v):
         raise ValueError("faces index a vertex out of range")
     for name, idx in (("vertex_material", vertex_material), ("face_material", face_material)):
         if idx.size and (idx.min() < 0 or idx.max() >= n_m):
             raise ValueError(f"{name} indexes a material out of range")
     for name, x in (("positions", positions), ("normals", normals), ("eye", eye)):
-        if not np.isfinite(x).all():
+        if not (mesh_checked and name != "eye") and not np.isfinite(x).all():
             raise ValueError(f"{name} must be finite")
     shininess = materials[:, MAT_SHININESS]
     if np.isnan(shininess).any() or (shininess < 0).any():

@@ -80,9 +80,13 @@ class RefineTables(tuple):
     (refine_bound CONE_* rows) and unit normals."""
 
     def __new__(cls, arrays, faces, normals=None, unit_normals=None, cones=None,
-                clusters=None):
+                clusters=None, positions=None):
         self = super().__new__(cls, arrays)
+        self.positions = positions
         self.faces = faces
+        # Set by the first split_refine that validated these very arrays (positions, normals,
+        # faces), so later frames skip the O(V + F) checks.
+        self.mesh_checked = False
         self.normals = normals
         self.unit_normals = unit_normals
         self.cones = cones
@@ -96,7 +100,7 @@ def refine_tables(positions, faces, normals=None):
     a position id; the geometric edges are mesh_edges of the faces in position ids (edge k of
     face f joins the ids of v_k and v_{k+1}); edge_faces lists the faces beside each. With
     normals, also the faces' cones, so a split of these arrays starts without an O(F) pass."""
-    source = faces
+    source, source_positions = faces, positions
     positions = np.ascontiguousarray(positions, np.float64).reshape(-1, 3)
     faces = np.ascontiguousarray(faces, np.int32).reshape(-1, 3)
     if len(positions) == 0:
@@ -110,10 +114,10 @@ def refine_tables(positions, faces, normals=None):
                                                  int(position_id.max()) + 1)
     arrays = (position_id, edge_p0, edge_p1, face_edge) + edge_faces(face_edge, len(edge_p0))
     if normals is None:
-        return RefineTables(arrays, source)
+        return RefineTables(arrays, source, positions=source_positions)
     unit = unit_copy(np.ascontiguousarray(normals, np.float64).reshape(-1, 3))
     cones, clusters = face_cones(positions, unit, faces)
-    return RefineTables(arrays, source, normals, unit, cones, clusters)
+    return RefineTables(arrays, source, normals, unit, cones, clusters, source_positions)
 
 
 def face_cones(positions, unit_normals, faces):
@@ -885,9 +889,14 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     positions, which tables holds). stats adds split_capped and split_budget (cap_warning words
     a capped run)."""
     source_faces, source_normals = faces, normals
+    same_mesh = (tables is not None and getattr(tables, "faces", None) is faces
+                 and getattr(tables, "normals", None) is normals
+                 and getattr(tables, "positions", None) is positions)
     (positions, normals, vertex_material, faces, face_material, materials, lights, eye,
      q) = coerce_inputs(positions, normals, vertex_material, faces, face_material, materials,
-                        lights, eye, q)
+                        lights, eye, q, same_mesh and tables.mesh_checked)
+    if same_mesh:
+        tables.mesh_checked = True
     max_depth = int(max_depth)
     if max_depth < 0 or max_depth > 127:
         raise ValueError("max_depth must be in 0..127 (face_depth is int8)")
