@@ -146,6 +146,15 @@ def test_bound_is_above_the_dense_error(seed, kind, shininess, two_sided, q):
         assert dense <= bound * (1 + RF_ESTIMATE_ATOL) + 1e-12, (dense, bound)
     if bound <= q:
         assert not over
+        # Quiet pieces (refine_error MODEL_QUIET): each of the four midpoint pieces, with the
+        # refinement's Phong normals, is within the parent's bound too.
+        m = 0.5 * (p + np.roll(p, -1, axis=0))
+        mn = 0.5 * (nt + np.roll(nt, -1, axis=0))
+        for corners in ([0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]):
+            pp = np.concatenate([p, m])[corners]
+            pn = np.concatenate([nt, mn])[corners]
+            piece = naive.face_error_dense(pp, pn, 0, materials, lights, eye, level=60)
+            assert piece <= max(bound, q) * (1 + RF_ESTIMATE_ATOL) + 1e-12, (piece, bound)
     est, _ = errors(p, nt, [[0, 1, 2]], materials, lights, eye, q)
     assert over == (bound > q and est[0] > q)
 
@@ -262,11 +271,14 @@ def twin_requests(materials, lights, eye, q, face_material):
         faces = np.arange(len(pos), dtype=np.int32).reshape(-1, 3)
         kind, vector, shin, two, scale, cthr = re_.lighting_arrays(materials, lights, q)
         over = np.zeros(len(faces), np.bool_)
-        modelled = np.zeros(len(faces), np.bool_)
+        state = np.zeros(len(faces), np.int8)
         model = np.zeros((len(faces), re_.model_width(len(kind))))
         re_.face_models(pos, nt, faces, face_material[root].astype(np.int32), kind, vector,
-                        shin, two, scale, cthr, eye, q, over, modelled, model)
-        return over, [model[i].copy() if modelled[i] else None for i in range(len(faces))]
+                        shin, two, scale, cthr, eye, q, over, state, model)
+        # A quiet face (bound <= q) is, for its pieces, a model of no error.
+        return over, [model[i].copy() if state[i] == re_.MODEL_QUADRATIC
+                      else np.zeros(model.shape[1]) if state[i] == re_.MODEL_QUIET else None
+                      for i in range(len(faces))]
     requests.q = q
     return requests
 

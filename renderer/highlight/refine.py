@@ -11,7 +11,8 @@ Method (issue 12, replacing split_adaptive's per-edge sampling):
 - A face small against its highlight gets a quadratic model when it is estimated
   (refine_error: Gouraud's error bump from its edge midpoints); its pieces, at any depth, are
   decided from that model with no new samples, so such a face's depth is in effect decided
-  in one go. A piece of an unmodelled face is estimated afresh.
+  in one go. A face whose bound is <= q is quiet, and so are its pieces (refine_error
+  MODEL_QUIET): they never request a split. A piece of any other face is estimated afresh.
 - Edges are geometric: keyed by welded position ids (refine_tables), so both sides of a crease
   (equal positions, different normals) decide together. The new vertex sits at the edge's
   midpoint, computed from the same position values on both sides (the same bits); each
@@ -29,8 +30,8 @@ from ..jit import njit, njit_inline, njit_parallel
 from ..kernels.lighting import unit3
 from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
                            CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone)
-from .refine_error import (child_model, estimate_over, face_over, lighting_arrays, model_error,
-                           model_width)
+from .refine_error import (MODEL_NONE, MODEL_QUADRATIC, MODEL_QUIET, child_model, estimate_over,
+                           face_over, lighting_arrays, model_error, model_width)
 from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
 from .common import coerce_inputs, unit_copy
@@ -270,12 +271,12 @@ def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge, edge_face_
 @njit
 def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                 eye, q, out, model, modelled):
+                 eye, q, out, model, state):
     """out[order[lo:hi]] (lo a multiple of CLUSTER): whether input face f requests its edges,
     from its cone (built at load): the bound first, the estimate only where the bound exceeds
-    q (modelled[f]: model[f] holds the face's quadratic model); a cluster of faces whose
-    common cone the range bound rejects (for their common material) skips the faces' own
-    tests."""
+    q (state[f]: refine_error's MODEL_* for its pieces, model[f] its quadratic model); a
+    cluster of faces whose common cone the range bound rejects (for their common material)
+    skips the faces' own tests."""
     for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
         first = c * CLUSTER
         last = min(first + CLUSTER, hi)
@@ -292,16 +293,17 @@ def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
             if mask == 0 and light_kind.shape[0] <= MASK_LIGHTS:
                 for i in range(first, last):
                     out[order[i]] = False
+                    state[order[i]] = MODEL_QUIET
                 continue
         _first_faces(first, last, cones, order, positions, unit_normals, faces, face_material,
                      light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                     out, model, modelled)
+                     out, model, state)
 
 
 @njit
 def _first_faces(lo, hi, cones, order, positions, unit_normals, faces, face_material,
                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
-                 model, modelled):
+                 model, state):
     """_first_range's per-face test for faces order[lo..hi - 1]."""
     for i in range(lo, hi):
         f = order[i]
@@ -314,15 +316,16 @@ def _first_faces(lo, hi, cones, order, positions, unit_normals, faces, face_mate
                 positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2],
                 face_material[f], mask, quadratic, light_kind, light_vector, shininess,
                 two_sided, scale, eye, q, model, f)
-            modelled[f] = quadratic
+            state[f] = MODEL_QUADRATIC if quadratic else MODEL_NONE
         else:
             out[f] = False
+            state[f] = MODEL_QUIET
 
 
 @njit_parallel
 def _first_requests(cones, order, clusters, positions, unit_normals, faces, face_material,
                     light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                    out, model, modelled):
+                    out, model, state):
     """_first_range over every input face, in parallel chunks (one call per chunk: passing the
     arrays per face would count references on every call)."""
     n = faces.shape[0]
@@ -330,44 +333,46 @@ def _first_requests(cones, order, clusters, positions, unit_normals, faces, face
         start = c * REQUEST_CHUNK
         _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
                      positions, unit_normals, faces, face_material, light_kind, light_vector,
-                     shininess, two_sided, scale, cos_thr, eye, q, out, model, modelled)
+                     shininess, two_sided, scale, cos_thr, eye, q, out, model, state)
 
 
 @njit
 def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_material,
                   light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
-                  model, modelled):
+                  model, state):
     _first_range(0, faces.shape[0], cones, order, clusters, positions, unit_normals, faces,
                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                 eye, q, out, model, modelled)
+                 eye, q, out, model, state)
 
 
 @njit
 def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                   shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fhas):
-    """out[lo:hi]: whether face record f requests its edges (estimated error > q): from its
-    model where it has one (a piece of a modelled face), else by face_over (which may give it
-    one)."""
+                   shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fstate):
+    """out[lo:hi]: whether face record f requests its edges (estimated error > q): never for
+    a piece of a quiet face, from the model for a piece of a modelled one, else by face_over
+    (which says what the record's own pieces will inherit)."""
     for f in range(lo, hi):
         m = face_material[froot[f]]
-        if fhas[f]:
+        if fstate[f] == MODEL_QUIET:
+            out[f] = False
+        elif fstate[f] == MODEL_QUADRATIC:
             out[f] = model_error(fmodel, f, 2 if two_sided[m] else 1) > q
         else:
-            out[f], fhas[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], m, light_kind,
+            out[f], fstate[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], m, light_kind,
                                         light_vector, shininess, two_sided, scale, cos_thr,
                                         eye, q, fmodel, f)
 
 
 @njit_parallel
 def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                       shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fhas):
+                       shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fstate):
     """_request_range in parallel over chunks of face records."""
     n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
     for c in prange(n_chunks):
         start = lo + c * REQUEST_CHUNK
         _request_range(start, min(start + REQUEST_CHUNK, hi), fv, froot, face_material, vp, vn,
                        light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                       out, fmodel, fhas)
+                       out, fmodel, fstate)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -385,7 +390,7 @@ def _dist2(vp, a, b):
 @njit
 def _refine(positions, unit_normals, vertex_material, faces, face_material, position_id,
             edge_p0, edge_p1, face_edge, edge_face_start, edge_face, first_request,
-            first_model, first_modelled, light_kind, light_vector, shininess, two_sided, scale,
+            first_model, first_state, light_kind, light_vector, shininess, two_sided, scale,
             cos_thr, eye, q, max_depth, budget):
     """The whole multi-pass refinement (module docstring), level 1 decided by first_request.
     Only the faces it touches become records (a working set: requested faces, and the faces
@@ -423,8 +428,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
     fdep = np.empty(cap, np.int8)
     dead = np.empty(cap, np.bool_)
     request = np.empty(cap, np.bool_)
-    # Quadratic models (refine_error): whether a record has one, and its row.
-    fhas = np.empty(cap, np.bool_)
+    # What a record's decision says of its pieces (refine_error MODEL_*), and its model row.
+    fstate = np.empty(cap, np.int8)
     fmodel = np.empty((cap, first_model.shape[1]))
     in_set = np.zeros(n_f0, np.bool_)
     n_f = 0
@@ -458,8 +463,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                     first_split_edges += 1
                     n_touch += edge_face_start[e + 1] - edge_face_start[e]
     need = n_touch + n_req
-    fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel = _grown_faces(
-        fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, need, n_f)
+    fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel = _grown_faces(
+        fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, need, n_f)
     vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall,
                                                           3 * need, n_v)
     for f in range(n_f0):
@@ -472,8 +477,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                         n_f, n_v = _add_face(g, faces, face_edge, positions, unit_normals,
                                              vertex_material, position_id, in_set, local, fv,
                                              fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
-                                             vkey, vglob, first_model, first_modelled,
-                                             fmodel, fhas, n_f, n_v)
+                                             vkey, vglob, first_model, first_state,
+                                             fmodel, fstate, n_f, n_v)
     for f in range(n_f):
         request[f] = first_request[froot[f]]
 
@@ -485,20 +490,26 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
     hi = n_f
     depth_reached = 0
     capped = False
+    # Decisions after level 1: all of them, and those a parent's state settled (no sampling).
+    decided = 0
+    inherited = 0
     for level in range(1, max_depth + 1):
         n_split_edges = 0
         if level == 1:
             n_split_edges = first_split_edges
         else:
             # Decide: which faces of the last pass request their edges.
+            decided += hi - lo
+            for f in range(lo, hi):
+                inherited += fstate[f] != MODEL_NONE
             if hi - lo >= PARALLEL_MIN_FACES:
                 _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                    light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                                   request, fmodel, fhas)
+                                   request, fmodel, fstate)
             else:
                 _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                               request, fmodel, fhas)
+                               request, fmodel, fstate)
             # An input edge requested for the first time brings the input faces beside it.
             n_touch = 0
             for f in range(lo, hi):
@@ -511,8 +522,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                             if e < n_e0:
                                 n_touch += edge_face_start[e + 1] - edge_face_start[e]
             if n_touch > 0:
-                fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel = _grown_faces(
-                    fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, n_f + n_touch, n_f)
+                fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel = _grown_faces(
+                    fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, n_f + n_touch, n_f)
                 vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(
                     vp, vn, vm, vid, vkey, vglob, vfall, n_v + 3 * n_touch, n_v)
                 for f in range(lo, hi):
@@ -527,8 +538,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                                             g, faces, face_edge, positions, unit_normals,
                                             vertex_material, position_id, in_set, local, fv,
                                             fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
-                                            vkey, vglob, first_model, first_modelled,
-                                            fmodel, fhas, n_f, n_v)
+                                            vkey, vglob, first_model, first_state,
+                                            fmodel, fstate, n_f, n_v)
         if n_split_edges == 0:
             break
 
@@ -547,8 +558,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
         leaves += added
         vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob,
                                                               vfall, n_v + added, n_v)
-        fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel = _grown_faces(
-            fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, n_f + added + dying, n_f)
+        fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel = _grown_faces(
+            fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, n_f + added + dying, n_f)
         need_e = n_e + 2 * n_split_edges + added
         e0 = _grown1(e0, need_e, n_e)
         e1 = _grown1(e1, need_e, n_e)
@@ -640,8 +651,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
                 fcls[i] = cls
                 fdep[i] = level
                 dead[i] = False
-                fhas[i] = fhas[f]
-                if fhas[f]:
+                fstate[i] = fstate[f]
+                if fstate[f] == MODEL_QUADRATIC:
                     # The piece's model from its parent's (its corners' barycentrics there).
                     a0, a2 = _corner(fv, mids, f, fv[i, 0])
                     b0, b2 = _corner(fv, mids, f, fv[i, 1])
@@ -652,7 +663,8 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
         depth_reached = level
 
     return _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_new, fv,
-                   froot, fcls, fdep, dead, in_set, n_f, depth_reached, capped)
+                   froot, fcls, fdep, dead, in_set, n_f, depth_reached, capped) + (decided,
+                                                                                  inherited)
 
 
 @njit_inline
@@ -675,7 +687,7 @@ def _corner(fv, mids, f, x):
 @njit
 def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, position_id,
               in_set, local, fv, fe, froot, fcls, fdep, dead, vp, vn, vm, vid, vkey, vglob,
-              first_model, first_modelled, fmodel, fhas, n_f, n_v):
+              first_model, first_state, fmodel, fstate, n_f, n_v):
     """Input face g as a new whole record (room for it and its vertices made by the caller);
     returns (n_f, n_v)."""
     in_set[g] = True
@@ -699,8 +711,8 @@ def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, pos
     fcls[n_f] = 0
     fdep[n_f] = 0
     dead[n_f] = False
-    fhas[n_f] = first_modelled[g]
-    if first_modelled[g]:
+    fstate[n_f] = first_state[g]
+    if first_state[g] == MODEL_QUADRATIC:
         for c in range(fmodel.shape[1]):
             fmodel[n_f, c] = first_model[g, c]
     return n_f + 1, n_v
@@ -782,10 +794,10 @@ def _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall, need, used):
 
 
 @njit
-def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, fhas, fmodel, need, used):
+def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, need, used):
     return (_grown2(fv, need, used), _grown2(fe, need, used), _grown1(froot, need, used),
             _grown1(fcls, need, used), _grown1(fdep, need, used), _grown1(dead, need, used),
-            _grown1(request, need, used), _grown1(fhas, need, used),
+            _grown1(request, need, used), _grown1(fstate, need, used),
             _grown2(fmodel, need, used))
 
 
@@ -887,7 +899,8 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     here, the faces' cones are reused too); checked, a mismatch raises ValueError. edges:
     accepted for split_adaptive's signature and not used (the refinement keys edges by welded
     positions, which tables holds). stats adds split_capped and split_budget (cap_warning words
-    a capped run)."""
+    a capped run), split_decisions (face decisions after the first pass) and split_inherited
+    (those a parent's model or quiet bound settled, with no sampling)."""
     source_faces, source_normals = faces, normals
     same_mesh = (tables is not None and getattr(tables, "faces", None) is faces
                  and getattr(tables, "normals", None) is normals
@@ -919,30 +932,32 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     # Rows are written only for the faces the bound leaves (np.empty: untouched pages cost
     # nothing).
     first_model = np.empty((n_f0, model_width(len(kind))))
-    first_modelled = np.zeros(n_f0, np.bool_)
+    first_state = np.zeros(n_f0, np.int8)  # MODEL_NONE
     if max_depth > 0 and len(kind):
         decide = _first_requests if n_f0 >= PARALLEL_MIN_FACES else _first_serial
         decide(cones, order, clusters, positions, unit, faces, face_material, kind, vector,
                shininess, two_sided, scale, cos_thr, eye, q, first_request, first_model,
-               first_modelled)
+               first_state)
     if not first_request.any():
         # Nothing to refine: the input as it is.
         stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,
                      vertices_added=0, triangles_out=n_f0, split_capped=False,
-                     split_budget=budget)
+                     split_budget=budget, split_decisions=0, split_inherited=0)
         return SplitResult(positions, normals, vertex_material, faces,
                            np.arange(n_f0, dtype=np.int32), np.zeros(n_f0, np.int8),
                            np.zeros(n_f0, np.int8), stats)
-    (new_p, new_n, new_m, out_faces, parent, cls, depth, depth_reached, capped) = _refine(
+    (new_p, new_n, new_m, out_faces, parent, cls, depth, depth_reached, capped, decided,
+     inherited) = _refine(
         positions, unit, vertex_material, faces, face_material, *arrays, first_request,
-        first_model, first_modelled, kind, vector, shininess, two_sided, scale, cos_thr, eye, q, np.int64(max_depth),
-        np.int64(budget))
+        first_model, first_state, kind, vector, shininess, two_sided, scale, cos_thr, eye, q,
+        np.int64(max_depth), np.int64(budget))
     first = np.zeros(n_f0, np.int8)
     first[parent] = cls
     counts = np.bincount(first, minlength=5)
     stats = dict(split_2=int(counts[2]), split_3=int(counts[3]), split_4=int(counts[4]),
                  interior=0, depth_reached=int(depth_reached), vertices_added=len(new_p),
-                 triangles_out=len(out_faces), split_capped=bool(capped), split_budget=budget)
+                 triangles_out=len(out_faces), split_capped=bool(capped), split_budget=budget,
+                 split_decisions=int(decided), split_inherited=int(inherited))
     return SplitResult(np.concatenate([positions, new_p]), np.concatenate([normals, new_n]),
                        np.concatenate([vertex_material, new_m]), out_faces, parent, cls, depth,
                        stats)

@@ -434,16 +434,17 @@ def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_si
 @njit_inline
 def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
               cos_thr, eye, q, model, row):
-    """(over, modelled): whether face (i0, i1, i2)'s estimated error exceeds q, the
-    refinement's decision (never where refine_bound's bound is <= q, else estimate_over), and
-    whether model[row] now holds its quadratic model. (Inlined into the caller's loop; the
-    sampling, for the faces left, is a call.)"""
+    """(over, state): whether face (i0, i1, i2)'s estimated error exceeds q, the refinement's
+    decision (never where refine_bound's bound is <= q, else estimate_over), and what that
+    says of its pieces (MODEL_*: QUADRATIC where model[row] now holds its quadratic model).
+    (Inlined into the caller's loop; the sampling, for the faces left, is a call.)"""
     mask, bound, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector,
                                         shininess, two_sided, scale, cos_thr, eye)
     if not bound > q:
-        return False, False
-    return (estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector,
-                          shininess, two_sided, scale, eye, q, model, row), quadratic)
+        return False, MODEL_QUIET
+    over = estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector,
+                         shininess, two_sided, scale, eye, q, model, row)
+    return over, MODEL_QUADRATIC if quadratic else MODEL_NONE
 
 
 @njit
@@ -554,6 +555,15 @@ def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, t
             return best
     return best
 
+
+# What a decided face says of its pieces (refine.py keeps one per face record):
+# NONE: nothing, each piece is estimated afresh; QUIET: its bound is <= q, and a piece's error
+# is below its parent's bound (a piece's normals lie in the parent's cone and its points in
+# the parent's ball, so every term of the bound is at most the parent's), so no piece requests
+# a split; QUADRATIC: the pieces are decided from the face's quadratic model.
+MODEL_NONE = 0
+MODEL_QUADRATIC = 1
+MODEL_QUIET = 2
 
 # A face's quadratic model: per (light j, side) the bump's values at its edge midpoints
 # (e01, e12, e20) at columns 6 j + 3 side + (0, 1, 2); zeros for pairs the mask rules out.
@@ -691,13 +701,13 @@ def face_bounds(p, nt, faces, face_material, light_kind, light_vector, shininess
 
 @njit
 def face_models(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
-                scale, cos_thr, eye, q, over, modelled, model):
-    """Per face: face_over's (over, modelled) and its model row in model (F, model_width(L))
+                scale, cos_thr, eye, q, over, state, model):
+    """Per face: face_over's (over, state) and its model row in model (F, model_width(L))
     (the tests' entry point)."""
     for f in range(faces.shape[0]):
-        over[f], modelled[f] = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2],
-                                         face_material[f], light_kind, light_vector, shininess,
-                                         two_sided, scale, cos_thr, eye, q, model, f)
+        over[f], state[f] = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2],
+                                      face_material[f], light_kind, light_vector, shininess,
+                                      two_sided, scale, cos_thr, eye, q, model, f)
 
 
 @njit
