@@ -66,53 +66,6 @@ def sampled_edge_peak(na, nb, h, samples):
     return t[i], f[i]
 
 
-def arc_peak_value(na, nb, h):
-    """METHOD.md's closed form: sqrt(1 - (H.m)^2), m = unit(na x nb), if the projection of H on the
-    arc's plane lies between na and nb; else the larger endpoint cosine."""
-    m = np.cross(na, nb)
-    if np.linalg.norm(m) < 1e-300:
-        return max(na @ h, nb @ h)
-    m = m / np.linalg.norm(m)
-    hp = h - (h @ m) * m
-    between = np.cross(na, hp) @ m > 0 and np.cross(hp, nb) @ m > 0
-    if between:
-        return np.sqrt(max(0.0, 1.0 - (h @ m) ** 2))
-    return max(na @ h, nb @ h)
-
-
-def edge_error_at(pa, pb, na, nb, scale, shininess, h, l, t):
-    """Gouraud's signed specular error S(unit(N(t))) - lerp(S_a, S_b, t) at parameters t."""
-    t = np.atleast_1d(np.asarray(t, np.float64))
-    s = specular(scale, shininess, unit(na[None, :] + t[:, None] * (nb - na)[None, :]), h, l)
-    s_a = specular(scale, shininess, na, h, l)
-    s_b = specular(scale, shininess, nb, h, l)
-    return s - ((1 - t) * s_a + t * s_b)
-
-
-def edge_decision(pa, pb, na, nb, ma, mb, materials, lights, eye, q, samples):
-    """Brute-force twin of the adaptive per-edge decision: for every light, endpoint material
-    and side, the largest |S - lerp(S_a, S_b)| over a dense grid of t, with H and L at the edge's
-    midpoint. Returns (best_error, best_t); (q, -1) when no error exceeds q."""
-    mid = 0.5 * (pa + pb)
-    best_error, best_t = q, -1.0
-    if not np.sum((pb - pa) ** 2) > 0:
-        return best_error, best_t
-    t = np.linspace(0.0, 1.0, samples)
-    for j in range(len(lights)):
-        h0, l0 = halfway(lights, j, mid, eye)
-        for m in dict.fromkeys([int(ma), int(mb)]):
-            scale = spec_scale(materials, lights, m, j)
-            if not scale > 0:
-                continue
-            for sg in sides(materials, m):
-                e = np.abs(edge_error_at(pa, pb, na, nb, scale, materials[m, MAT_SHININESS],
-                                         sg * h0, sg * l0, t))
-                i = int(np.argmax(e))
-                if e[i] > best_error:
-                    best_error, best_t = e[i], t[i]
-    return best_error, best_t
-
-
 # ---------------------------------------------------------------------------------------------
 # Paper's per-triangle decision
 # ---------------------------------------------------------------------------------------------
@@ -148,43 +101,6 @@ def paper_face(p3, n3, m, materials, lights, eye, q, samples):
 # ---------------------------------------------------------------------------------------------
 # Interior peak
 # ---------------------------------------------------------------------------------------------
-
-def barycentric_grid(n):
-    """All (i, j, k) / n with i + j + k = n, as (K, 3) float64."""
-    i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
-    keep = i + j <= n
-    i, j = i[keep], j[keep]
-    return np.stack([i, j, n - i - j], axis=1) / n
-
-
-def interior_peak(p3, n3, m, materials, lights, eye, q, grid):
-    """Twin of the interior test by dense sampling of the triangle: the barycentric point of the
-    largest f = unit(N(b)).H over the grid, for each light and side; Gouraud's error there
-    (S - barycentric mix of the corner S). Returns (best_error, weights or None, min_weight),
-    min_weight telling how far inside the sampled maximum is."""
-    b = barycentric_grid(grid)
-    normals = unit(b @ n3)
-    centroid = p3.mean(axis=0)
-    best = (q, None, 0.0)
-    for j in range(len(lights)):
-        scale = spec_scale(materials, lights, m, j)
-        if not scale > 0:
-            continue
-        h0, l0 = halfway(lights, j, centroid, eye)
-        for sg in sides(materials, m):
-            h, l = sg * h0, sg * l0
-            i = int(np.argmax(normals @ h))
-            w = b[i]
-            if w.min() <= 0:
-                continue
-            n_exp = materials[m, MAT_SHININESS]
-            peak = specular(scale, n_exp, normals[i], h, l)
-            corner = specular(scale, n_exp, n3, h[None, :], l[None, :])
-            error = peak - w @ corner
-            if error > best[0]:
-                best = (error, w, w.min())
-    return best
-
 
 # ---------------------------------------------------------------------------------------------
 # Mesh checks

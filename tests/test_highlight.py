@@ -3,24 +3,21 @@ twins in tests/naive_highlight.py, its numerical hard cases, and mesh properties
 import numba
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings, strategies as st
+from hypothesis import given, settings, strategies as st
 
 from gouraud import highlight as hl
 from gouraud.geometry import edges as edge_table
-from gouraud.highlight import adaptive, common, filters, paper, pieces as piece_kernels
-from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, MAT_SHININESS,
-                                      MAT_TWO_SIDED, make_lights, make_materials, unit3_rows)
+from gouraud.highlight import common, paper, pieces as piece_kernels, refine
+from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, make_lights,
+                                      make_materials, unit3_rows)
 from tests import naive_highlight as naive
 from tests import naive_mesh
-from tests.conftest import any_mesh
 from tests.tolerances import (FLOAT64_ATOL, HL_ADAPTIVE_MAX_ERROR, HL_AREA_ATOL, HL_AREA_RTOL,
                               HL_BARYCENTRIC_ATOL, HL_CORNER_GAP, HL_DECISION_BAND,
                               HL_DECISION_BAND_ABS, HL_DEGENERATE_AREA, HL_EDGE_SAMPLES,
-                              HL_EDGE_SEARCH_RATIO, HL_ERROR_AT_T_ATOL, HL_FAR_VIEWER_ATOL,
-                              HL_INTERIOR_GRID, HL_INTERIOR_WEIGHTS_ATOL, HL_NEAR_VERTEX_T,
-                              HL_ON_SEGMENT_ATOL, HL_PEAK_CLOSED_FORM_ATOL, HL_PEAK_ROUNDING_ATOL,
-                              HL_PEAK_SAMPLING_ATOL, HL_SCALE_INVARIANCE_ATOL, HL_SPECULAR_ATOL,
-                              HL_SYMMETRIC_PEAK_T_ATOL, LIGHTING_RTOL)
+                              HL_NEAR_VERTEX_T, HL_ON_SEGMENT_ATOL,
+                              HL_PEAK_ROUNDING_ATOL, HL_SCALE_INVARIANCE_ATOL, HL_SPECULAR_ATOL,
+                              LIGHTING_RTOL)
 
 Z = np.array([0.0, 0.0, 1.0])
 FAR_EYE = np.array([0.0, 0.0, 1e9])  # viewer along +z: V = z at every point of a small scene
@@ -54,10 +51,11 @@ def mesh(positions, normals, faces):
             faces, np.zeros(len(faces), np.int32))
 
 
-def run(mode, m, materials, lights, eye, q, max_depth=hl.DEFAULT_MAX_DEPTH):
+def run(mode, m, materials, lights, eye, q, max_depth=hl.DEFAULT_REFINE_DEPTH):
+    """The split of shading mode `mode` ("paper", or "adaptive": the refinement)."""
     if mode == "paper":
         return hl.split_paper(*m, materials, lights, eye, q)
-    return hl.split_adaptive(*m, materials, lights, eye, q, max_depth)
+    return hl.split_refine(*m, materials, lights, eye, q, max_depth)
 
 
 TRIANGLE = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
@@ -187,25 +185,6 @@ def random_mesh(rng, n_faces, scale=1.0):
 # ---------------------------------------------------------------------------------------------
 
 
-@settings(max_examples=150, deadline=None)
-@given(seeds, st.sampled_from(["generic", "close", "symmetric", "antiparallel"]))
-def test_edge_peak_matches_dense_sampling(seed, kind):
-    rng = np.random.default_rng(seed)
-    na, nb, h = random_edge_normals(rng, kind)
-    t = common.arc_peak_t(*na, *nb, *h)
-    t_s, f_s = naive.sampled_edge_peak(na, nb, h, HL_EDGE_SAMPLES)
-    if t < 0:
-        # No interior maximum: the sampled maximum is at (or rounds to) a vertex.
-        f_end = max(na @ h, nb @ h)
-        assert f_s <= f_end + HL_PEAK_SAMPLING_ATOL
-        return
-    assert 0.0 < t < 1.0
-    f_t = naive.edge_f(na, nb, h, [t])[0]
-    assert f_t >= f_s - HL_PEAK_ROUNDING_ATOL, "the kernel's peak is below a sampled value"
-    assert f_t <= f_s + HL_PEAK_SAMPLING_ATOL
-    assert abs(f_t - naive.arc_peak_value(na, nb, h)) <= HL_PEAK_CLOSED_FORM_ATOL
-
-
 def edge_scene(rng, n_lights, two_sided):
     shininess = float(rng.choice([1.0, 10.0, 100.0, 1000.0, 1e4]))
     mats = make_materials([dict(albedo=(1, 1, 1), ka=0.1, kd=0.5, ks=rng.uniform(0.2, 1.0),
@@ -220,43 +199,6 @@ def edge_scene(rng, n_lights, two_sided):
             rows.append(dict(kind="point", vector=rng.normal(size=3) * 3,
                              radiance=rng.uniform(0, 1.5, 3)))
     return mats, make_lights(rows), rng.normal(size=3) * 4
-
-
-@settings(max_examples=150, deadline=None)
-@given(seeds, st.sampled_from(["generic", "close", "symmetric", "antiparallel"]),
-       st.integers(1, 3), st.booleans(), st.sampled_from([0.0, 0.003, 0.03, 0.3]))
-def test_edge_decision_kernel_matches_twin(seed, kind, n_lights, two_sided, q):
-    rng = np.random.default_rng(seed)
-    mats, lights, eye = edge_scene(rng, n_lights, two_sided)
-    na, nb, _ = random_edge_normals(rng, kind)
-    positions = rng.normal(size=(2, 3))
-    normals = np.stack([na, nb])
-    vm = rng.integers(0, 2, 2).astype(np.int32)
-    split_t, split_error = np.empty(1), np.empty(1)
-    adaptive.decide_edges(np.array([0], np.int32), np.array([1], np.int32), positions, normals, vm,
-                          mats, lights, eye, q, split_t, split_error)
-    dense_error, _ = naive.edge_decision(positions[0], positions[1], na, nb, vm[0], vm[1], mats,
-                                         lights, eye, q, HL_EDGE_SAMPLES)
-    band = max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS)
-    if split_t[0] < 0:
-        assert dense_error <= q + band or dense_error * HL_EDGE_SEARCH_RATIO <= q, (
-            f"twin finds error {dense_error} > q = {q} the kernel missed")
-        return
-    t = split_t[0]
-    assert common.T_EPS < t < 1 - common.T_EPS
-    assert split_error[0] > q
-    assert split_error[0] >= HL_EDGE_SEARCH_RATIO * dense_error - HL_ERROR_AT_T_ATOL
-    # The reported error is the twin's |S - lerp| at the kernel's t for one light/material.
-    mid = 0.5 * (positions[0] + positions[1])
-    candidates = []
-    for j in range(len(lights)):
-        h, l = naive.halfway(lights, j, mid, eye)
-        for m in set(vm.tolist()):
-            for sg in naive.sides(mats, m):
-                candidates.append(abs(naive.edge_error_at(
-                    positions[0], positions[1], na, nb, naive.spec_scale(mats, lights, m, j),
-                    mats[m, MAT_SHININESS], sg * h, sg * l, t)[0]))
-    assert min(abs(c - split_error[0]) for c in candidates) <= HL_ERROR_AT_T_ATOL
 
 
 @settings(max_examples=100, deadline=None)
@@ -286,37 +228,6 @@ def test_paper_classify_kernel_matches_twin(seed, n_lights, two_sided, q):
             h = naive.halfway(lights, 0, positions.mean(axis=0), eye)[0]
             f_t, f_s = naive.edge_f(na, nb, h, [t, twin_t[k]])
             assert f_t >= f_s - HL_PEAK_ROUNDING_ATOL
-
-
-@settings(max_examples=80, deadline=None)
-@given(seeds, st.sampled_from([0.0, 0.01, 0.1]), st.sampled_from([10.0, 100.0, 1000.0]))
-def test_interior_kernel_matches_twin(seed, q, shininess):
-    rng = np.random.default_rng(seed)
-    mats = material(shininess)
-    lights = sun(Z)
-    # Normals around +z so H = z is inside their cone about half the time.
-    spread = rng.uniform(0.05, 0.6)
-    normals = np.stack([tilted(spread * rng.uniform(0.3, 1.5), az)
-                        for az in np.sort(rng.uniform(0, 2 * np.pi, 3))])
-    positions = TRIANGLE
-    faces = np.array([[0, 1, 2]], np.int32)
-    weights = np.empty((1, 3))
-    adaptive.decide_interior(faces, np.zeros(1, np.bool_), positions, normals,
-                             np.zeros(1, np.int32), mats, lights, FAR_EYE, q, weights)
-    twin_error, twin_w, twin_min_w = naive.interior_peak(positions, normals, 0, mats, lights,
-                                                         FAR_EYE, q, HL_INTERIOR_GRID)
-    found = weights[0, 0] >= 0
-    grid_step = 1.0 / HL_INTERIOR_GRID
-    if abs(twin_error - q) <= max(HL_DECISION_BAND * q, HL_DECISION_BAND_ABS) or (
-            twin_w is not None and twin_min_w <= 3 * grid_step):
-        return  # at the threshold, or the sampled peak is on the boundary: either is right
-    assert found == (twin_w is not None)
-    if found:
-        w = weights[0]
-        assert np.isclose(w.sum(), 1.0) and (w > 0).all()
-        # The kernel's point is where the normal is parallel to H: f = 1 there.
-        assert naive.unit(w @ normals) @ Z >= 1.0 - HL_PEAK_ROUNDING_ATOL
-        assert np.abs(w - twin_w).max() <= HL_INTERIOR_WEIGHTS_ATOL
 
 
 def test_specular_helper_matches_twin():
@@ -464,7 +375,7 @@ def test_adaptive_meets_quality_bar_against_phong():
     eye = np.array([0.2, 0.1, 4.0])
     rng = np.random.default_rng(3)
     errors = {}
-    for mode, depth in (("none", 0), ("paper", 1), ("adaptive", hl.DEFAULT_MAX_DEPTH)):
+    for mode, depth in (("none", 0), ("paper", 1), ("adaptive", hl.DEFAULT_REFINE_DEPTH)):
         result = run("adaptive" if mode == "none" else mode, m, mats, lights, eye, 0.01, depth)
         errors[mode] = naive.gouraud_specular_error(result, positions, positions, faces, 0, mats,
                                                     lights, eye, 48, rng)[0]
@@ -487,10 +398,11 @@ def test_symmetric_edge_peak_missed_by_paper_found_by_adaptive():
     assert paper.stats["triangles_out"] == 1
     adaptive = run("adaptive", m, mats, sun(Z), FAR_EYE, 0.01)
     check_valid(adaptive, m)
-    assert adaptive.stats["split_2"] == 1
-    new = adaptive.positions[3]
-    assert np.allclose(new, [0.0, 0.0, 0.0], atol=FLOAT64_ATOL)  # the midpoint of edge 0-1
-    assert np.allclose(adaptive.normals[3], Z, atol=FLOAT64_ATOL)
+    assert adaptive.stats["triangles_out"] > 1
+    # A vertex at the midpoint of edge 0-1, where the peak is, with Phong's normal there (z).
+    at_mid = np.flatnonzero(np.all(np.abs(adaptive.positions) <= FLOAT64_ATOL, axis=1))
+    assert len(at_mid) == 1 and at_mid[0] >= 3
+    assert np.allclose(adaptive.normals[at_mid[0]], Z, atol=FLOAT64_ATOL)
 
 
 def test_interior_peak_missed_by_paper_found_by_adaptive():
@@ -503,13 +415,11 @@ def test_interior_peak_missed_by_paper_found_by_adaptive():
     assert paper.stats["triangles_out"] == 1
     adaptive = run("adaptive", m, mats, sun(Z), FAR_EYE, 0.01)
     check_valid(adaptive, m)
-    assert adaptive.stats["interior"] == 1
-    assert (adaptive.face_class == 5).all()
-    # The first new vertex is the centre; its normal is H at the centroid (z to ~1e-10 with
-    # the viewer 1e9 away).
-    assert np.allclose(adaptive.normals[3], Z, atol=HL_FAR_VIEWER_ATOL)
+    # The refinement splits the whole face (all three edges) and keeps refining where the
+    # peak is (its error there: tests/test_refine.py's interior-peak case).
+    assert adaptive.stats["split_4"] == 1 and adaptive.stats["depth_reached"] > 1
     one_level = run("adaptive", m, mats, sun(Z), FAR_EYE, 0.01, max_depth=1)
-    assert one_level.stats["triangles_out"] == 3 and (one_level.faces[:, 2] == 3).all()
+    assert one_level.stats["triangles_out"] == 4
 
 
 # ---------------------------------------------------------------------------------------------
@@ -525,7 +435,9 @@ HARD_CASES = {
     # name: (normals of TRIANGLE, shininess, q, paper splits?, adaptive splits?); the light and
     # the viewer are along +z, so H = z; None: either answer is right, only validity is checked.
     "equal_normals": (flat(Z), 1e4, 0.0, False, False),
-    "equal_tilted_normals": (flat(tilted(0.2, 1.0)), 100.0, 0.0, False, False),
+    # (q = 0: the refinement splits wherever the error is not exactly 0, and the viewer 1e9 away
+    # still turns H by ~1e-9 across the face.)
+    "equal_tilted_normals": (flat(tilted(0.2, 1.0)), 100.0, 0.0, False, None),
     "normals_1e-8_apart": ([tilted(0.5e-8, np.pi), tilted(0.5e-8, 0.0), Z], 1e6, 0.01, False,
                            False),
     "antiparallel": ([Z, -Z, tilted(0.1, 1.0)], 100.0, 0.01, None, None),
@@ -572,45 +484,6 @@ def test_hard_case(name, mode):
         new = result.positions[3:]
         gaps = np.linalg.norm(new[:, None, :] - TRIANGLE[None, :, :], axis=2)
         assert gaps.min(initial=1.0) > HL_CORNER_GAP
-
-
-@pytest.mark.parametrize("kind", ["equal", "1e-8_apart", "antiparallel", "at_vertex",
-                                  "outside", "cos_sum_zero", "cos_sum_negative"])
-def test_edge_peak_hard_cases(kind):
-    """_arc_peak_t on the degenerate edges, against what f(t) does."""
-    if kind == "equal":
-        a, b, h = Z, Z, tilted(0.3, 1.0)
-        assert common.arc_peak_t(*a, *b, *h) == -1.0
-    elif kind == "1e-8_apart":
-        a, b = tilted(0.5e-8, np.pi), tilted(0.5e-8, 0.0)
-        t = common.arc_peak_t(*a, *b, *Z)
-        assert abs(t - 0.5) <= HL_SYMMETRIC_PEAK_T_ATOL  # symmetric: the peak is the middle
-        t_off = common.arc_peak_t(*a, *b, *tilted(0.1, 0.0))  # H far beyond b: peak at b
-        assert t_off == -1.0
-    elif kind == "antiparallel":
-        for h in (Z, tilted(0.7, 0.2), tilted(1.5, 2.0)):
-            assert common.arc_peak_t(*Z, *(-Z), *h) == -1.0
-        # Antiparallel to rounding (a 1e-16 sideways part): f is flat, no peak from noise.
-        a = tilted(1.2, 0.0)
-        assert common.arc_peak_t(*a, *tilted(np.pi - 1.2, np.pi), *Z) == -1.0
-    elif kind == "at_vertex":
-        b = tilted(0.4, 0.0)
-        t = common.arc_peak_t(*Z, *b, *Z)
-        assert t == -1.0 or t < common.T_EPS
-    elif kind == "outside":
-        assert common.arc_peak_t(*tilted(0.2, 0.0), *tilted(0.5, 0.0), *Z) == -1.0
-        assert common.arc_peak_t(*tilted(0.5, 0.0), *tilted(0.2, 0.0), *Z) == -1.0
-    elif kind == "cos_sum_zero":
-        # N_A.H = -N_B.H: a stationary point only at infinity; the maximum is at a vertex.
-        a, b = tilted(1.2, 0.0), tilted(np.pi - 1.2, np.pi / 2)
-        assert abs(a @ Z + b @ Z) < 1e-15
-        assert common.arc_peak_t(*a, *b, *Z) == -1.0
-        assert common.arc_peak_t(*b, *a, *Z) == -1.0
-    elif kind == "cos_sum_negative":
-        # The stationary point is a minimum; f is largest at a vertex.
-        a, b = tilted(1.3, 0.3), tilted(np.pi - 1.2, np.pi / 2)
-        assert a @ Z + b @ Z < 0
-        assert common.arc_peak_t(*a, *b, *Z) == -1.0
 
 
 def test_zero_area_and_duplicate_vertices():
@@ -664,31 +537,24 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
         assert a.stats["triangles_out"] > len(faces)
         for name in ("positions", "normals", "faces", "face_parent", "face_class", "face_depth"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
-    edges16 = tuple(x.astype(np.int16) for x in hl.mesh_edges(faces, len(p32)))
-    c = hl.split_adaptive(*m32, material(300.0), lights32, FAR_EYE.astype(np.float32), 0.01,
-                          edges=edges16)
-    assert np.array_equal(c.faces, b.faces)
     # At most one signature each (a kernel only some inputs reach may not have run at all).
     for kernel in (paper._paper_classify, paper._paper_vertices, piece_kernels.fill_pieces,
-                   adaptive.decide_edges, adaptive.edge_points, adaptive.decide_interior,
-                   adaptive.interior_points, unit3_rows, filters.edge_candidates,
-                   filters.classify_faces, filters.vertex_halfways, filters.split_thresholds,
-                   edge_table.unique_edges, edge_table._edge_table, edge_table._edges_mismatch,
-                   piece_kernels.piece_offsets, piece_kernels.merge_pieces):
+                   unit3_rows, edge_table.unique_edges, edge_table._edge_table,
+                   refine._refine, refine._first_serial, refine._face_cones):
         assert len(kernel.signatures) <= 1, kernel
 
 
 def test_bad_inputs_raise_clear_errors():
     m = mesh(TRIANGLE, flat(Z), [[0, 1, 2]])
     with pytest.raises(ValueError, match="q"):
-        hl.split_adaptive(*m, material(), sun(), FAR_EYE, -1.0)
+        hl.split_refine(*m, material(), sun(), FAR_EYE, -1.0)
     with pytest.raises(ValueError, match="out of range"):
         hl.split_paper(*m[:3], np.array([[0, 1, 3]]), m[4], material(), sun(), FAR_EYE, 0.1)
     bad = (m[0], np.full((3, 3), np.nan)) + m[2:]
     with pytest.raises(ValueError, match="finite"):
-        hl.split_adaptive(*bad, material(), sun(), FAR_EYE, 0.1)
+        hl.split_refine(*bad, material(), sun(), FAR_EYE, 0.1)
     with pytest.raises(ValueError, match="max_depth"):
-        hl.split_adaptive(*m, material(), sun(), FAR_EYE, 0.1, -1)
+        hl.split_refine(*m, material(), sun(), FAR_EYE, 0.1, -1)
 
 
 def test_no_specular_never_splits():
@@ -705,80 +571,6 @@ def test_no_specular_never_splits():
 # ---------------------------------------------------------------------------------------------
 # The fast path (filters, first-pass compaction, edge table) against whole-mesh passes
 # ---------------------------------------------------------------------------------------------
-
-
-def whole_mesh_adaptive(positions, normals, vertex_material, faces, face_material, materials,
-                        lights, eye, q, max_depth=hl.DEFAULT_MAX_DEPTH):
-    """Twin of split_adaptive: every pass decides every edge and face of the pieces it looks at
-    with _decide_edges / _decide_interior and rebuilds the whole face list (the implementation
-    before the filters and the first-pass compaction). Same kernels, so the same bits."""
-    (positions, normals, vertex_material, faces, face_material, materials, lights, eye,
-     q) = common.coerce_inputs(positions, normals, vertex_material, faces, face_material, materials,
-                               lights, eye, q)
-    n_v0, n_f0 = positions.shape[0], faces.shape[0]
-    cur_positions, cur_unit_normals = positions, common.unit_copy(normals)
-    new_normal_blocks, cur_material, cur_faces = [], vertex_material, faces
-    cur_parent = np.arange(n_f0, dtype=np.int32)
-    cur_class, cur_depth = np.zeros(n_f0, np.int8), np.zeros(n_f0, np.int8)
-    active = np.arange(n_f0)
-    stats = piece_kernels.first_level_stats(np.ones(n_f0, np.int64), np.zeros(n_f0, np.bool_))
-    depth_reached = 0
-    for level in range(1, max_depth + 1):
-        if active.size == 0:
-            break
-        n_v, n_f = cur_positions.shape[0], cur_faces.shape[0]
-        act_faces = np.ascontiguousarray(cur_faces[active])
-        act_material = np.ascontiguousarray(face_material[cur_parent[active]])
-        edge_lo, edge_hi, face_edge = naive_mesh.edges(act_faces, n_v)
-        split_t = np.empty(edge_lo.shape[0])
-        adaptive.decide_edges(edge_lo, edge_hi, cur_positions, cur_unit_normals, cur_material,
-                              materials, lights, eye, q, split_t, np.empty(edge_lo.shape[0]))
-        split_count = np.count_nonzero((split_t > 0.0)[face_edge], axis=1)
-        weights = np.empty((act_faces.shape[0], 3))
-        adaptive.decide_interior(act_faces, split_count > 0, cur_positions, cur_unit_normals,
-                                 act_material, materials, lights, eye, q, weights)
-        has_centre = weights[:, 0] >= 0.0
-        split_edges = np.flatnonzero(split_t > 0.0).astype(np.int32)
-        interior_faces = np.flatnonzero(has_centre).astype(np.int32)
-        if split_edges.size == 0 and interior_faces.size == 0:
-            break
-        depth_reached = level
-        n_e, n_c = split_edges.size, interior_faces.size
-        new_p, new_n = np.empty((n_e + n_c, 3)), np.empty((n_e + n_c, 3))
-        new_m = np.empty(n_e + n_c, np.int32)
-        adaptive.edge_points(edge_lo, edge_hi, split_t, split_edges, cur_positions,
-                             cur_unit_normals, cur_material, new_p[:n_e], new_n[:n_e], new_m[:n_e])
-        adaptive.interior_points(act_faces, weights, interior_faces, cur_positions,
-                                 cur_unit_normals, act_material, new_p[n_e:], new_n[n_e:],
-                                 new_m[n_e:])
-        edge_vertex = np.full(edge_lo.shape[0], -1, np.int32)
-        edge_vertex[split_edges] = n_v + np.arange(n_e, dtype=np.int32)
-        centre_act = np.full(act_faces.shape[0], -1, np.int32)
-        centre_act[interior_faces] = n_v + n_e + np.arange(n_c, dtype=np.int32)
-        cur_positions = np.concatenate([cur_positions, new_p])
-        cur_unit_normals = np.concatenate([cur_unit_normals, new_n])
-        cur_material = np.concatenate([cur_material, new_m])
-        new_normal_blocks.append(new_n)
-        pieces = np.ones(n_f, np.int64)
-        pieces[active] = np.where(has_centre, 3, split_count + 1)
-        edge_point = np.full((n_f, 3), -1, np.int32)
-        edge_point[active] = edge_vertex[face_edge]
-        centre_point = np.full(n_f, -1, np.int32)
-        centre_point[active] = centre_act
-        offsets = (np.cumsum(pieces) - pieces).astype(np.int64)
-        n_out = int(pieces.sum())
-        out = (np.empty((n_out, 3), np.int32), np.empty(n_out, np.int32),
-               np.empty(n_out, np.int8), np.empty(n_out, np.int8))
-        piece_kernels.fill_pieces(cur_faces, edge_point, centre_point, offsets, cur_positions,
-                                  cur_parent, cur_class, cur_depth, level, level == 1, *out)
-        if level == 1:
-            stats = piece_kernels.first_level_stats(pieces, centre_point >= 0)
-        cur_faces, cur_parent, cur_class, cur_depth = out
-        active = np.flatnonzero(cur_depth == level)
-    stats.update(depth_reached=depth_reached, vertices_added=cur_positions.shape[0] - n_v0,
-                 triangles_out=cur_faces.shape[0])
-    return hl.SplitResult(cur_positions, np.concatenate([normals] + new_normal_blocks),
-                          cur_material, cur_faces, cur_parent, cur_class, cur_depth, stats)
 
 
 RESULT_ARRAYS = ("positions", "normals", "vertex_material", "faces", "face_parent", "face_class",
@@ -843,158 +635,3 @@ def test_mesh_edges_of_no_faces_and_bad_indices():
     assert lo.shape == hi.shape == (0,) and fe.shape == (0, 3)
     with pytest.raises(ValueError, match="out of range"):
         hl.mesh_edges(np.array([[0, 1, 3]]), 3)
-
-
-@settings(max_examples=80, deadline=None)
-@given(seeds, st.integers(1, 40), st.sampled_from([0.0, 0.003, 0.03]), st.integers(1, 5),
-       st.sampled_from([0.02, 0.3, 1.5]))
-def test_split_matches_whole_mesh_passes(seed, n_faces, q, max_depth, spread):
-    """Bit for bit, with and without edges=: the filters only skip what the decision kernels
-    would decide whole, and the bookkeeping keeps every order."""
-    rng = np.random.default_rng(seed)
-    materials, lights = highlight_scene(rng)
-    eye = rng.normal(size=3) * 4
-    if n_faces % 2:
-        positions, normals, vm, faces, fm = random_mesh(rng, n_faces)
-        normals = naive.unit(normals + spread * rng.normal(size=normals.shape))
-    else:
-        positions, normals, faces = smooth_patch(rng, 2 + n_faces // 8, spread / 10,
-                                                 random_unit(rng))
-        vm = np.zeros(len(positions), np.int32)
-        fm = np.zeros(len(faces), np.int32)
-    vm = rng.integers(0, 2, len(positions)).astype(np.int32)
-    fm = rng.integers(0, 2, len(faces)).astype(np.int32)
-    m = (positions, normals, vm, faces, fm)
-    want = whole_mesh_adaptive(*m, materials, lights, eye, q, max_depth)
-    assert_identical(hl.split_adaptive(*m, materials, lights, eye, q, max_depth), want)
-    edges = hl.mesh_edges(faces, len(positions))
-    assert_identical(hl.split_adaptive(*m, materials, lights, eye, q, max_depth, edges=edges),
-                     want)
-
-
-@pytest.mark.parametrize("name", ["suzanne.obj", "teapot.obj", "bunny.ply", "torus",
-                                  "bumpy_sphere", "scan_with_defects", "creased_cylinder"])
-@pytest.mark.parametrize("variant", ["default", "two_lights_two_sided"])
-def test_split_matches_whole_mesh_passes_on_meshes(name, variant):
-    from gouraud.pipeline import frame_camera, load_world, scene_arrays
-    from gouraud.io.scene import scene_for_mesh
-
-    scene = scene_for_mesh(any_mesh(name))
-    world = load_world(scene, [])
-    materials, lights, _ = scene_arrays(scene)
-    eye = np.asarray(frame_camera(scene, world).eye, np.float64)
-    # The generated meshes are smoother than the scans: a lower q makes the default variant
-    # refine them over several passes too, which is what this test is about.
-    q = scene.render.q if name.endswith((".obj", ".ply")) else 0.004
-    if variant == "two_lights_two_sided":
-        lights = make_lights([dict(kind="directional", vector=(1.0, -1.0, -1.0), radiance=(1, 1, 1)),
-                              dict(kind="point", vector=tuple(eye * 1.2 + [0.3, 0.5, 0.0]),
-                                   radiance=(0.7, 0.6, 0.5))])
-        materials = materials.copy()
-        materials[:, MAT_SHININESS] = 400.0
-        materials[:, MAT_TWO_SIDED] = 1.0
-        q = 0.01
-    m = (world.positions, world.normals, world.vertex_material, world.faces,
-         world.face_material)
-    want = whole_mesh_adaptive(*m, materials, lights, eye, q)
-    assert want.stats["depth_reached"] >= 2
-    edges = hl.mesh_edges(world.faces, len(world.positions))
-    assert_identical(hl.split_adaptive(*m, materials, lights, eye, q, edges=edges), want)
-
-
-@settings(max_examples=60, deadline=None)
-@given(seeds, st.sampled_from([1e-3, 0.02, 0.2, 1.0]), st.sampled_from([0.0, 1e-4, 0.003, 0.03]),
-       st.sampled_from([0.05, 1.0, 20.0]), st.booleans())
-def test_filters_never_drop_a_decision(seed, spread, q, distance, coarse):
-    """Adversarial for the bounds: normals bunched around H (bright, nearly flat S along an
-    edge), the viewer and point lights near or far; wherever a filter says no, the decision
-    kernel says no."""
-    rng = np.random.default_rng(seed)
-    materials, lights = highlight_scene(rng, 3)
-    positions, normals, faces = smooth_patch(rng, 9, spread, random_unit(rng), size=0.3)
-    eye = positions.mean(axis=0) + distance * random_unit(rng)
-    point = lights[:, LIGHT_KIND] == LIGHT_POINT
-    lights[point, LIGHT_VECTOR:LIGHT_VECTOR + 3] = (
-        eye + distance * rng.normal(size=(len(lights), 3)))[point]
-    # Aim the first light so that H is roughly the patch's normal direction.
-    n = len(positions)
-    vm = rng.integers(0, 3, n).astype(np.int32)
-    fm = rng.integers(0, 3, len(faces)).astype(np.int32)
-    (positions, normals, vm, faces, fm, materials, lights, eye,
-     q) = common.coerce_inputs(positions, normals, vm, faces, fm, materials, lights, eye, q)
-    unit_normals = common.unit_copy(normals)
-    lo, hi, fe = hl.mesh_edges(faces, n)
-    thresholds = np.empty((len(materials), len(lights)))
-    filters.split_thresholds(materials, lights, q, thresholds)
-    vertex_h = np.empty((n, len(lights), 5))
-    filters.vertex_halfways(positions, lights, eye, vertex_h)
-    if not coarse:
-        vertex_h = vertex_h[:0]
-    candidate = np.empty(len(lo), np.bool_)
-    filters.edge_candidates(lo, hi, 0, positions, unit_normals, vm, materials, lights, eye, q,
-                            thresholds, vertex_h, candidate)
-    split_t = np.empty(len(lo))
-    adaptive.decide_edges(lo, hi, positions, unit_normals, vm, materials, lights, eye, q, split_t,
-                          np.empty(len(lo)))
-    assert not (split_t > 0)[~candidate].any(), "the edge filter dropped a split edge"
-    unsplit = np.full(len(lo), -1.0)  # no edge split: every face is asked about its interior
-    face_split = np.empty(len(faces), np.int8)
-    filters.classify_faces(faces, fe, unsplit, positions, unit_normals, fm, materials, lights, eye,
-                           vertex_h, face_split)
-    weights = np.empty((len(faces), 3))
-    adaptive.decide_interior(faces, np.zeros(len(faces), np.bool_), positions, unit_normals, fm,
-                             materials, lights, eye, q, weights)
-    assert not (weights[:, 0] >= 0)[face_split == 0].any(), "the face filter dropped a peak"
-
-
-def test_edges_given_or_not_give_identical_results():
-    positions, faces = naive.icosphere(3)
-    m = mesh(positions, positions, faces)
-    lights = make_lights([dict(kind="directional", vector=(-0.3, -0.5, -1.0), radiance=(1, 1, 1)),
-                          dict(kind="point", vector=(3.0, -2.0, 2.5), radiance=(0.7, 0.7, 0.7))])
-    eye = np.array([0.2, 0.1, 4.0])
-    edges = hl.mesh_edges(faces, len(positions))
-    for depth in (0, 1, hl.DEFAULT_MAX_DEPTH, 7):
-        plain = hl.split_adaptive(*m, material(300.0), lights, eye, 0.01, depth)
-        given_edges = hl.split_adaptive(*m, material(300.0), lights, eye, 0.01, depth,
-                                        edges=edges)
-        assert_identical(given_edges, plain)
-        assert plain.stats["depth_reached"] == min(depth, plain.stats["depth_reached"])
-    assert plain.stats["depth_reached"] >= 3
-    # Any integer dtype and layout is taken; the table is reusable across views.
-    wide = tuple(np.asfortranarray(x.astype(np.int64)) for x in edges)
-    other = hl.split_adaptive(*m, material(300.0), lights, -eye, 0.01, edges=wide)
-    assert_identical(other, hl.split_adaptive(*m, material(300.0), lights, -eye, 0.01))
-
-
-def test_bad_edges_raise_value_error():
-    positions, faces = naive.icosphere(1)
-    m = mesh(positions, positions, faces)
-    lo, hi, fe = hl.mesh_edges(faces, len(positions))
-    args = (*m, material(300.0), sun(), FAR_EYE, 0.01)
-    bad = {
-        "not a triple": (lo, hi),
-        "not arrays": 3,
-        "edge_lo 2-D": (lo[:, None], hi, fe),
-        "edge_hi length": (lo, hi[:-1], fe),
-        "face_edge rows": (lo, hi, fe[:-1]),
-        "face_edge columns": (lo, hi, fe[:, :2]),
-        "float indices": (lo.astype(float), hi, fe),
-        "index out of range": (lo, hi, np.where(fe == 0, len(lo), fe)),
-        "vertex out of range": (lo, np.where(hi == hi.max(), len(positions), hi), fe),
-        "negative index": (lo, hi, np.where(fe == 0, -1, fe)),
-        "another mesh's table": hl.mesh_edges(faces[::-1], len(positions)),
-    }
-    for name, edges in bad.items():
-        with pytest.raises(ValueError, match="edges"):
-            hl.split_adaptive(*args, edges=edges)
-    hl.split_adaptive(*args, edges=(lo, hi, fe))  # the real one is fine
-
-
-def test_small_passes_leave_the_thread_count_alone():
-    positions, faces = naive.icosphere(2)
-    m = mesh(positions, positions, faces)
-    before = numba.get_num_threads()
-    result = run("adaptive", m, material(200.0), sun(np.array([0.2, 0.3, 1.0])), FAR_EYE, 0.01)
-    assert result.stats["depth_reached"] >= 2
-    assert numba.get_num_threads() == before

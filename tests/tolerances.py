@@ -23,40 +23,19 @@ FLAT_NORMALS_ATOL = 2e-6
 
 # ---- Highlight classification and splitting (gouraud.highlight) ----------------------------
 
-# Dense sampling used by the highlight twins: edge samples (t step 5e-5) and the barycentric
-# grid for interior peaks (step 1/300). Enough to put a sampled maximum of f within ~1e-6 of
-# the true one for the normals the tests draw (at most ~170 degrees apart).
+# Dense sampling used by the highlight twins: edge samples (t step 5e-5). Enough to put a
+# sampled maximum of f within ~1e-6 of the true one for the normals the tests draw (at most
+# ~170 degrees apart).
 HL_EDGE_SAMPLES = 20001
-HL_INTERIOR_GRID = 300
 
 # The true edge maximum (kernel) can sit below a sampled value only by rounding in the two
 # normalizations and dot products: a few ulps of values <= 1.
 HL_PEAK_ROUNDING_ATOL = 1e-12
 
-# Kernel peak value vs METHOD.md's closed form sqrt(1 - (H.m)^2): the square root amplifies a
-# rounding of (H.m)^2 near 1 to ~sqrt(eps) ~ 1.5e-8; 1e-7 keeps a margin over that.
-HL_PEAK_CLOSED_FORM_ATOL = 1e-7
-
-# Sampled maximum vs true maximum from above: f near its peak is quadratic, so the gap is
-# <= |f''| dt^2 / 8 with dt = 5e-5, |f''| <= ~1e2 for normals <= 170 degrees apart: ~3e-8.
-HL_PEAK_SAMPLING_ATOL = 1e-6
-
-# The kernel finds Gouraud's worst edge error on 16 samples uniform in t, 16 uniform in arc
-# angle and the lit side of the N.L = 0 cut, refined twice by 8 points (plus the exact peak); a
-# narrow lobe between samples can be missed by a little. Measured worst over 3200 random edges
-# drawn like the twin test's (shininess 1..1e4, point lights, two-sided, up to 169 degrees
-# apart): 0.92 of the dense maximum; 0.85 leaves a margin.
-HL_EDGE_SEARCH_RATIO = 0.85
-
 # Decisions near the threshold are not compared between kernel and twin: within this relative
 # band around q (or absolute 1e-6 for q ~ 0), the sampled and exact answers may legitimately
-# fall on either side (the ratio above, sampling of t, rounding).
+# fall on either side (sampling of t, rounding).
 HL_DECISION_BAND = 0.15
-
-# The kernel's reported error vs the twin's error evaluated at the kernel's own t: the same
-# float64 formula, up to fastmath contraction and the pow() approximation (relative 1e-9 of
-# the specular scale, amplified by shininess <= 1e4 through pow).
-HL_ERROR_AT_T_ATOL = 1e-7
 
 # Sum of piece areas vs parent area: each area is a cross product of differences of coordinates
 # of magnitude R; rounding gives ~1e-15 R^2 per piece, times a few hundred pieces at most.
@@ -67,8 +46,8 @@ HL_AREA_RTOL = 1e-9
 HL_BARYCENTRIC_ATOL = 1e-9
 
 # Quality bar (icosphere of 320 faces, shininess 200, q = 0.01, default depth): the largest
-# |Gouraud - Phong| of the specular term after adaptive splitting. Measured 0.03 (unsplit:
-# 0.9, paper: 0.9); 0.1 fails if any of the error-driven refinements regresses.
+# |Gouraud - Phong| of the specular term after the adaptive refinement (unsplit and paper:
+# about 0.9); 0.1 fails if the error-driven refinement regresses.
 HL_ADAPTIVE_MAX_ERROR = 0.1
 
 # ---- Adaptive method through the renderer (tests/test_adaptive_render.py) -------------------
@@ -201,26 +180,13 @@ HL_DECISION_BAND_ABS = 1e-6
 # at the vertex (no split) or just inside the edge; 1e-3 is 20 grid steps.
 HL_NEAR_VERTEX_T = 1e-3
 
-# The kernel's interior peak (barycentric weights) vs the twin's best grid point (step 1/300):
-# the grid point lies about a step from the true peak; 0.05 (15 steps) is a wide margin that
-# still fails a point misplaced by a twentieth of the triangle.
-HL_INTERIOR_WEIGHTS_ATOL = 0.05
-
 # The specular kernel vs the twin where pow() underflows towards 0 and the relative test
 # (LIGHTING_RTOL) says nothing: S <= 0.7 here, so 1e-15 is a few ulps.
 HL_SPECULAR_ATOL = 1e-15
 
-# H at a point of a unit-size scene with the eye 1e9 away differs from the eye's direction by
-# under 1e-9 (the parallax of a unit offset), so the normal inserted at H equals it to that.
-HL_FAR_VIEWER_ATOL = 1e-9
-
 # Split points keep T_EPS = 1e-6 of the edge parameter from the corners: on the test triangle
 # (edges >= 1.8) at least 1.8e-6 in space; 1e-7 leaves a margin and is far from 0.
 HL_CORNER_GAP = 1e-7
-
-# Normals 1e-8 apart, symmetric about H: the peak is the middle; rounding of their difference
-# (relative ~1e-16 / 1e-8) moves t by ~1e-8.
-HL_SYMMETRIC_PEAK_T_ATOL = 1e-6
 
 # Splitting a copy scaled by 1e-6 or 1e6 and scaling back: the same faces (asserted exactly)
 # and points equal up to rounding of the interpolation at the other scale.

@@ -1,5 +1,5 @@
-"""What both highlight methods share: the error model's specular term, the edge-peak formula,
-thresholds and class codes, input coercion and thread choice.
+"""What the highlight splits share (the paper's, paper.py, and the refinement, refine.py): the
+specular term, class codes and input coercion.
 
 Conventions
 -----------
@@ -17,34 +17,15 @@ Conventions
 - Two crossed edges leave a quadrilateral; both methods cut it along its shorter 3D diagonal
   (ties: the diagonal from the split point of the first crossed edge).
 """
-from contextlib import contextmanager
-
-import numba
 import numpy as np
 
 from ..jit import njit, njit_inline
 from ..kernels.lighting import (LIGHT_COLUMNS, MAT_COLUMNS, MAT_SHININESS, MAT_TWO_SIDED,
                                 halfway, light_direction, specular_power, unit3, unit3_rows)
 
-# Chosen by measurement (max and area-weighted mean |Gouraud - Phong| of the specular term over
-# icospheres, lights, shininess and q; the twin tests/naive_highlight.py:gouraud_specular_error):
-# by depth 4 every series is within ~10% of its converged error, while depths 5-8 add 5-40%
-# more triangles for no gain.
-DEFAULT_MAX_DEPTH = 4
-
-# A split point closer than this (in the edge parameter t, or in barycentric weight for interior
-# peaks) to a vertex is not made: the vertex already sees the peak, the piece would be a sliver,
-# and refusing guarantees progress, so recursion ends (METHOD.md shortfall 5).
-T_EPS = 1e-6
-
 # face_class of SplitResult: the first-level split of the parent, 2/3/4 pieces, or these.
 CLASS_UNSPLIT = 0
 CLASS_INTERIOR = 5
-
-# Waking the worker threads costs more than a small pass's whole work: below this estimated
-# work a kernel runs on the calling thread. Every kernel gives the same bits for any thread
-# count.
-PARALLEL_MIN_WORK_NS = 200_000
 
 
 @njit
@@ -71,58 +52,12 @@ def sides(mat, m):
 
 
 @njit
-def arc_peak_t(ax, ay, az, bx, by, bz, hx, hy, hz):
-    """Linear parameter t in (0, 1) of the maximum of f(t) = N(t).H / |N(t)|, N(t) = A + t (B - A),
-    for unit A, B, H; -1.0 when f has no interior maximum (it then peaks at a vertex).
-
-    Well-conditioned form of METHOD.md step 2. Write the projection of H onto the plane of the
-    arc A->B as alpha A + beta B; it lies between A and B (the peak sqrt(1 - (H.m)^2),
-    m = unit(A x B), is on the arc) iff alpha, beta > 0, and the chord point in that direction
-    is t = beta / (alpha + beta). Up to the common factor (1 - cos^2 phi),
-        beta  ~ p = H.B - cos(phi) H.A = H.(B - A) + (1 - cos phi) H.A
-        alpha ~ r = H.A - cos(phi) H.B = (1 - cos phi) H.B - H.(B - A),
-    with 1 - cos(phi) = |B - A|^2 / 2 and H.(B - A) taken from the difference vector, so nothing
-    cancels when A and B are close. Equal normals give p = r = 0 (f constant); antiparallel ones
-    give p = r = 0 too (N(t) flips through zero, the maximum is at a vertex); p / (p + r) is
-    formula (7), and p + r = (1 - cos phi)(H.A + H.B) > 0 is its maximum condition."""
-    dx = bx - ax
-    dy = by - ay
-    dz = bz - az
-    one_minus_cos = 0.5 * (dx * dx + dy * dy + dz * dz)
-    h_d = hx * dx + hy * dy + hz * dz
-    h_a = hx * ax + hy * ay + hz * az
-    h_b = hx * bx + hy * by + hz * bz
-    p = h_d + one_minus_cos * h_a
-    r = one_minus_cos * h_b - h_d
-    # A p or r at the rounding level of its terms has a meaningless sign: the peak is at a
-    # vertex (H = A gives p = 0), or the normals are antiparallel to rounding and f is flat.
-    noise = 1e-15 * (abs(h_d) + one_minus_cos * (abs(h_a) + abs(h_b)))
-    if not (p > noise and r > noise):
-        return -1.0
-    return p / (p + r)
-
-
-@njit
 def dist2(positions, i, j):
     """|p_i - p_j|^2."""
     dx = positions[i, 0] - positions[j, 0]
     dy = positions[i, 1] - positions[j, 1]
     dz = positions[i, 2] - positions[j, 2]
     return dx * dx + dy * dy + dz * dz
-
-
-@contextmanager
-def threads_for(items, ns_per_item):
-    """Run the kernels inside on one thread when items * ns_per_item < PARALLEL_MIN_WORK_NS."""
-    before = numba.get_num_threads()
-    if before == 1 or items * ns_per_item >= PARALLEL_MIN_WORK_NS:
-        yield
-        return
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(before)
 
 
 def coerce_inputs(positions, normals, vertex_material, faces, face_material, materials, lights,

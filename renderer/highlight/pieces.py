@@ -1,10 +1,10 @@
-"""Piece emission: faces replaced by their pieces at prefix-sum offsets (count, scan, fill), and
-the final face list merged in input order (METHOD.md step 5, Fig. 4)."""
+"""Piece emission for the paper's split: faces replaced by their pieces at prefix-sum offsets
+(count, scan, fill; METHOD.md step 5, Fig. 4)."""
 import numpy as np
 from numba import prange
 
 from ..jit import njit, njit_parallel
-from .common import CLASS_INTERIOR, CLASS_UNSPLIT, dist2, threads_for
+from .common import CLASS_INTERIOR, dist2
 
 
 @njit
@@ -92,80 +92,6 @@ def fill_pieces(faces, edge_point, centre_point, offsets, positions, face_parent
             out_parent[o + i] = face_parent[f]
             out_class[o + i] = cls
             out_depth[o + i] = depth
-
-
-@njit
-def piece_offsets(edge_point, centre_point, offsets):
-    """offsets (F,) int64: where face f's pieces start (3 with a centre, else 1 + split edges);
-    returns the total. The count and scan before fill_pieces."""
-    o = 0
-    for f in range(edge_point.shape[0]):
-        offsets[f] = o
-        if centre_point[f] >= 0:
-            o += 3
-        else:
-            o += 1 + (edge_point[f, 0] >= 0) + (edge_point[f, 1] >= 0) + (edge_point[f, 2] >= 0)
-    return o
-
-
-@njit
-def merge_pieces(faces, piece_faces, piece_parent, piece_class, piece_depth):
-    """The final face list: every input face in order, replaced by its pieces where it split.
-
-    piece_* (P,): the pieces of the split faces only, grouped by parent in increasing order.
-    Returns faces (F2, 3) int32, face_parent (F2,) int32, face_class (F2,) int8,
-    face_depth (F2,) int8. Serial: a plain copy, cheaper than waking threads."""
-    n_f = faces.shape[0]
-    out_start = np.empty(n_f + 1, np.int64)
-    src_start = np.full(n_f, -1, np.int64)  # first piece, or -1: the face is kept whole
-    o = 0
-    p = 0
-    for f in range(n_f):
-        out_start[f] = o
-        if p < piece_parent.shape[0] and piece_parent[p] == f:
-            src_start[f] = p
-            while p < piece_parent.shape[0] and piece_parent[p] == f:
-                p += 1
-            o += p - src_start[f]
-        else:
-            o += 1
-    out_start[n_f] = o
-    out_faces = np.empty((o, 3), np.int32)
-    out_parent = np.empty(o, np.int32)
-    out_class = np.empty(o, np.int8)
-    out_depth = np.empty(o, np.int8)
-    for f in range(n_f):
-        o = out_start[f]
-        n = out_start[f + 1] - o
-        s = src_start[f]
-        if s < 0:
-            out_faces[o, 0] = faces[f, 0]
-            out_faces[o, 1] = faces[f, 1]
-            out_faces[o, 2] = faces[f, 2]
-            out_parent[o] = f
-            out_class[o] = CLASS_UNSPLIT
-            out_depth[o] = 0
-            continue
-        for i in range(n):
-            out_faces[o + i, 0] = piece_faces[s + i, 0]
-            out_faces[o + i, 1] = piece_faces[s + i, 1]
-            out_faces[o + i, 2] = piece_faces[s + i, 2]
-            out_parent[o + i] = piece_parent[s + i]
-            out_class[o + i] = piece_class[s + i]
-            out_depth[o + i] = piece_depth[s + i]
-    return out_faces, out_parent, out_class, out_depth
-
-
-def pieces(faces, edge_point, centre_point, positions, parent, cls, depth, level):
-    """fill_pieces at prefix-sum offsets: (faces, parent, class, depth) of the pieces."""
-    offsets = np.empty(faces.shape[0], np.int64)
-    n_out = piece_offsets(edge_point, centre_point, offsets)
-    out = (np.empty((n_out, 3), np.int32), np.empty(n_out, np.int32), np.empty(n_out, np.int8),
-           np.empty(n_out, np.int8))
-    with threads_for(n_out, 20):
-        fill_pieces(faces, edge_point, centre_point, offsets, positions, parent, cls, depth,
-                    level, level == 1, *out)
-    return out
 
 
 def first_level_stats(pieces_per_face, centre_mask):

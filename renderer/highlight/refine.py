@@ -1,6 +1,6 @@
 """Conforming highlight refinement: split faces until Gouraud's specular error over each is <= q.
 
-Method (issue 12, replacing split_adaptive's per-edge sampling):
+Method (issue 12, replacing an earlier per-edge split that sampled each edge densely):
 - A face whose estimated error anywhere over it exceeds q (refine_error.face_error) requests all
   three of its edges; an edge splits if any face beside it requests it, so both sides always
   agree and no T-junction forms. A face then becomes 2, 3 or 4 pieces by how many of its
@@ -894,11 +894,11 @@ def _emit(f, fv, fe, mids, half_a, half_b, vp, vid, n_f, n_e, e0, e1, esplit, n_
 def split_refine(positions, normals, vertex_material, faces, face_material, materials, lights,
                  eye, q, max_depth=DEFAULT_REFINE_DEPTH, *, edges=None, tables=None) -> SplitResult:
     """Conforming refinement where Gouraud's specular error over a face exceeds q (module
-    docstring); the same inputs and SplitResult as split_adaptive. tables: refine_tables(
+    docstring); the same inputs and SplitResult as split_paper. tables: refine_tables(
     positions, faces[, normals]) if already known (view-independent; with the normals given
     here, the faces' cones are reused too); checked, a mismatch raises ValueError. edges:
-    accepted for split_adaptive's signature and not used (the refinement keys edges by welded
-    positions, which tables holds). stats adds split_capped and split_budget (cap_warning words
+    accepted and not used (the refinement keys edges by welded positions, which tables
+    holds). stats adds split_capped and split_budget (cap_warning words
     a capped run), split_decisions (face decisions after the first pass) and split_inherited
     (those a parent's model or quiet bound settled, with no sampling)."""
     source_faces, source_normals = faces, normals
@@ -925,7 +925,7 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     else:
         unit = unit_copy(normals)
         cones, (order, clusters) = face_cones(positions, unit, faces)
-    n_v0, n_f0 = positions.shape[0], faces.shape[0]
+    n_f0 = faces.shape[0]
     budget = budget_triangles(n_f0)
     kind, vector, shininess, two_sided, scale, cos_thr = lighting_arrays(materials, lights, q)
     first_request = np.zeros(n_f0, np.bool_)

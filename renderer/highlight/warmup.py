@@ -10,8 +10,7 @@ def warm_up_splits():
     """Run the paper's split and the adaptive refinement once on a small mesh that splits every
     way (edge and interior peaks, several passes). A scene's own one-triangle warm-up does not
     do: the rejection tests dismiss it, and the estimate kernels would compile inside the first
-    timed render. (highlight/split.py's per-edge split_adaptive, which the pipeline no longer
-    calls, is not warmed.)"""
+    timed render."""
     # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
     # and seen from straight ahead: the highlight sits on the shared edges and inside.
     positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
