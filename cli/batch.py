@@ -4,7 +4,7 @@ import sys
 
 import click
 
-from gouraud_cli.scene_flags import _scene_settings, cull_option, scene_options
+from gouraud_cli.scene_flags import _scene_settings, cull_option, scene_options, setting_options
 
 
 @click.command()
@@ -16,13 +16,8 @@ from gouraud_cli.scene_flags import _scene_settings, cull_option, scene_options
               help="Render N frames turning the camera about the up axis around the object.")
 @click.option("--shading", "shadings", help="Mode or comma-separated modes, e.g. "
                                             "gouraud,adaptive,phong (default: the scene's).")
-@click.option("--width", type=click.IntRange(1, 16384), help="Image width in pixels.")
-@click.option("--height", type=click.IntRange(1, 16384), help="Image height in pixels.")
-@click.option("--threads", type=click.IntRange(min=1),
-              help="Threads per render (default: all cores; with --workers, cores / N).")
-@click.option("--q", "q", type=click.FloatRange(min=0.0),
-              help="Highlight threshold for paper/adaptive, in units of pixel value.")
-@click.option("--max-depth", type=click.IntRange(0, 16), help="Refinement depth for adaptive.")
+@setting_options(threads_help="Threads per render [default: all cores; with --workers, "
+                              "cores / N].")
 @cull_option
 @click.option("--workers", type=click.IntRange(min=1),
               help="Run the jobs in N local worker processes (default: this process).")

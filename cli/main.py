@@ -10,11 +10,6 @@ from gouraud.modes import DEFAULT_MODE, REFERENCE, ROWS
 
 MESH_HINT = "a scene file (.toml) or a mesh file (.obj, .ply, .stl, .off, .glb, ...)"
 
-# Defaults as the help states them (a scene file's own values come first). Kept equal to
-# gouraud.types' defaults and highlight.DEFAULT_REFINE_DEPTH by tests/test_help.py; written
-# out here so that --help does not import numpy or Numba.
-DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_Q, DEFAULT_MAX_DEPTH = 800, 600, 0.02, 6
-
 RENDER_EXAMPLES = """\b
 Examples:
   gouraud render scenes/lowpoly_sphere.toml -o sphere.png --shading adaptive
@@ -87,8 +82,10 @@ def _say(line):
     return lambda: click.echo(line, err=True)
 
 
-from gouraud_cli.scene_flags import (DEFAULT_CULL, SCENE_FLAGS, Triple,  # noqa: E402,F401
-                                     _scene_settings, _settings, cull_option, scene_options)
+from gouraud_cli.scene_flags import (DEFAULT_CULL, DEFAULT_HEIGHT,  # noqa: E402,F401
+                                     DEFAULT_MAX_DEPTH, DEFAULT_Q, DEFAULT_WIDTH, SCENE_FLAGS,
+                                     Triple, _scene_settings, _settings, cull_option,
+                                     scene_options, setting_options)
 
 
 def _fail(message, verbose):
@@ -123,17 +120,7 @@ def main(ctx):
               help="Image to write; the extension picks the format (.png, .jpg, .exr, .tif). "
                    "Default: INPUT's stem + .png in the current folder.")
 @click.option("--shading", type=click.Choice([m.name for m in ROWS]), help=SHADING_HELP)
-@click.option("--width", type=click.IntRange(1, 16384),
-              help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}].")
-@click.option("--height", type=click.IntRange(1, 16384),
-              help=f"Image height in pixels [default: the scene's, else {DEFAULT_HEIGHT}].")
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads [default: all cores].")
-@click.option("--q", "q", type=click.FloatRange(min=0.0),
-              help="Highlight threshold for paper/adaptive, in units of pixel value "
-                   f"[default: the scene's, else {DEFAULT_Q}].")
-@click.option("--max-depth", type=click.IntRange(0, 16),
-              help="Refinement passes of adaptive [default: the scene's, else "
-                   f"{DEFAULT_MAX_DEPTH}].")
+@setting_options()
 @cull_option
 @click.option("--stats-json", type=click.Path(dir_okay=False), help="Write render statistics here.")
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
@@ -222,16 +209,7 @@ def _method_list(ctx, param, value):
 @click.option("--out-dir", type=click.Path(file_okay=False), default=".", show_default=True,
               help="Folder for the images, error maps, contact sheet and JSON table "
                    "(created if missing).")
-@click.option("--width", type=click.IntRange(1, 16384),
-              help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}].")
-@click.option("--height", type=click.IntRange(1, 16384),
-              help=f"Image height in pixels [default: the scene's, else {DEFAULT_HEIGHT}].")
-@click.option("--threads", type=click.IntRange(min=1), help="Worker threads [default: all cores].")
-@click.option("--q", "q", type=click.FloatRange(min=0.0),
-              help=f"Highlight threshold [default: the scene's, else {DEFAULT_Q}].")
-@click.option("--max-depth", type=click.IntRange(0, 16),
-              help="Refinement passes of adaptive [default: the scene's, else "
-                   f"{DEFAULT_MAX_DEPTH}].")
+@setting_options()
 @click.option("--repeats", type=click.IntRange(1, 100), default=3, show_default=True,
               help="Timed renders per method (the median is reported).")
 @click.option("--flip/--no-flip", default=True, show_default=True,

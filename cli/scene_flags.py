@@ -5,6 +5,35 @@ import click
 # render.cull_backfaces' default as the help states it (gouraud.types.CULL_AUTO, kept equal by
 # tests/test_help.py; written out so that --help imports no numpy).
 DEFAULT_CULL = "auto"
+# Defaults as the help states them (a scene file's own values come first). Kept equal to
+# gouraud.types' defaults and highlight.DEFAULT_REFINE_DEPTH by tests/test_help.py; written
+# out here so that --help does not import numpy or Numba.
+DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_Q, DEFAULT_MAX_DEPTH = 800, 600, 0.02, 6
+
+
+def setting_options(threads_help="Worker threads [default: all cores]."):
+    """--width, --height, --threads, --q and --max-depth: the render settings every command
+    that renders takes (render, compare, batch), as one decorator."""
+    options = (
+        click.option("--width", type=click.IntRange(1, 16384),
+                     help=f"Image width in pixels [default: the scene's, else {DEFAULT_WIDTH}]."),
+        click.option("--height", type=click.IntRange(1, 16384),
+                     help="Image height in pixels [default: the scene's, else "
+                          f"{DEFAULT_HEIGHT}]."),
+        click.option("--threads", type=click.IntRange(min=1), help=threads_help),
+        click.option("--q", "q", type=click.FloatRange(min=0.0),
+                     help="Highlight threshold for paper/adaptive, in units of pixel value "
+                          f"[default: the scene's, else {DEFAULT_Q}]."),
+        click.option("--max-depth", type=click.IntRange(0, 16),
+                     help="Refinement passes of adaptive [default: the scene's, else "
+                          f"{DEFAULT_MAX_DEPTH}]."))
+
+    def apply(command):
+        for option in reversed(options):
+            command = option(command)
+        return command
+    return apply
+
 
 # --cull-backfaces: a render setting, not a scene flag, shared by render and batch.
 cull_option = click.option(
