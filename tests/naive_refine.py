@@ -9,8 +9,29 @@ larger side of a two-sided material counting.
 """
 import numpy as np
 
-from gouraud.kernels.lighting import MAT_SHININESS, MAT_TWO_SIDED
+from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR, MAT_KS,
+                                      MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED)
 from tests.naive_highlight import halfway, spec_scale, specular, unit
+
+
+def lighting_arrays(materials, lights, q):
+    """Twin of refine_error.lighting_arrays in numpy: light kinds and vectors, shininess,
+    two-sidedness, scale = ks * max_rgb(radiance * specular colour) and the N.H threshold
+    (q / scale)^(1/n) (less 1e-9 relative), +inf where scale <= q, -inf where n < 1e-6."""
+    kind = lights[:, LIGHT_KIND].astype(np.int32)
+    vector = lights[:, LIGHT_VECTOR:LIGHT_VECTOR + 3].astype(np.float64)
+    shininess = materials[:, MAT_SHININESS].astype(np.float64)
+    two_sided = materials[:, MAT_TWO_SIDED] != 0.0
+    radiance = lights[:, LIGHT_RADIANCE:LIGHT_RADIANCE + 3]
+    spec = materials[:, MAT_SPECULAR:MAT_SPECULAR + 3]
+    scale = materials[:, MAT_KS][:, None] * (radiance[None] * spec[:, None]).max(axis=2,
+                                                                              initial=0.0)
+    n = np.maximum(shininess, 1e-6)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        cos_thr = (q / scale) ** (1.0 / n) * (1.0 - 1e-9)
+    cos_thr = np.where(shininess[:, None] < 1e-6, -np.inf, cos_thr)
+    cos_thr = np.where(~(scale > q), np.inf, cos_thr)
+    return kind, vector, shininess, two_sided, scale, cos_thr
 
 
 def dense_barycentrics(level):

@@ -8,7 +8,7 @@ from hypothesis import example, given, settings, strategies as st
 from gouraud.highlight import refine as rf
 from gouraud.highlight.common import unit_copy
 from gouraud.highlight import refine_error as re_
-from gouraud.kernels.lighting import make_lights, make_materials
+from gouraud.kernels.lighting import MAT_COLUMNS, make_lights, make_materials
 from gouraud.types import (Camera, Light, Material, RenderSettings, Scene, SceneObject,
                            WorldMesh)
 from tests import naive_refine as naive
@@ -179,6 +179,30 @@ def test_quick_estimate_on_small_faces_matches_dense_twin(seed, shininess, two_s
     assert est[0] <= dense * (1 + RF_ESTIMATE_ATOL) + 1e-12
     if dense > q:
         assert est[0] >= RF_ESTIMATE_RATIO * dense, (est[0], dense, quadratic)
+
+
+@settings(max_examples=100, deadline=None)
+@given(seeds, st.integers(0, 3), st.integers(0, 4), st.sampled_from([0.0, 0.02, 0.5, 2.0]))
+def test_lighting_arrays_match_twin(seed, n_materials, n_lights, q):
+    # Random tables with the hard values: ks, radiance or specular colour 0 (scale 0),
+    # shininess 0 and tiny (the -inf threshold), scale equal to q.
+    rng = np.random.default_rng(seed)
+    mats = make_materials([dict(albedo=(1, 1, 1), ka=0.1, kd=0.5,
+                                ks=float(rng.choice([0.0, 0.02, rng.uniform(0, 2)])),
+                                shininess=float(rng.choice([0.0, 1e-7, 1.0, rng.uniform(0, 1e4)])),
+                                specular_color=rng.choice([0.0, 1.0], 3) * rng.uniform(0, 1, 3),
+                                two_sided=bool(rng.integers(2)))
+                           for _ in range(n_materials)]) if n_materials else np.zeros(
+        (0, MAT_COLUMNS))
+    lights = make_lights([dict(kind=str(rng.choice(["directional", "point"])),
+                               vector=rng.normal(size=3), radiance=rng.uniform(0, 2, 3)
+                               * rng.integers(0, 2))
+                          for _ in range(n_lights)])
+    got = re_.lighting_arrays(mats, lights, q)
+    want = naive.lighting_arrays(mats, lights, q)
+    for g, w in zip(got, want):
+        assert g.dtype == w.dtype and g.shape == w.shape
+        np.testing.assert_allclose(g, w, rtol=1e-14, atol=0)
 
 
 def test_small_faces_are_often_quadratic():

@@ -67,22 +67,46 @@ def lighting_arrays(materials, lights, q):
     (kernels.lighting MAT_* / LIGHT_* columns): (light_kind (L,) int32, light_vector (L, 3)
     float64, shininess (M,) float64, two_sided (M,) bool, scale (M, L) float64, cos_threshold
     (M, L) float64). cos_threshold: N.H below it keeps the light's error under q; +inf where
-    scale <= q (the error is at most scale), -inf where n < 1e-6."""
-    kind = np.ascontiguousarray(lights[:, LIGHT_KIND], np.int32)
-    vector = np.ascontiguousarray(lights[:, LIGHT_VECTOR:LIGHT_VECTOR + 3], np.float64)
-    radiance = lights[:, LIGHT_RADIANCE:LIGHT_RADIANCE + 3]
-    shininess = np.ascontiguousarray(materials[:, MAT_SHININESS], np.float64)
-    two_sided = np.ascontiguousarray(materials[:, MAT_TWO_SIDED] != 0.0)
-    spec = materials[:, MAT_SPECULAR:MAT_SPECULAR + 3]
-    ks = materials[:, MAT_KS]
-    scale = ks[:, None] * (radiance[None, :, :] * spec[:, None, :]).max(axis=2, initial=0.0)
-    scale = np.ascontiguousarray(scale)
-    n = np.maximum(shininess, 1e-6)[:, None]
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        cos_thr = (q / scale) ** (1.0 / n) * (1.0 - 1e-9)
-    cos_thr = np.where(shininess[:, None] < 1e-6, -np.inf, cos_thr)
-    cos_thr = np.ascontiguousarray(np.where(~(scale > q), np.inf, cos_thr))
+    scale <= q (the error is at most scale), -inf where n < 1e-6. (Jitted: numpy's per-call
+    overhead on these few-element tables was ~50 us a frame; tests/naive_refine has the numpy
+    twin.)"""
+    materials = np.ascontiguousarray(materials, np.float64)
+    lights = np.ascontiguousarray(lights, np.float64)
+    n_m, n_l = materials.shape[0], lights.shape[0]
+    kind = np.empty(n_l, np.int32)
+    vector = np.empty((n_l, 3))
+    shininess = np.empty(n_m)
+    two_sided = np.empty(n_m, np.bool_)
+    scale = np.empty((n_m, n_l))
+    cos_thr = np.empty((n_m, n_l))
+    _lighting_tables(materials, lights, float(q), kind, vector, shininess, two_sided, scale,
+                     cos_thr)
     return kind, vector, shininess, two_sided, scale, cos_thr
+
+
+@njit
+def _lighting_tables(materials, lights, q, kind, vector, shininess, two_sided, scale, cos_thr):
+    """lighting_arrays' tables, written into the given arrays."""
+    for j in range(lights.shape[0]):
+        kind[j] = np.int32(lights[j, LIGHT_KIND])
+        for c in range(3):
+            vector[j, c] = lights[j, LIGHT_VECTOR + c]
+    for m in range(materials.shape[0]):
+        n = materials[m, MAT_SHININESS]
+        shininess[m] = n
+        two_sided[m] = materials[m, MAT_TWO_SIDED] != 0.0
+        for j in range(lights.shape[0]):
+            s = 0.0
+            for c in range(3):
+                s = max(s, lights[j, LIGHT_RADIANCE + c] * materials[m, MAT_SPECULAR + c])
+            s *= materials[m, MAT_KS]
+            scale[m, j] = s
+            if not (s > q):
+                cos_thr[m, j] = np.inf
+            elif n < 1e-6:
+                cos_thr[m, j] = -np.inf
+            else:
+                cos_thr[m, j] = (q / s) ** (1.0 / n) * (1.0 - 1e-9)
 
 
 @njit_inline
