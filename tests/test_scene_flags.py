@@ -178,3 +178,13 @@ def test_parse_setting_values():
     assert parse_setting("a=[1, 2, 3]") == ("a", [1, 2, 3])
     with pytest.raises(UserError):
         parse_setting("=3")
+
+
+def test_cross3_has_the_bits_of_np_cross(rng):
+    # The camera's cross product (geometry/camera.py) must not move a pixel: same bits as
+    # np.cross, over coordinates spanning many orders of magnitude and both signs.
+    from gouraud.geometry.camera import cross3
+
+    v = rng.choice([-1.0, 1.0], size=(2000, 2, 3)) * 10.0 ** rng.uniform(-8, 8, (2000, 2, 3))
+    got = np.array([cross3(a, b) for a, b in v])
+    np.testing.assert_array_equal(got.view(np.uint64), np.cross(v[:, 0], v[:, 1]).view(np.uint64))

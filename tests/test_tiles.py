@@ -188,3 +188,39 @@ def test_point_light_on_the_surface_stays_finite(rng):
     scene = replace(scene, lights=(Light(type="point", vector=on_surface, intensity=1.0),))
     image = render(scene, world=world).image
     assert np.isfinite(image).all() and image.max() > 0
+
+
+@pytest.mark.parametrize("background", [(0.0, 0.0, 0.0), (0.2, 0.5, 0.7), (-0.0, 0.0, 0.0)])
+@pytest.mark.parametrize("size", [(200, 75), (32, 32), (7, 300)])
+def test_background_exactly_where_nothing_is_drawn(rng, background, size):
+    # Sizes whose chunks of tiles wrap around tile rows, a one-tile frame and a one-tile-wide
+    # one; the blob off-centre, so empty chunks, empty runs inside chunks and partly covered
+    # tiles all occur. A new frame (zeroed and not cleared on black) and a reused one full of
+    # NaN must give the same image: the background wherever the visibility buffer is empty.
+    from gouraud.pipeline import render as pipeline_render
+
+    world = _blob(rng)
+    width, height = size
+    scene = replace(_scene((1.2, 0.4, 4.0), False, "gouraud"), width=width, height=height,
+                    background=background)
+    fresh = render(scene, world=world)
+    reused = np.full((height, width, 3), np.nan, np.float32)
+    pipeline_render(scene, world=world, out=reused)
+    empty = fresh.extras["vis"].face < 0
+    assert empty.any() and (~empty).any()
+    expected = np.broadcast_to(np.float32(background), (int(empty.sum()), 3))
+    for image in (fresh.image, reused):
+        np.testing.assert_array_equal(image[empty].view(np.uint32), expected.view(np.uint32))
+    np.testing.assert_array_equal(fresh.image.view(np.uint32), reused.view(np.uint32))
+    black = replace(scene, background=(0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(fresh.image[~empty], render(black, world=world).image[~empty])
+
+
+def test_empty_frame_is_background(rng):
+    world = _blob(rng)
+    scene = replace(_scene((0.0, 0.0, 4.0), False, "phong"), width=300, height=70,
+                    camera=Camera((0.0, 0.0, 4.0), (0.0, 0.0, 8.0), (0.0, 1.0, 0.0), 60.0, 0.05,
+                                  20.0), background=(0.1, 0.0, 0.3))
+    for background in ((0.1, 0.0, 0.3), (0.0, 0.0, 0.0)):
+        image = render(replace(scene, background=background), world=world).image
+        assert (image == np.float32(background)).all()

@@ -7,15 +7,24 @@ import numpy as np
 from ..types import Camera, Framing
 
 
+def cross3(a, b):
+    """(3,) float64 a x b of two 3-vectors: np.cross's products and differences in its order
+    (the same bits) in plain floats, without np.cross's per-call overhead (most of an empty
+    frame's preparation)."""
+    a0, a1, a2 = (float(c) for c in a)
+    b0, b1, b2 = (float(c) for c in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def view_from_world(eye, target, up):
     """(4, 4) float64 look-at matrix, as gluLookAt. Caller guarantees eye != target and up not
     parallel to the view direction (the scene parser checks)."""
     eye = np.asarray(eye, np.float64)
     f = np.asarray(target, np.float64) - eye
     f /= np.linalg.norm(f)
-    s = np.cross(f, np.asarray(up, np.float64))
+    s = cross3(f, up)
     s /= np.linalg.norm(s)
-    u = np.cross(s, f)
+    u = cross3(s, f)
     m = np.eye(4)
     m[0, :3], m[1, :3], m[2, :3] = s, u, -f
     m[:3, 3] = -m[:3, :3] @ eye
@@ -59,12 +68,12 @@ def framing_basis(framing):
                  else np.array([0.0, 0.0, 1.0]))
     front = reference - (reference @ up) * up      # never zero: reference is off the up axis
     front /= np.linalg.norm(front)
-    right0 = np.cross(up, front)
+    right0 = cross3(up, front)
     az, el = math.radians(framing.azimuth), math.radians(framing.elevation)
     toward_eye = math.cos(el) * (math.cos(az) * front + math.sin(az) * right0) + math.sin(el) * up
-    right = np.cross(up, toward_eye)
+    right = cross3(up, toward_eye)
     right /= np.linalg.norm(right)
-    return toward_eye, right, np.cross(toward_eye, right)
+    return toward_eye, right, cross3(toward_eye, right)
 
 
 def key_light_direction(framing):

@@ -25,53 +25,75 @@ CHUNKS_PER_THREAD_GRAB = 1
 
 
 @njit
-def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+def background_tiles(first, last, tiles_x, width, height, row_bg, flat):
+    """Write the background over tiles first..last-1 (consecutive in row-major order) of the
+    frame's flat view (x-major RGB): per tile row of the run, each pixel row's span is one
+    contiguous copy from row_bg (>= 3 * TILE * (last - first) float32, the background
+    repeated). A plain copy loop vectorises (three strided stores per pixel did not), and one
+    long span per row instead of one per tile keeps the stores sequential."""
+    tile = first
+    while tile < last:
+        ty = tile // tiles_x
+        end = min(last, (ty + 1) * tiles_x)
+        x0 = (tile % tiles_x) * TILE
+        x1 = min(((end - 1) % tiles_x + 1) * TILE, width)
+        count = np.uint64(3 * (x1 - x0))
+        for py in range(ty * TILE, min((ty + 1) * TILE, height)):
+            # Unsigned indices: no negative-index wraparound branch in the copy loop.
+            base = np.uint64(3 * (py * width + x0))
+            for i in range(count):
+                flat[base + i] = row_bg[i]
+        tile = end
+
+
+@njit
+def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg, out,
                  tile_covered, xy, tri):
-    """Rasterize the chunk's tiles one by one into a tile z-buffer (writing the background of
-    the tile first) and list the visible pixels: xy (2, >= n) and raster triangle tri (n).
-    Returns n."""
+    """Rasterize the chunk's tiles one by one into a tile z-buffer and list the visible pixels:
+    xy (2, >= n) and raster triangle tri (n). Returns n. clear: write the background (row_bg's
+    first three values) where nothing is drawn; each such pixel is written once, runs of empty
+    tiles as long spans (background_tiles), the rest while listing."""
     zbuf = np.empty(TILE * TILE)
     tbuf = np.empty(TILE * TILE, np.int32)
-    # An empty tile's background is copied row by row from one tile row of it, through the
-    # frame's flat view (x-major RGB): a plain copy loop vectorises, the three strided stores
-    # per pixel below did not (an empty 3840x2160 frame: 1.5x faster, measured side by side).
-    row_bg = np.empty(3 * TILE, np.float32)
-    for i in range(TILE):
-        for c in range(3):
-            row_bg[3 * i + c] = background[c]
     flat = out.reshape(-1)
+    bg0, bg1, bg2 = row_bg[0], row_bg[1], row_bg[2]
     n = 0
-    n_tiles = offsets.shape[0] - 1
-    for tile in range(chunk * TILES_PER_CALL, min((chunk + 1) * TILES_PER_CALL, n_tiles)):
+    first = chunk * TILES_PER_CALL
+    last = min(first + TILES_PER_CALL, offsets.shape[0] - 1)
+    run = first  # the first empty tile whose background is not written yet
+    for tile in range(first, last):
+        tile_covered[tile] = 0
+        if offsets[tile] == offsets[tile + 1]:
+            continue
+        if clear and run < tile:
+            background_tiles(run, tile, tiles_x, width, height, row_bg, flat)
+        run = tile + 1
         tx0 = (tile % tiles_x) * TILE
         ty0 = (tile // tiles_x) * TILE
         tx1 = min(tx0 + TILE, width) - 1
         ty1 = min(ty0 + TILE, height) - 1
-        tile_covered[tile] = 0
-        if offsets[tile] == offsets[tile + 1]:
-            for py in range(ty0, ty1 + 1):
-                base = np.uint64(3 * (py * width + tx0))
-                for i in range(3 * (tx1 - tx0 + 1)):
-                    flat[base + np.uint64(i)] = row_bg[i]
-            continue
-        for py in range(ty0, ty1 + 1):
-            for px in range(tx0, tx1 + 1):
-                out[py, px, 0] = background[0]
-                out[py, px, 1] = background[1]
-                out[py, px, 2] = background[2]
         for i in range(TILE * TILE):
             zbuf[i] = np.inf
             tbuf[i] = -1
         for k in range(offsets[tile], offsets[tile + 1]):
             raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
         start = n
-        for i in range(TILE * TILE):
-            if tbuf[i] >= 0:
-                xy[0, n] = tx0 + i % TILE
-                xy[1, n] = ty0 + i // TILE
-                tri[n] = tbuf[i]
-                n += 1
+        for py in range(ty0, ty1 + 1):
+            row = (py - ty0) * TILE - tx0
+            for px in range(tx0, tx1 + 1):
+                t = tbuf[row + px]
+                if t >= 0:
+                    xy[0, n] = px
+                    xy[1, n] = py
+                    tri[n] = t
+                    n += 1
+                elif clear:
+                    out[py, px, 0] = bg0
+                    out[py, px, 1] = bg1
+                    out[py, px, 2] = bg2
         tile_covered[tile] = n - start
+    if clear and run < last:
+        background_tiles(run, last, tiles_x, width, height, row_bg, flat)
     return n
 
 
@@ -92,17 +114,29 @@ PIXELS_HYBRID = 5            # Gouraud, plus per-pixel specular on flagged faces
 
 @njit_parallel
 def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-           light, ambient, eye, background, out, tile_covered, chunk_bad):
+           light, ambient, eye, clear, row_bg, out, tile_covered, chunk_bad):
     """The tile pass: each chunk of tiles rasterized, its visible pixels shaded by `kernel`
-    (PIXELS_*) and written. One module-level kernel with the variant as a run-time int: a
-    closure per variant over compiled functions is not found in numba's disk cache by a new
-    process. chunk_bad (chunks,) int64: non-finite pixels per chunk."""
+    (PIXELS_*) and written, and with `clear` the background (row_bg, raster_chunk) written
+    everywhere else. One module-level kernel with the variant as a run-time int: a closure
+    per variant over compiled functions is not found in numba's disk cache by a new process.
+    chunk_bad (chunks,) int64: non-finite pixels per chunk."""
+    n_tiles = offsets.shape[0] - 1
+    flat = out.reshape(-1)
     for chunk in prange(chunk_bad.shape[0]):
+        chunk_bad[chunk] = 0
+        first = chunk * TILES_PER_CALL
+        last = min(first + TILES_PER_CALL, n_tiles)
+        if offsets[first] == offsets[last]:
+            # No triangle touches the chunk: no buffers, no raster, the background only.
+            for tile in range(first, last):
+                tile_covered[tile] = 0
+            if clear:
+                background_tiles(first, last, tiles_x, width, height, row_bg, flat)
+            continue
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                         tile_covered, xy, tri)
-        chunk_bad[chunk] = 0
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg,
+                         out, tile_covered, xy, tri)
         if n:
             rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
                                ambient, eye)
@@ -212,10 +246,13 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         bins = bin_triangles(tris, width, height)
     offsets, indices = bins
     tiles_x = (width + TILE - 1) // TILE
+    bg = np.asarray(background, np.float64).astype(np.float32)
     if out is None:
-        out = np.empty((height, width, 3), np.float32)
+        out, clear = new_frame(height, width, bg)
     elif out.shape != (height, width, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous ({height}, {width}, 3) float32 array")
+    else:
+        clear = True
     covered = np.empty(len(offsets) - 1, np.int64)
     bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
@@ -226,7 +263,21 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               np.asarray(background, np.float64), out, covered, bad)
+               clear, np.tile(bg, TILE * TILES_PER_CALL), out, covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
+
+
+def new_frame(height, width, background):
+    """(a new (H, W, 3) float32 frame, whether the tile pass must write its background).
+
+    On a black background (+0.0 bits: what a fresh page holds) the frame comes from np.zeros:
+    large allocations are fresh zeroed pages from the OS (calloc), not touched here, so the
+    tile pass writes only the tiles something covers and the pages of empty tiles are never
+    faulted in for writing (reading them maps the kernel's zero page). Any other background:
+    np.empty, every pixel written once by the thread rendering its tile, so the first-touch
+    faults are spread over the threads."""
+    if not np.asarray(background, np.float32).view(np.uint32).any():
+        return np.zeros((height, width, 3), np.float32), False
+    return np.empty((height, width, 3), np.float32), True
