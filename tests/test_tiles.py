@@ -224,3 +224,64 @@ def test_empty_frame_is_background(rng):
     for background in ((0.1, 0.0, 0.3), (0.0, 0.0, 0.0)):
         image = render(replace(scene, background=background), world=world).image
         assert (image == np.float32(background)).all()
+
+
+@pytest.mark.parametrize("stream", [False, True])
+def test_background_tiles_match_numpy(rng, stream):
+    # Every run of consecutive tiles of a frame whose width is no multiple of the tile or of
+    # the streaming vector, against the same tiles' pixels set in numpy; nothing else written.
+    from gouraud.kernels.tiles import TILE, TILES_PER_CALL, background_tiles
+
+    width, height = 5 * TILE + 7, 3 * TILE + 5
+    tiles_x, tiles_y = 6, 4
+    bg = np.float32([0.1, 0.2, 0.3])
+    row_bg = np.tile(bg, TILE * TILES_PER_CALL)
+    for first in range(tiles_x * tiles_y):
+        for last in range(first + 1, min(first + TILES_PER_CALL, tiles_x * tiles_y) + 1):
+            out = np.full((height, width, 3), np.nan, np.float32)
+            background_tiles(first, last, tiles_x, width, height, row_bg, stream, out.reshape(-1))
+            expected = np.full_like(out, np.nan)
+            for tile in range(first, last):
+                ty, tx = divmod(tile, tiles_x)
+                expected[ty * TILE:(ty + 1) * TILE, tx * TILE:(tx + 1) * TILE] = bg
+            np.testing.assert_array_equal(out, expected)
+
+
+def test_stream_copy_matches_slice_assignment(rng):
+    from gouraud.kernels.stream import stream_copy
+
+    src = rng.standard_normal(200).astype(np.float32)
+    for start in range(0, 20):
+        for count in (0, 1, 7, 8, 9, 31, 64, 77, 200):
+            dst = np.full(240, np.nan, np.float32)
+            stream_copy(dst, np.uint64(start), src, np.uint64(count))
+            expected = np.full(240, np.nan, np.float32)
+            expected[start:start + count] = src[:count]
+            np.testing.assert_array_equal(dst, expected)
+    # A float32 view at an odd byte address: plain stores only, same values.
+    raw = np.zeros(4 * 64 + 1, np.uint8)
+    dst = raw[1:].view(np.float32)
+    stream_copy(dst, np.uint64(3), src, np.uint64(50))
+    np.testing.assert_array_equal(dst[3:53], src[:50])
+
+
+def test_streaming_background_gives_the_same_image(rng, monkeypatch):
+    # Large frames write their background with streaming stores (tiles.STREAM_BYTES); forced
+    # on for a small one, the image must not change, on one thread and two.
+    from gouraud.kernels import tiles
+    from gouraud.pipeline import render as pipeline_render
+
+    world = _blob(rng)
+    scene = replace(_scene((1.2, 0.4, 4.0), False, "phong"), width=203, height=77,
+                    background=(0.3, 0.1, 0.05))
+    images = []
+    for stream_bytes in (tiles.STREAM_BYTES, 0):
+        monkeypatch.setattr(tiles, "STREAM_BYTES", stream_bytes)
+        for threads in (1, 2):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            out = np.full((77, 203, 3), np.nan, np.float32)
+            images.append(pipeline_render(scene, world=world, out=out).image)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for image in images[1:]:
+        np.testing.assert_array_equal(image, images[0])
+    assert np.isfinite(images[0]).all()

@@ -17,20 +17,26 @@ from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, add_ambient, add_ligh
                      interpolate_colours, interpolate_normals, interpolate_points, phong_inputs,
                      plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
+from .stream import store_fence, stream_copy
 
 # Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
 # the arrays passed once per call), and chunks handed to a thread at a time.
 TILES_PER_CALL = 8
 CHUNKS_PER_THREAD_GRAB = 1
+# Frames of at least this many bytes get their background with streaming stores (stream.py):
+# well past the last-level cache, a frame's lines would be evicted before anything reads them
+# again, and plain stores would read each line first.
+STREAM_BYTES = 16 << 20
 
 
 @njit
-def background_tiles(first, last, tiles_x, width, height, row_bg, flat):
+def background_tiles(first, last, tiles_x, width, height, row_bg, stream, flat):
     """Write the background over tiles first..last-1 (consecutive in row-major order) of the
     frame's flat view (x-major RGB): per tile row of the run, each pixel row's span is one
     contiguous copy from row_bg (>= 3 * TILE * (last - first) float32, the background
     repeated). A plain copy loop vectorises (three strided stores per pixel did not), and one
-    long span per row instead of one per tile keeps the stores sequential."""
+    long span per row instead of one per tile keeps the stores sequential. stream: write with
+    streaming stores (stream.py; for frames much larger than the cache)."""
     tile = first
     while tile < last:
         ty = tile // tiles_x
@@ -41,14 +47,19 @@ def background_tiles(first, last, tiles_x, width, height, row_bg, flat):
         for py in range(ty * TILE, min((ty + 1) * TILE, height)):
             # Unsigned indices: no negative-index wraparound branch in the copy loop.
             base = np.uint64(3 * (py * width + x0))
-            for i in range(count):
-                flat[base + i] = row_bg[i]
+            if stream:
+                stream_copy(flat, base, row_bg, count)
+            else:
+                for i in range(count):
+                    flat[base + i] = row_bg[i]
         tile = end
+    if stream:
+        store_fence()
 
 
 @njit
-def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg, out,
-                 tile_covered, xy, tri):
+def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg, stream,
+                 out, tile_covered, xy, tri):
     """Rasterize the chunk's tiles one by one into a tile z-buffer and list the visible pixels:
     xy (2, >= n) and raster triangle tri (n). Returns n. clear: write the background (row_bg's
     first three values) where nothing is drawn; each such pixel is written once, runs of empty
@@ -66,7 +77,7 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, r
         if offsets[tile] == offsets[tile + 1]:
             continue
         if clear and run < tile:
-            background_tiles(run, tile, tiles_x, width, height, row_bg, flat)
+            background_tiles(run, tile, tiles_x, width, height, row_bg, stream, flat)
         run = tile + 1
         tx0 = (tile % tiles_x) * TILE
         ty0 = (tile // tiles_x) * TILE
@@ -93,7 +104,7 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, r
                     out[py, px, 2] = bg2
         tile_covered[tile] = n - start
     if clear and run < last:
-        background_tiles(run, last, tiles_x, width, height, row_bg, flat)
+        background_tiles(run, last, tiles_x, width, height, row_bg, stream, flat)
     return n
 
 
@@ -114,7 +125,7 @@ PIXELS_HYBRID = 5            # Gouraud, plus per-pixel specular on flagged faces
 
 @njit_parallel
 def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-           light, ambient, eye, clear, row_bg, out, tile_covered, chunk_bad):
+           light, ambient, eye, clear, row_bg, stream, out, tile_covered, chunk_bad):
     """The tile pass: each chunk of tiles rasterized, its visible pixels shaded by `kernel`
     (PIXELS_*) and written, and with `clear` the background (row_bg, raster_chunk) written
     everywhere else. One module-level kernel with the variant as a run-time int: a closure
@@ -131,12 +142,12 @@ def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surfac
             for tile in range(first, last):
                 tile_covered[tile] = 0
             if clear:
-                background_tiles(first, last, tiles_x, width, height, row_bg, flat)
+                background_tiles(first, last, tiles_x, width, height, row_bg, stream, flat)
             continue
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
         n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg,
-                         out, tile_covered, xy, tri)
+                         stream, out, tile_covered, xy, tri)
         if n:
             rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
                                ambient, eye)
@@ -263,7 +274,8 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               clear, np.tile(bg, TILE * TILES_PER_CALL), out, covered, bad)
+               clear, np.tile(bg, TILE * TILES_PER_CALL), out.nbytes >= STREAM_BYTES, out,
+               covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
