@@ -64,6 +64,22 @@ njit_inline = _preset(inline="always")
 
 
 @contextlib.contextmanager
+def one_thread_if(small):
+    """Within the block, parallel kernels run on the calling thread alone if `small` (a chunk
+    of work or less: waking the worker threads costs more than such work). Kernels give the
+    same results on any number of threads, so this changes only the time."""
+    if not small:
+        yield
+        return
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+@contextlib.contextmanager
 def on_first_compile(callback):
     """Within the block, call callback() once, when the first kernel starts compiling (a cache
     miss: loading a cached kernel does not count), so a caller can say why it waits."""

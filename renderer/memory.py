@@ -16,12 +16,18 @@ BYTES_PER_VERTEX = 128
 
 def available_bytes():
     """MemAvailable from /proc/meminfo, else physical memory, else None (unknown)."""
+    # One raw read (MemAvailable is the third line): this runs every frame, and reading the
+    # file line by line through Python's text layer cost several times as much.
     try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
+        fd = os.open("/proc/meminfo", os.O_RDONLY)
+        try:
+            data = os.read(fd, 4096)
+        finally:
+            os.close(fd)
+        i = data.find(b"MemAvailable:")
+        if i >= 0:
+            return int(data[i + len(b"MemAvailable:"):data.index(b"kB", i)]) * 1024
+    except (OSError, ValueError):
         pass
     try:
         return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")

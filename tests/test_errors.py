@@ -295,3 +295,17 @@ def test_a_mesh_with_millions_of_triangles_renders(tmp_path):
     r = render(scene, world=world)
     assert r.stats["triangles_in"] > 1_000_000
     assert np.isfinite(r.image).all() and (r.extras["vis"].face >= 0).mean() > 0.5
+
+
+def test_available_bytes_reads_memavailable():
+    # The fast raw read must agree with reading /proc/meminfo line by line.
+    import os
+
+    from gouraud.memory import available_bytes
+
+    if not os.path.exists("/proc/meminfo"):
+        pytest.skip("no /proc/meminfo")
+    with open("/proc/meminfo") as fh:
+        kib = [int(line.split()[1]) for line in fh if line.startswith("MemAvailable:")]
+    got = available_bytes()
+    assert kib and abs(got - kib[0] * 1024) < 64 * 2**20  # memory moves between the two reads

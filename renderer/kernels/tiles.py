@@ -264,6 +264,9 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         raise ValueError(f"out must be a C-contiguous ({height}, {width}, 3) float32 array")
     else:
         clear = True
+    row_bg = np.empty((TILE * TILES_PER_CALL, 3), np.float32)
+    row_bg[:] = bg
+    row_bg = row_bg.reshape(-1)
     covered = np.empty(len(offsets) - 1, np.int64)
     bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
@@ -274,8 +277,7 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               clear, np.tile(bg, TILE * TILES_PER_CALL), out.nbytes >= STREAM_BYTES, out,
-               covered, bad)
+               clear, row_bg, out.nbytes >= STREAM_BYTES, out, covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
