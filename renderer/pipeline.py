@@ -6,7 +6,8 @@ from contextlib import contextmanager
 import numpy as np
 
 from .io.scene import with_overrides
-from .kernels.raster import bin_triangles, rasterize, setup_triangles
+from .jit import one_thread_if
+from .kernels.raster import SETUP_CHUNK, bin_triangles, rasterize, setup_triangles
 from .memory import check_fits
 from .modes import REFERENCE
 from .outputs import extra_outputs, needs_visibility
@@ -46,13 +47,16 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
         with _stage(timings, "split"):
             world, split = split_surface(plan, source, arrays, eye, settings)
         warnings += split_warnings(split)
-    with _stage(timings, "prepare"):
-        lighting = light_surface(plan, world, arrays, eye, settings)
-        check_fits(width, height, len(world.faces), len(world.positions), scene.source)
-        clip_pos = clip_positions(camera, width / height, world.positions)
-    with _stage(timings, "raster"):
-        tris = setup_triangles(clip_pos, world.faces, width, height, settings.cull_backfaces)
-        bins = bin_triangles(tris, width, height)
+    # A mesh of one setup chunk: its per-vertex and per-face kernels run on this thread (waking
+    # the workers for a few items cost more than the items).
+    with one_thread_if(max(len(world.faces), len(world.positions)) <= SETUP_CHUNK):
+        with _stage(timings, "prepare"):
+            lighting = light_surface(plan, world, arrays, eye, settings)
+            check_fits(width, height, len(world.faces), len(world.positions), scene.source)
+            clip_pos = clip_positions(camera, width / height, world.positions)
+        with _stage(timings, "raster"):
+            tris = setup_triangles(clip_pos, world.faces, width, height, settings.cull_backfaces)
+            bins = bin_triangles(tris, width, height)
     if len(tris.face) == 0:
         warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
                         "background only")

@@ -9,15 +9,13 @@ attributes however clipping cut it.
 import numpy as np
 from numba import prange
 
-from ..jit import njit, njit_parallel, one_thread_if
+from ..jit import njit, njit_parallel
 
 # Guard band: triangles are clipped against |x|, |y| <= GUARD * w only, not the viewport, so the
 # common case (partly off-screen) needs no clipping; it also bounds pixel coordinates so the
 # rasterizer's fixed-point edge functions cannot overflow (see raster.py).
 GUARD = 8.0
 MAX_POLY = 9  # a triangle clipped by 6 planes has at most 3 + 6 corners
-# Vertices up to this many are transformed on the calling thread (jit.one_thread_if).
-SMALL_VERTICES = 4096
 
 # Outcode bits: the six clip planes (near, far, guard band +x, -x, +y, -y), then the four
 # viewport planes (used only to cull faces wholly off-screen, never to clip).
@@ -115,7 +113,6 @@ def to_clip(clip_from_world, positions):
     """(V, 4) float64 homogeneous clip coordinates of (V, 3) world positions (a kernel: numpy's
     matmul with an inner size of 3 is several times slower, even on one thread)."""
     out = np.empty((len(positions), 4))
-    with one_thread_if(len(positions) <= SMALL_VERTICES):
-        _to_clip(np.ascontiguousarray(clip_from_world, np.float64),
-                 np.ascontiguousarray(positions, np.float64), out)
+    _to_clip(np.ascontiguousarray(clip_from_world, np.float64),
+             np.ascontiguousarray(positions, np.float64), out)
     return out

@@ -19,7 +19,7 @@ import numpy as np
 from numba import prange
 
 from .clip import MAX_POLY, OUT_CLIP, clip_polygon, outcode as vertex_outcode
-from ..jit import njit, njit_inline, njit_parallel, one_thread_if
+from ..jit import njit, njit_inline, njit_parallel
 
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS
@@ -283,8 +283,7 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
     small = len(faces) <= SETUP_CHUNK
     # Every vertex classified, and projected once if inside the clip volume (faces share them).
     proj = np.empty((len(clip_pos), 4))
-    with one_thread_if(len(clip_pos) <= SETUP_CHUNK):
-        _project_vertices(clip_pos, width, height, outcode, proj)
+    _project_vertices(clip_pos, width, height, outcode, proj)
     if small:
         _count_range(0, len(faces), clip_pos, proj, outcode, faces, width, height,
                      bool(cull_backfaces), counts, clipped)
@@ -354,14 +353,12 @@ def bin_triangles(tris, width, height):
     n_tiles = tiles_x * ((height + TILE - 1) // TILE)
     n_chunks = max(1, -(-len(tris.face) // BIN_CHUNK))
     counts = np.zeros((n_chunks, n_tiles), np.int64)
-    # One chunk is one thread's work whatever the thread count: no worker is woken for it.
-    with one_thread_if(n_chunks == 1):
-        _bin_walk(tris.bbox, tiles_x, counts, np.empty(0, np.int32), False)
-        offsets = np.empty(n_tiles + 1, np.int64)
-        cursor = np.empty_like(counts)
-        _bin_offsets(counts, offsets, cursor)
-        indices = np.empty(offsets[-1], np.int32)
-        _bin_walk(tris.bbox, tiles_x, cursor, indices, True)
+    _bin_walk(tris.bbox, tiles_x, counts, np.empty(0, np.int32), False)
+    offsets = np.empty(n_tiles + 1, np.int64)
+    cursor = np.empty_like(counts)
+    _bin_offsets(counts, offsets, cursor)
+    indices = np.empty(offsets[-1], np.int32)
+    _bin_walk(tris.bbox, tiles_x, cursor, indices, True)
     return offsets, indices
 
 
