@@ -17,10 +17,14 @@ Method of measurement
   gouraud.pipeline.render(scene, world=preloaded world); times are the renderer's own stage
   timings (stats["timings_ms"]) and the wall time around render().
 - Frames: "reused" (out=a frame buffer rendered into before, as a GL framebuffer is); "new"
-  (out=None: the renderer allocates, as the command line does); "new, grey" (a non-black
-  background, so every pixel must be written into fresh pages); "new, grey, 4 KiB pages" (the
-  same with numpy's transparent-huge-page advice off, for the cost of the faults themselves).
-  Minor page faults during each render come from getrusage.
+  (out=None: the renderer allocates, as the command line does, so the render faults the
+  frame's pages in); "new, 4 KiB pages" (the same with numpy's transparent-huge-page advice
+  off, for the cost of the faults themselves). Minor page faults during each render come from
+  getrusage. The 4 KiB-page renders run in rounds of their own after the others: interleaved,
+  they fragmented memory and slowed the huge-page faults of the other new frames. A new frame
+  below glibc's mmap threshold (up to 32 MiB: 1920x1080) reuses heap memory the previous
+  round freed and faults nothing here; the first frame of a process (one `gouraud render`)
+  faults like a 3840x2160 one, per byte.
 - The memory floor, in the same rounds: numpy fill of a reused float32 array of the frame's
   bytes (one thread), and np.empty + fill (the fill plus the first-touch faults); and to_8bit
   (io/image.py, the command line's next step) on the rendered frame.
@@ -56,12 +60,9 @@ SIZES = ((1920, 1080), (3840, 2160))
 THREADS = (1, 2)
 TARGET_MS = {(3840, 2160): 6.0, (1920, 1080): 1.5}   # prepare + raster + shade, 2 threads
 WORK = ("prepare", "raster", "shade")
-GREY = (0.25, 0.25, 0.25)
-# (name, background, frame reused, numpy's huge-page advice on)
-FRAMES = (("reused", (0.0, 0.0, 0.0), True, True),
-          ("new", (0.0, 0.0, 0.0), False, True),
-          ("new, grey", GREY, False, True),
-          ("new, grey, 4 KiB pages", GREY, False, False))
+# (name, frame reused, numpy's huge-page advice on)
+FRAMES = (("reused", True, True), ("new", False, True), ("new, 4 KiB pages", False, False))
+PAGE = 4096
 
 
 def tiny_world():
@@ -117,9 +118,9 @@ def measure(sizes, threads, repeats, progress):
         floors.append(dict(width=width, height=height, frame_mb=buffer.nbytes / 1e6,
                            fill=[], new_fill=[], buffer=buffer))
         for t in threads:
-            for name, background, reused, huge in FRAMES:
+            for name, reused, huge in FRAMES:
                 configs.append(dict(width=width, height=height, threads=t, frame=name,
-                                    scene=empty_scene(width, height, background),
+                                    scene=empty_scene(width, height, (0.0, 0.0, 0.0)),
                                     out=buffer if reused else None, huge=huge, stages=[],
                                     wall=[], faults=[], encode=[], covered=None))
     for c in configs:
@@ -140,22 +141,14 @@ def measure(sizes, threads, repeats, progress):
                 f["new_fill"].append((time.perf_counter() - t) * 1e3)
                 del fresh
             for c in configs:
-                numba.set_num_threads(c["threads"])
-                set_hugepage_advice(c["huge"])
-                faults = minor_faults()
-                t = time.perf_counter()
-                result = render(c["scene"], world=world, out=c["out"])
-                c["wall"].append((time.perf_counter() - t) * 1e3)
-                c["faults"].append(minor_faults() - faults)
-                set_hugepage_advice(True)
-                c["stages"].append(result.stats["timings_ms"])
-                c["covered"] = result.stats["pixels_covered"]
-                t = time.perf_counter()
-                to_8bit(result.image)
-                c["encode"].append((time.perf_counter() - t) * 1e3)
-                del result
+                if c["huge"]:
+                    _timed_render(c, render, world, to_8bit)
             if progress:
                 click.echo(f"round {r + 1}/{repeats}", err=True)
+        for r in range(repeats):
+            for c in configs:
+                if not c["huge"]:
+                    _timed_render(c, render, world, to_8bit)
     finally:
         gc.enable()
         set_hugepage_advice(huge_before)
@@ -174,6 +167,25 @@ def measure(sizes, threads, repeats, progress):
     return dict(renders=rows, floors=floor_rows)
 
 
+def _timed_render(c, render, world, to_8bit):
+    """One render of configuration c (and the 8-bit encode of its image), recorded in c."""
+    import numba
+
+    numba.set_num_threads(c["threads"])
+    set_hugepage_advice(c["huge"])
+    faults = minor_faults()
+    t = time.perf_counter()
+    result = render(c["scene"], world=world, out=c["out"])
+    c["wall"].append((time.perf_counter() - t) * 1e3)
+    c["faults"].append(minor_faults() - faults)
+    set_hugepage_advice(True)
+    c["stages"].append(result.stats["timings_ms"])
+    c["covered"] = result.stats["pixels_covered"]
+    t = time.perf_counter()
+    to_8bit(result.image)
+    c["encode"].append((time.perf_counter() - t) * 1e3)
+
+
 def _find(rows, width, height, threads, frame):
     for r in rows:
         if (r["width"], r["height"], r["threads"], r["frame"]) == (width, height, threads, frame):
@@ -190,9 +202,23 @@ def targets(result):
             met = None if r is None else r["work_ms"]["median"] <= limit
             detail = None if r is None else f"median {r['work_ms']['median']:.2f} ms"
             what = ("a reused frame buffer" if frame == "reused"
-                    else "a new frame, as one `gouraud render` (black background)")
+                    else "a new frame, as one `gouraud render`")
             out.append((f"empty {w}x{h} frame, prepare + raster + shade <= {limit:g} ms on 2 "
                         f"threads, {what}", met, detail))
+    for (w, h) in TARGET_MS:
+        new, small = _find(rows, w, h, 2, "new"), _find(rows, w, h, 2, "new, 4 KiB pages")
+        reused = _find(rows, w, h, 2, "reused")
+        if new is None or small is None or reused is None:
+            out.append((f"{w}x{h}: a new frame faults in huge pages, not the whole frame's "
+                        "4 KiB pages", None, None))
+            continue
+        pages = w * h * 12 // PAGE
+        out.append((f"{w}x{h}: a new frame faults in huge pages, not the whole frame's 4 KiB "
+                    f"pages (at most 1/10 of its {pages:,} pages)",
+                    new["minor_faults"] <= pages / 10,
+                    f"{new['minor_faults']:.0f} faults, +{new['work_ms']['median'] - reused['work_ms']['median']:.2f} ms "
+                    f"over a reused frame (the kernel's zeroing of the pages); with 4 KiB pages "
+                    f"{small['minor_faults']:.0f} faults, +{small['work_ms']['median'] - reused['work_ms']['median']:.2f} ms"))
     return out
 
 

@@ -195,8 +195,8 @@ def test_point_light_on_the_surface_stays_finite(rng):
 def test_background_exactly_where_nothing_is_drawn(rng, background, size):
     # Sizes whose chunks of tiles wrap around tile rows, a one-tile frame and a one-tile-wide
     # one; the blob off-centre, so empty chunks, empty runs inside chunks and partly covered
-    # tiles all occur. A new frame (zeroed and not cleared on black) and a reused one full of
-    # NaN must give the same image: the background wherever the visibility buffer is empty.
+    # tiles all occur. A new frame and a reused one full of NaN must give the same image: the
+    # background wherever the visibility buffer is empty.
     from gouraud.pipeline import render as pipeline_render
 
     world = _blob(rng)
@@ -227,24 +227,27 @@ def test_empty_frame_is_background(rng):
 
 
 @pytest.mark.parametrize("stream", [False, True])
-def test_background_tiles_match_numpy(rng, stream):
-    # Every run of consecutive tiles of a frame whose width is no multiple of the tile or of
-    # the streaming vector, against the same tiles' pixels set in numpy; nothing else written.
-    from gouraud.kernels.tiles import TILE, TILES_PER_CALL, background_tiles
+def test_background_band_matches_numpy(rng, stream):
+    # Random empty / non-empty tiles on a frame whose width is no multiple of the tile or of
+    # the streaming vector: exactly the empty tiles' pixels set, against numpy.
+    from gouraud.kernels.tiles import TILE, background_band
 
     width, height = 5 * TILE + 7, 3 * TILE + 5
     tiles_x, tiles_y = 6, 4
     bg = np.float32([0.1, 0.2, 0.3])
-    row_bg = np.tile(bg, TILE * TILES_PER_CALL)
-    for first in range(tiles_x * tiles_y):
-        for last in range(first + 1, min(first + TILES_PER_CALL, tiles_x * tiles_y) + 1):
-            out = np.full((height, width, 3), np.nan, np.float32)
-            background_tiles(first, last, tiles_x, width, height, row_bg, stream, out.reshape(-1))
-            expected = np.full_like(out, np.nan)
-            for tile in range(first, last):
-                ty, tx = divmod(tile, tiles_x)
-                expected[ty * TILE:(ty + 1) * TILE, tx * TILE:(tx + 1) * TILE] = bg
-            np.testing.assert_array_equal(out, expected)
+    row_bg = np.tile(bg, width)
+    for _ in range(20):
+        counts = rng.integers(0, 2, tiles_x * tiles_y) * rng.integers(1, 4, tiles_x * tiles_y)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        out = np.full((height, width, 3), np.nan, np.float32)
+        for ty in range(tiles_y):
+            background_band(ty, offsets, tiles_x, width, height, row_bg, stream,
+                            out.reshape(-1))
+        expected = np.full_like(out, np.nan)
+        for tile in np.flatnonzero(counts == 0):
+            ty, tx = divmod(tile, tiles_x)
+            expected[ty * TILE:(ty + 1) * TILE, tx * TILE:(tx + 1) * TILE] = bg
+        np.testing.assert_array_equal(out, expected)
 
 
 def test_stream_copy_matches_slice_assignment(rng):

@@ -30,21 +30,25 @@ STREAM_BYTES = 16 << 20
 
 
 @njit
-def background_tiles(first, last, tiles_x, width, height, row_bg, stream, flat):
-    """Write the background over tiles first..last-1 (consecutive in row-major order) of the
-    frame's flat view (x-major RGB): per tile row of the run, each pixel row's span is one
-    contiguous copy from row_bg (>= 3 * TILE * (last - first) float32, the background
-    repeated). A plain copy loop vectorises (three strided stores per pixel did not), and one
-    long span per row instead of one per tile keeps the stores sequential. stream: write with
-    streaming stores (stream.py; for frames much larger than the cache)."""
-    tile = first
-    while tile < last:
-        ty = tile // tiles_x
-        end = min(last, (ty + 1) * tiles_x)
-        x0 = (tile % tiles_x) * TILE
-        x1 = min(((end - 1) % tiles_x + 1) * TILE, width)
-        count = np.uint64(3 * (x1 - x0))
-        for py in range(ty * TILE, min((ty + 1) * TILE, height)):
+def background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat):
+    """Write the background over the empty tiles (no triangle binned) of tile row ty, in the
+    frame's flat view (x-major RGB): each pixel row's run of empty tiles is one contiguous copy
+    from row_bg (>= 3 * width float32, the background repeated). A plain copy loop vectorises
+    (three strided stores per pixel did not), and runs as long as the frame's rows keep the
+    stores sequential. stream: streaming stores (stream.py; frames much larger than the
+    cache)."""
+    first = ty * tiles_x
+    for py in range(ty * TILE, min((ty + 1) * TILE, height)):
+        tx = 0
+        while tx < tiles_x:
+            if offsets[first + tx] != offsets[first + tx + 1]:
+                tx += 1
+                continue
+            end = tx + 1
+            while end < tiles_x and offsets[first + end] == offsets[first + end + 1]:
+                end += 1
+            x0 = tx * TILE
+            count = np.uint64(3 * (min(end * TILE, width) - x0))
             # Unsigned indices: no negative-index wraparound branch in the copy loop.
             base = np.uint64(3 * (py * width + x0))
             if stream:
@@ -52,33 +56,26 @@ def background_tiles(first, last, tiles_x, width, height, row_bg, stream, flat):
             else:
                 for i in range(count):
                     flat[base + i] = row_bg[i]
-        tile = end
+            tx = end
     if stream:
         store_fence()
 
 
 @njit
-def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg, stream,
-                 out, tile_covered, xy, tri):
-    """Rasterize the chunk's tiles one by one into a tile z-buffer and list the visible pixels:
-    xy (2, >= n) and raster triangle tri (n). Returns n. clear: write the background (row_bg's
-    first three values) where nothing is drawn; each such pixel is written once, runs of empty
-    tiles as long spans (background_tiles), the rest while listing."""
+def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                 tile_covered, xy, tri):
+    """Rasterize the chunk's non-empty tiles one by one into a tile z-buffer and list the
+    visible pixels: xy (2, >= n) and raster triangle tri (n). Returns n. Writes the background
+    (its first 3 values, float32) at these tiles' pixels where nothing is drawn, while listing
+    (so each pixel is written once; empty tiles are background_band's)."""
     zbuf = np.empty(TILE * TILE)
     tbuf = np.empty(TILE * TILE, np.int32)
-    flat = out.reshape(-1)
-    bg0, bg1, bg2 = row_bg[0], row_bg[1], row_bg[2]
+    bg0, bg1, bg2 = background[0], background[1], background[2]
     n = 0
     first = chunk * TILES_PER_CALL
-    last = min(first + TILES_PER_CALL, offsets.shape[0] - 1)
-    run = first  # the first empty tile whose background is not written yet
-    for tile in range(first, last):
-        tile_covered[tile] = 0
+    for tile in range(first, min(first + TILES_PER_CALL, offsets.shape[0] - 1)):
         if offsets[tile] == offsets[tile + 1]:
             continue
-        if clear and run < tile:
-            background_tiles(run, tile, tiles_x, width, height, row_bg, stream, flat)
-        run = tile + 1
         tx0 = (tile % tiles_x) * TILE
         ty0 = (tile // tiles_x) * TILE
         tx1 = min(tx0 + TILE, width) - 1
@@ -98,13 +95,11 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, r
                     xy[1, n] = py
                     tri[n] = t
                     n += 1
-                elif clear:
+                else:
                     out[py, px, 0] = bg0
                     out[py, px, 1] = bg1
                     out[py, px, 2] = bg2
         tile_covered[tile] = n - start
-    if clear and run < last:
-        background_tiles(run, last, tiles_x, width, height, row_bg, stream, flat)
     return n
 
 
@@ -125,29 +120,23 @@ PIXELS_HYBRID = 5            # Gouraud, plus per-pixel specular on flagged faces
 
 @njit_parallel
 def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-           light, ambient, eye, clear, row_bg, stream, out, tile_covered, chunk_bad):
-    """The tile pass: each chunk of tiles rasterized, its visible pixels shaded by `kernel`
-    (PIXELS_*) and written, and with `clear` the background (row_bg, raster_chunk) written
-    everywhere else. One module-level kernel with the variant as a run-time int: a closure
-    per variant over compiled functions is not found in numba's disk cache by a new process.
-    chunk_bad (chunks,) int64: non-finite pixels per chunk."""
-    n_tiles = offsets.shape[0] - 1
+           light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad):
+    """The tile pass: the background (row_bg, background_band) over every empty tile, a band
+    of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
+    touches) rasterized, its visible pixels shaded by `kernel` (PIXELS_*) and written, every
+    pixel of the frame once. One module-level kernel with the variant as a run-time int: a closure per variant
+    over compiled functions is not found in numba's disk cache by a new process.
+    tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
+    pixels."""
     flat = out.reshape(-1)
-    for chunk in prange(chunk_bad.shape[0]):
-        chunk_bad[chunk] = 0
-        first = chunk * TILES_PER_CALL
-        last = min(first + TILES_PER_CALL, n_tiles)
-        if offsets[first] == offsets[last]:
-            # No triangle touches the chunk: no buffers, no raster, the background only.
-            for tile in range(first, last):
-                tile_covered[tile] = 0
-            if clear:
-                background_tiles(first, last, tiles_x, width, height, row_bg, stream, flat)
-            continue
+    for ty in prange((offsets.shape[0] - 1) // tiles_x):
+        background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
+    for j in prange(busy.shape[0]):
+        chunk = busy[j]
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, clear, row_bg,
-                         stream, out, tile_covered, xy, tri)
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
+                         tile_covered, xy, tri)
         if n:
             rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
                                ambient, eye)
@@ -259,16 +248,23 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     tiles_x = (width + TILE - 1) // TILE
     bg = np.asarray(background, np.float64).astype(np.float32)
     if out is None:
-        out, clear = new_frame(height, width, bg)
+        # Not np.zeros on a black background, to skip writing it: the pages would then be
+        # faulted in by whatever reads the frame next (the 8-bit encode), one 4 KiB zero page
+        # at a time, which cost more than writing them here.
+        out = np.empty((height, width, 3), np.float32)
     elif out.shape != (height, width, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous ({height}, {width}, 3) float32 array")
-    else:
-        clear = True
-    row_bg = np.empty((TILE * TILES_PER_CALL, 3), np.float32)
+    row_bg = np.empty((width, 3), np.float32)
     row_bg[:] = bg
     row_bg = row_bg.reshape(-1)
-    covered = np.empty(len(offsets) - 1, np.int64)
-    bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
+    n_tiles = len(offsets) - 1
+    covered = np.zeros(n_tiles, np.int64)
+    # The chunks some triangle touches: only these are rasterized (an empty chunk would cost
+    # its scheduling alone).
+    n_chunks = -(-n_tiles // TILES_PER_CALL)
+    edges = offsets[np.minimum(np.arange(n_chunks + 1) * TILES_PER_CALL, n_tiles)]
+    busy = np.flatnonzero(edges[1:] != edges[:-1])
+    bad = np.zeros(n_chunks, np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
     try:
         mat = with_specular_cutoffs(materials, lights)
@@ -277,21 +273,7 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               clear, row_bg, out.nbytes >= STREAM_BYTES, out, covered, bad)
+               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
-
-
-def new_frame(height, width, background):
-    """(a new (H, W, 3) float32 frame, whether the tile pass must write its background).
-
-    On a black background (+0.0 bits: what a fresh page holds) the frame comes from np.zeros:
-    large allocations are fresh zeroed pages from the OS (calloc), not touched here, so the
-    tile pass writes only the tiles something covers and the pages of empty tiles are never
-    faulted in for writing (reading them maps the kernel's zero page). Any other background:
-    np.empty, every pixel written once by the thread rendering its tile, so the first-touch
-    faults are spread over the threads."""
-    if not np.asarray(background, np.float32).view(np.uint32).any():
-        return np.zeros((height, width, 3), np.float32), False
-    return np.empty((height, width, 3), np.float32), True
