@@ -213,6 +213,11 @@ def targets(result):
                         "4 KiB pages", None, None))
             continue
         pages = w * h * 12 // PAGE
+        if small["minor_faults"] == 0:
+            out.append((f"{w}x{h}: a new frame faults in huge pages, not the whole frame's 4 KiB "
+                        "pages", None, "its memory was heap freed earlier in this process: "
+                        "no faults to measure"))
+            continue
         out.append((f"{w}x{h}: a new frame faults in huge pages, not the whole frame's 4 KiB "
                     f"pages (at most 1/10 of its {pages:,} pages)",
                     new["minor_faults"] <= pages / 10,
