@@ -188,3 +188,103 @@ def test_point_light_on_the_surface_stays_finite(rng):
     scene = replace(scene, lights=(Light(type="point", vector=on_surface, intensity=1.0),))
     image = render(scene, world=world).image
     assert np.isfinite(image).all() and image.max() > 0
+
+
+@pytest.mark.parametrize("background", [(0.0, 0.0, 0.0), (0.2, 0.5, 0.7), (-0.0, 0.0, 0.0)])
+@pytest.mark.parametrize("size", [(200, 75), (32, 32), (7, 300)])
+def test_background_exactly_where_nothing_is_drawn(rng, background, size):
+    # Sizes whose chunks of tiles wrap around tile rows, a one-tile frame and a one-tile-wide
+    # one; the blob off-centre, so empty chunks, empty runs inside chunks and partly covered
+    # tiles all occur. A new frame and a reused one full of NaN must give the same image: the
+    # background wherever the visibility buffer is empty.
+    from gouraud.pipeline import render as pipeline_render
+
+    world = _blob(rng)
+    width, height = size
+    scene = replace(_scene((1.2, 0.4, 4.0), False, "gouraud"), width=width, height=height,
+                    background=background)
+    fresh = render(scene, world=world)
+    reused = np.full((height, width, 3), np.nan, np.float32)
+    pipeline_render(scene, world=world, out=reused)
+    empty = fresh.extras["vis"].face < 0
+    assert empty.any() and (~empty).any()
+    expected = np.broadcast_to(np.float32(background), (int(empty.sum()), 3))
+    for image in (fresh.image, reused):
+        np.testing.assert_array_equal(image[empty].view(np.uint32), expected.view(np.uint32))
+    np.testing.assert_array_equal(fresh.image.view(np.uint32), reused.view(np.uint32))
+    black = replace(scene, background=(0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(fresh.image[~empty], render(black, world=world).image[~empty])
+
+
+def test_empty_frame_is_background(rng):
+    world = _blob(rng)
+    scene = replace(_scene((0.0, 0.0, 4.0), False, "phong"), width=300, height=70,
+                    camera=Camera((0.0, 0.0, 4.0), (0.0, 0.0, 8.0), (0.0, 1.0, 0.0), 60.0, 0.05,
+                                  20.0), background=(0.1, 0.0, 0.3))
+    for background in ((0.1, 0.0, 0.3), (0.0, 0.0, 0.0)):
+        image = render(replace(scene, background=background), world=world).image
+        assert (image == np.float32(background)).all()
+
+
+@pytest.mark.parametrize("stream", [False, True])
+def test_background_band_matches_numpy(rng, stream):
+    # Random empty / non-empty tiles on a frame whose width is no multiple of the tile or of
+    # the streaming vector: exactly the empty tiles' pixels set, against numpy.
+    from gouraud.kernels.tiles import TILE, background_band
+
+    width, height = 5 * TILE + 7, 3 * TILE + 5
+    tiles_x, tiles_y = 6, 4
+    bg = np.float32([0.1, 0.2, 0.3])
+    row_bg = np.tile(bg, width)
+    for _ in range(20):
+        counts = rng.integers(0, 2, tiles_x * tiles_y) * rng.integers(1, 4, tiles_x * tiles_y)
+        offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        out = np.full((height, width, 3), np.nan, np.float32)
+        for ty in range(tiles_y):
+            background_band(ty, offsets, tiles_x, width, height, row_bg, stream,
+                            out.reshape(-1))
+        expected = np.full_like(out, np.nan)
+        for tile in np.flatnonzero(counts == 0):
+            ty, tx = divmod(tile, tiles_x)
+            expected[ty * TILE:(ty + 1) * TILE, tx * TILE:(tx + 1) * TILE] = bg
+        np.testing.assert_array_equal(out, expected)
+
+
+def test_stream_copy_matches_slice_assignment(rng):
+    from gouraud.kernels.stream import stream_copy
+
+    src = rng.standard_normal(200).astype(np.float32)
+    for start in range(0, 20):
+        for count in (0, 1, 7, 8, 9, 31, 64, 77, 200):
+            dst = np.full(240, np.nan, np.float32)
+            stream_copy(dst, np.uint64(start), src, np.uint64(count))
+            expected = np.full(240, np.nan, np.float32)
+            expected[start:start + count] = src[:count]
+            np.testing.assert_array_equal(dst, expected)
+    # A float32 view at an odd byte address: plain stores only, same values.
+    raw = np.zeros(4 * 64 + 1, np.uint8)
+    dst = raw[1:].view(np.float32)
+    stream_copy(dst, np.uint64(3), src, np.uint64(50))
+    np.testing.assert_array_equal(dst[3:53], src[:50])
+
+
+def test_streaming_background_gives_the_same_image(rng, monkeypatch):
+    # Large frames write their background with streaming stores (tiles.STREAM_BYTES); forced
+    # on for a small one, the image must not change, on one thread and two.
+    from gouraud.kernels import tiles
+    from gouraud.pipeline import render as pipeline_render
+
+    world = _blob(rng)
+    scene = replace(_scene((1.2, 0.4, 4.0), False, "phong"), width=203, height=77,
+                    background=(0.3, 0.1, 0.05))
+    images = []
+    for stream_bytes in (tiles.STREAM_BYTES, 0):
+        monkeypatch.setattr(tiles, "STREAM_BYTES", stream_bytes)
+        for threads in (1, 2):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            out = np.full((77, 203, 3), np.nan, np.float32)
+            images.append(pipeline_render(scene, world=world, out=out).image)
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for image in images[1:]:
+        np.testing.assert_array_equal(image, images[0])
+    assert np.isfinite(images[0]).all()

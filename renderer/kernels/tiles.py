@@ -17,60 +17,88 @@ from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, add_ambient, add_ligh
                      interpolate_colours, interpolate_normals, interpolate_points, phong_inputs,
                      plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
+from .stream import store_fence, stream_copy
 
 # Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
 # the arrays passed once per call), and chunks handed to a thread at a time.
 TILES_PER_CALL = 8
 CHUNKS_PER_THREAD_GRAB = 1
+# Frames of at least this many bytes get their background with streaming stores (stream.py):
+# well past the last-level cache, a frame's lines would be evicted before anything reads them
+# again, and plain stores would read each line first.
+STREAM_BYTES = 16 << 20
+
+
+@njit
+def background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat):
+    """Write the background over the empty tiles (no triangle binned) of tile row ty, in the
+    frame's flat view (x-major RGB): each pixel row's run of empty tiles is one contiguous copy
+    from row_bg (>= 3 * width float32, the background repeated). A plain copy loop vectorises
+    (three strided stores per pixel did not), and runs as long as the frame's rows keep the
+    stores sequential. stream: streaming stores (stream.py; frames much larger than the
+    cache)."""
+    first = ty * tiles_x
+    for py in range(ty * TILE, min((ty + 1) * TILE, height)):
+        tx = 0
+        while tx < tiles_x:
+            if offsets[first + tx] != offsets[first + tx + 1]:
+                tx += 1
+                continue
+            end = tx + 1
+            while end < tiles_x and offsets[first + end] == offsets[first + end + 1]:
+                end += 1
+            x0 = tx * TILE
+            count = np.uint64(3 * (min(end * TILE, width) - x0))
+            # Unsigned indices: no negative-index wraparound branch in the copy loop.
+            base = np.uint64(3 * (py * width + x0))
+            if stream:
+                stream_copy(flat, base, row_bg, count)
+            else:
+                for i in range(count):
+                    flat[base + i] = row_bg[i]
+            tx = end
+    if stream:
+        store_fence()
 
 
 @njit
 def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
                  tile_covered, xy, tri):
-    """Rasterize the chunk's tiles one by one into a tile z-buffer (writing the background of
-    the tile first) and list the visible pixels: xy (2, >= n) and raster triangle tri (n).
-    Returns n."""
+    """Rasterize the chunk's non-empty tiles one by one into a tile z-buffer and list the
+    visible pixels: xy (2, >= n) and raster triangle tri (n). Returns n. Writes the background
+    (its first 3 values, float32) at these tiles' pixels where nothing is drawn, while listing
+    (so each pixel is written once; empty tiles are background_band's)."""
     zbuf = np.empty(TILE * TILE)
     tbuf = np.empty(TILE * TILE, np.int32)
-    # An empty tile's background is copied row by row from one tile row of it, through the
-    # frame's flat view (x-major RGB): a plain copy loop vectorises, the three strided stores
-    # per pixel below did not (an empty 3840x2160 frame: 1.5x faster, measured side by side).
-    row_bg = np.empty(3 * TILE, np.float32)
-    for i in range(TILE):
-        for c in range(3):
-            row_bg[3 * i + c] = background[c]
-    flat = out.reshape(-1)
+    bg0, bg1, bg2 = background[0], background[1], background[2]
     n = 0
-    n_tiles = offsets.shape[0] - 1
-    for tile in range(chunk * TILES_PER_CALL, min((chunk + 1) * TILES_PER_CALL, n_tiles)):
+    first = chunk * TILES_PER_CALL
+    for tile in range(first, min(first + TILES_PER_CALL, offsets.shape[0] - 1)):
+        if offsets[tile] == offsets[tile + 1]:
+            continue
         tx0 = (tile % tiles_x) * TILE
         ty0 = (tile // tiles_x) * TILE
         tx1 = min(tx0 + TILE, width) - 1
         ty1 = min(ty0 + TILE, height) - 1
-        tile_covered[tile] = 0
-        if offsets[tile] == offsets[tile + 1]:
-            for py in range(ty0, ty1 + 1):
-                base = np.uint64(3 * (py * width + tx0))
-                for i in range(3 * (tx1 - tx0 + 1)):
-                    flat[base + np.uint64(i)] = row_bg[i]
-            continue
-        for py in range(ty0, ty1 + 1):
-            for px in range(tx0, tx1 + 1):
-                out[py, px, 0] = background[0]
-                out[py, px, 1] = background[1]
-                out[py, px, 2] = background[2]
         for i in range(TILE * TILE):
             zbuf[i] = np.inf
             tbuf[i] = -1
         for k in range(offsets[tile], offsets[tile + 1]):
             raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
         start = n
-        for i in range(TILE * TILE):
-            if tbuf[i] >= 0:
-                xy[0, n] = tx0 + i % TILE
-                xy[1, n] = ty0 + i // TILE
-                tri[n] = tbuf[i]
-                n += 1
+        for py in range(ty0, ty1 + 1):
+            row = (py - ty0) * TILE - tx0
+            for px in range(tx0, tx1 + 1):
+                t = tbuf[row + px]
+                if t >= 0:
+                    xy[0, n] = px
+                    xy[1, n] = py
+                    tri[n] = t
+                    n += 1
+                else:
+                    out[py, px, 0] = bg0
+                    out[py, px, 1] = bg1
+                    out[py, px, 2] = bg2
         tile_covered[tile] = n - start
     return n
 
@@ -92,17 +120,23 @@ PIXELS_HYBRID = 5            # Gouraud, plus per-pixel specular on flagged faces
 
 @njit_parallel
 def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-           light, ambient, eye, background, out, tile_covered, chunk_bad):
-    """The tile pass: each chunk of tiles rasterized, its visible pixels shaded by `kernel`
-    (PIXELS_*) and written. One module-level kernel with the variant as a run-time int: a
-    closure per variant over compiled functions is not found in numba's disk cache by a new
-    process. chunk_bad (chunks,) int64: non-finite pixels per chunk."""
-    for chunk in prange(chunk_bad.shape[0]):
+           light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad):
+    """The tile pass: the background (row_bg, background_band) over every empty tile, a band
+    of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
+    touches) rasterized, its visible pixels shaded by `kernel` (PIXELS_*) and written, every
+    pixel of the frame once. One module-level kernel with the variant as a run-time int: a closure per variant
+    over compiled functions is not found in numba's disk cache by a new process.
+    tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
+    pixels."""
+    flat = out.reshape(-1)
+    for ty in prange((offsets.shape[0] - 1) // tiles_x):
+        background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
+    for j in prange(busy.shape[0]):
+        chunk = busy[j]
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
         tri = np.empty(CHUNK_PIXELS, np.int32)
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
                          tile_covered, xy, tri)
-        chunk_bad[chunk] = 0
         if n:
             rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
                                ambient, eye)
@@ -212,12 +246,25 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         bins = bin_triangles(tris, width, height)
     offsets, indices = bins
     tiles_x = (width + TILE - 1) // TILE
+    bg = np.asarray(background, np.float64).astype(np.float32)
     if out is None:
+        # Not np.zeros on a black background, to skip writing it: the pages would then be
+        # faulted in by whatever reads the frame next (the 8-bit encode), one 4 KiB zero page
+        # at a time, which cost more than writing them here.
         out = np.empty((height, width, 3), np.float32)
     elif out.shape != (height, width, 3) or out.dtype != np.float32 or not out.flags.c_contiguous:
         raise ValueError(f"out must be a C-contiguous ({height}, {width}, 3) float32 array")
-    covered = np.empty(len(offsets) - 1, np.int64)
-    bad = np.empty(-(-(len(offsets) - 1) // TILES_PER_CALL), np.int64)
+    row_bg = np.empty((width, 3), np.float32)
+    row_bg[:] = bg
+    row_bg = row_bg.reshape(-1)
+    n_tiles = len(offsets) - 1
+    covered = np.zeros(n_tiles, np.int64)
+    # The chunks some triangle touches: only these are rasterized (an empty chunk would cost
+    # its scheduling alone).
+    n_chunks = -(-n_tiles // TILES_PER_CALL)
+    edges = offsets[np.minimum(np.arange(n_chunks + 1) * TILES_PER_CALL, n_tiles)]
+    busy = np.flatnonzero(edges[1:] != edges[:-1])
+    bad = np.zeros(n_chunks, np.int64)
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
     try:
         mat = with_specular_cutoffs(materials, lights)
@@ -226,7 +273,7 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               np.asarray(background, np.float64), out, covered, bad)
+               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
