@@ -595,9 +595,10 @@ MODEL_QUIET = 2
 # over any piece of it (child_model): the refinement decides a modelled face's pieces from it,
 # with no new samples, as deciding the depth a face needs in one go.
 
+@njit
 def model_width(n_lights):
     """Columns of a model row for n_lights lights (at least 1)."""
-    return max(1, 6 * min(int(n_lights), MASK_LIGHTS))
+    return max(1, 6 * min(n_lights, MASK_LIGHTS))
 
 
 @njit
@@ -701,7 +702,7 @@ def _bump_max(e01, e12, e20):
 def face_errors(p, nt, faces, face_material, light_kind, light_vector, shininess, two_sided,
                 scale, cos_thr, eye, stop, out):
     """out (F,) float64: face_error of every face (the tests' entry point)."""
-    model = np.empty((1, max(1, 6 * min(light_kind.shape[0], MASK_LIGHTS))))
+    model = np.empty((1, model_width(light_kind.shape[0])))
     for f in range(faces.shape[0]):
         out[f] = face_error(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
                             light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye,
@@ -713,7 +714,7 @@ def face_bounds(p, nt, faces, face_material, light_kind, light_vector, shininess
                 scale, cos_thr, eye, masks, bounds, quadratic, over, q):
     """Per face: refine_bound.face_bound (mask, bound, quadratic) and face_over (the tests'
     entry point)."""
-    model = np.empty((1, max(1, 6 * min(light_kind.shape[0], MASK_LIGHTS))))
+    model = np.empty((1, model_width(light_kind.shape[0])))
     for f in range(faces.shape[0]):
         masks[f], bounds[f], quadratic[f] = face_bound(
             p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f], light_kind,
