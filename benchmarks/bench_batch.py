@@ -83,7 +83,7 @@ def scale(teapot, frames, repeats, folder):
         last = json.load(fh)
     busy = {}
     for job in last["jobs"]:
-        busy[job["worker"]] = busy.get(job["worker"], 0.0) + job["timings_ms"]["total"] / 1e3
+        busy[job["worker"]] = busy.get(job["worker"], 0.0) + job["timings"]["total"] / 1e3
     return walls, busy
 
 

@@ -122,7 +122,14 @@ def test_rerun_skips_current_outputs_and_force_renders_again(tmp_path, meshes):
     first = summary_of(tmp_path / "out")
     assert first["counts"] == {"done": 6, "skipped": 0, "failed": 0}
     assert {j["status"] for j in first["jobs"]} == {"done"}
-    assert all(j["timings_ms"]["render"] > 0 for j in first["jobs"])
+    assert all(j["timings"]["render"] > 0 for j in first["jobs"])
+    # Per job: input, settings, output, status, timings (the issue's batch.json keys).
+    for job in first["jobs"]:
+        assert job["input"] == meshes["ball"] and os.path.isfile(job["output"])
+        assert job["settings"] == dict(width=40, height=30, q=0.02, max_depth=None,
+                                       threads=None, cull_backfaces="auto", orbit=3)
+        assert set(job["timings"]) == {"load", "warm", "render", "write", "total"}
+        assert job["timings"]["total"] >= job["timings"]["render"] + job["timings"]["write"]
     # The orbit moves the view: consecutive frames differ, phong differs from gouraud.
     images = pixels(files)
     assert not np.array_equal(images["ball/gouraud_00.png"], images["ball/gouraud_01.png"])
@@ -167,6 +174,129 @@ def test_set_and_scene_flags_reach_every_job(tmp_path, meshes):
             *SIZE)
     assert r.exit_code == 1 and "bogus" in r.output
     assert summary_of(tmp_path / "bad")["counts"]["failed"] == 1
+
+
+def test_one_process_loads_each_mesh_once_warms_once_and_reuses_its_frame_buffer(
+        tmp_path, meshes, monkeypatch):
+    import threading
+
+    import gouraud.api
+    import gouraud.pipeline
+    import gouraud.world
+    from gouraud.batch import run_batch, worker
+
+    monkeypatch.setattr(worker, "_local", threading.local())  # no cache from earlier tests
+    loads, warms, buffers = [], [], []
+    real_load, real_warm, real_render = (gouraud.world.load_mesh, gouraud.api.warm_up,
+                                         gouraud.pipeline.render)
+    monkeypatch.setattr(gouraud.world, "load_mesh", lambda path: loads.append(path) or
+                        real_load(path))
+    monkeypatch.setattr(gouraud.api, "warm_up", lambda scene: warms.append(
+        scene.render.shading) or real_warm(scene))
+
+    def render(scene, world=None, out=None, **kw):
+        buffers.append(out)
+        return real_render(scene, world=world, out=out, **kw)
+
+    monkeypatch.setattr(gouraud.pipeline, "render", render)
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    paths = [mesh_generators.write(str(folder / f"{name}.obj"), open(meshes[name]).read())
+             for name in ("ball", "ring")]
+    # gouraud first, then adaptive: the second mode needs the edge table, not a second read.
+    summary = run_batch(paths, str(tmp_path / "out" / "{stem}_{shading}_{frame}.png"),
+                        ("gouraud", "adaptive"), 3, dict(width=40, height=30))
+    assert summary["counts"] == {"done": 12, "skipped": 0, "failed": 0}
+    assert sorted(loads) == sorted(paths)
+    assert warms == ["gouraud", "adaptive"]
+    assert len(buffers) == 12 and all(b is buffers[0] for b in buffers)
+    assert buffers[0].shape == (30, 40, 3)
+    # Each cached world gives the image a fresh render of that frame gives.
+    monkeypatch.undo()
+    for shading in ("gouraud", "adaptive"):
+        img = gouraud.render(paths[1], shading=shading, width=40, height=30)
+        batch = read_image(tmp_path / "out" / f"ring_{shading}_0.png")
+        assert np.array_equal(np.round(batch * 255).astype(np.uint8), img.srgb8), shading
+
+
+def _bbox_centre(obj_path):
+    """Bounding-box centre of an OBJ's vertices, read with numpy (not the renderer's loader)."""
+    with open(obj_path) as fh:
+        v = np.array([line.split()[1:4] for line in fh if line.startswith("v ")], float)
+    return (v.min(axis=0) + v.max(axis=0)) / 2
+
+
+def test_orbit_of_a_mesh_turns_about_up_around_the_framed_object(tmp_path, meshes):
+    import dataclasses
+
+    from gouraud.api import flag_settings, load_input, with_overrides
+    from gouraud.io.image import to_8bit
+    from gouraud.pipeline import render
+    from gouraud.world import frame_camera, load_world
+
+    r = run(meshes["ring"], "-o", tmp_path / "{frame}.png", "--orbit", 6, "--shading", "phong",
+            "--up", "+z", *SIZE)
+    assert r.exit_code == 0, r.output
+    scene = with_overrides(load_input(meshes["ring"], flag_settings(up="+z")), width=40,
+                           height=30)
+    framed = frame_camera(scene, load_world(scene, []))
+    np.testing.assert_allclose(framed.target, _bbox_centre(meshes["ring"]), atol=1e-9)
+    assert framed.up == (0.0, 0.0, 1.0)
+    v = np.subtract(framed.eye, framed.target)
+    for frame in (1, 3, 4):
+        eye = _quaternion_turn(v, framed.up, 2 * math.pi * frame / 6) + framed.target
+        # The key light stays where frame 0's framing put it: only the camera turns.
+        view = dataclasses.replace(with_overrides(scene, shading="phong"),
+                                   camera=dataclasses.replace(framed, eye=tuple(eye)))
+        expected = to_8bit(render(view).image)
+        batch = np.round(read_image(tmp_path / f"{frame}.png") * 255)
+        assert np.abs(batch - expected).max() <= 1, frame
+
+
+def test_orbit_of_a_scene_file_turns_about_its_up_around_its_target(tmp_path, meshes):
+    import gouraud
+    from gouraud.types import Camera
+
+    scene = tmp_path / "tilted.toml"
+    scene.write_text(f"""
+[image]
+width = 40
+height = 30
+[camera]
+eye = [2.5, -3.0, 1.5]
+target = [0.2, 0.1, -0.1]
+up = [0.0, 0.3, 1.0]
+fov_y = 45.0
+near = 0.5
+far = 20.0
+[[lights]]
+type = "point"
+position = [1.0, -2.0, 3.0]
+[[objects]]
+mesh = "{meshes['ring']}"
+""")
+    r = run(scene, "-o", tmp_path / "out" / "{stem}_{frame}.png", "--orbit", 5, "--shading",
+            "adaptive")
+    assert r.exit_code == 0, r.output
+    target, up = np.array([0.2, 0.1, -0.1]), np.array([0.0, 0.3, 1.0])
+    v = np.array([2.5, -3.0, 1.5]) - target
+    for frame in range(5):
+        eye = _quaternion_turn(v, up, 2 * math.pi * frame / 5) + target
+        img = gouraud.render(str(scene), shading="adaptive", camera=Camera(
+            tuple(eye), tuple(target), tuple(up), 45.0, 0.5, 20.0))
+        batch = np.round(read_image(tmp_path / "out" / f"tilted_{frame}.png") * 255)
+        assert np.abs(batch.astype(int) - img.srgb8).max() <= 1, frame
+
+
+def test_a_glob_on_the_command_line_takes_every_match(tmp_path, meshes):
+    folder = os.path.dirname(meshes["ball"])
+    r = run(os.path.join(folder, "[br]*g.obj"), os.path.join(folder, "b*l.obj"),
+            os.path.join(folder, "nothing*.obj"), "-o", tmp_path / "{stem}.png", *SIZE)
+    assert r.exit_code == 1, r.output  # the glob that matches nothing fails its one job
+    assert sorted(os.path.basename(f) for f in outputs(tmp_path)) == ["ball.png", "ring.png"]
+    summary = summary_of(tmp_path)
+    assert summary["counts"] == {"done": 2, "skipped": 0, "failed": 1}
+    assert summary["inputs_failed"][0]["error"].endswith("nothing*.obj: no file matches")
 
 
 def test_a_broken_input_fails_its_jobs_and_the_batch_goes_on(tmp_path, meshes):

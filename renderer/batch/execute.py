@@ -3,6 +3,7 @@ cluster. Each yields the jobs' records (worker.render_job) as they finish."""
 import os
 
 from ..errors import UserError
+from .jobs import job_record
 from .worker import render_job
 
 # Times a local worker pool is restarted after a worker process died (its jobs are re-run).
@@ -78,7 +79,4 @@ def run_dask(jobs, address):
 
 
 def _lost(job, why):
-    return dict(index=job.index, input=job.input, shading=job.scene.render.shading,
-                frame=job.frame, output=job.output, digest=job.digest, status="failed",
-                error=f"{job.input}: not rendered: {why}", warnings=[], worker=None,
-                timings_ms={})
+    return job_record(job, "failed", error=f"{job.input}: not rendered: {why}")

@@ -233,6 +233,21 @@ def build_jobs(specs, template):
     return jobs, failed
 
 
+def job_record(job, status, **fields):
+    """A job's entry in batch.json: input, shading, frame, settings (what the job rendered with:
+    size, q, max_depth, threads, culling, orbit frame count), output, digest, status, error,
+    warnings, worker (host:pid) and timings (stage: ms); fields fills in the rest."""
+    render = job.scene.render
+    record = dict(index=job.index, input=job.input, shading=render.shading, frame=job.frame,
+                  settings=dict(width=job.scene.width, height=job.scene.height, q=render.q,
+                                max_depth=render.max_depth, threads=render.threads,
+                                cull_backfaces=render.cull_backfaces, orbit=job.frames),
+                  output=job.output, digest=job.digest, status=status, error=None,
+                  warnings=[], worker=None, timings={})
+    record.update(fields)
+    return record
+
+
 def _with_tables(scene, tables, where):
     from ..io.scene import scene_tables_changes
 

@@ -8,7 +8,7 @@ import time
 from ..errors import UserError
 from ..io.atomic import write_json
 from . import execute
-from .jobs import build_jobs, check_template, expand_inputs, template_root
+from .jobs import build_jobs, check_template, expand_inputs, job_record, template_root
 from .journal import Journal
 
 SUMMARY_NAME = "batch.json"
@@ -45,10 +45,7 @@ def run_batch(inputs, template, shadings=(), orbit=None, settings=None, workers=
     todo = []
     for job in jobs:
         if not force and journal.is_current(job.output, job.digest):
-            records[job.index] = dict(index=job.index, input=job.input,
-                                      shading=job.scene.render.shading, frame=job.frame,
-                                      output=job.output, digest=job.digest, status="skipped",
-                                      error=None, warnings=[], worker=None, timings_ms={})
+            records[job.index] = job_record(job, "skipped")
         else:
             todo.append(job)
     if on_start:

@@ -11,9 +11,10 @@ import numpy as np
 
 from ..errors import UserError
 from ..modes import MODES
+from .jobs import job_record, orbit_camera
 
-# Worlds (meshes placed in one world-space mesh, with the adaptive edge table) kept per process:
-# an orbit's frames and a mesh's shading modes reuse one load.
+# Worlds (meshes placed in one world-space mesh, with and without the adaptive edge table) kept
+# per process: an orbit's frames and a mesh's shading modes reuse one load.
 WORLDS_KEPT = 4
 
 _local = threading.local()  # per thread: a Dask worker may run several tasks at once
@@ -21,7 +22,8 @@ _local = threading.local()  # per thread: a Dask worker may run several tasks at
 
 def _state():
     if not hasattr(_local, "worlds"):
-        _local.worlds = collections.OrderedDict()   # key -> (WorldMesh | UserError, warnings)
+        # key -> ({needs edge table: WorldMesh} | UserError, warnings)
+        _local.worlds = collections.OrderedDict()
         _local.warmed = set()
         _local.buffers = {}                          # (height, width) -> (H, W, 3) float32
     return _local
@@ -33,7 +35,6 @@ def render_frame(job):
     from ..api import set_threads, warm_up
     from ..pipeline import render
     from ..world import frame_camera
-    from .jobs import orbit_camera
 
     state = _state()
     timings = {}
@@ -66,9 +67,7 @@ def render_job(job):
     from ..api import write_outputs
 
     t_start = time.perf_counter()
-    record = dict(index=job.index, input=job.input, shading=job.scene.render.shading,
-                  frame=job.frame, output=job.output, digest=job.digest, status="done",
-                  error=None, warnings=[], worker=f"{socket.gethostname()}:{os.getpid()}")
+    record = job_record(job, "done", worker=f"{socket.gethostname()}:{os.getpid()}")
     try:
         result, timings, warnings = render_frame(job)
         os.makedirs(os.path.dirname(job.output), exist_ok=True)
@@ -87,30 +86,37 @@ def render_job(job):
                                              f"{type(exc).__name__}: {exc}")
         timings = {}
     timings["total"] = (time.perf_counter() - t_start) * 1e3
-    record["timings_ms"] = {k: round(v, 3) for k, v in timings.items()}
+    record["timings"] = {k: round(v, 3) for k, v in timings.items()}
     return record
 
 
 def _world(state, scene):
-    """(WorldMesh, load warnings) for the scene's objects, from this process's cache; a failed
-    load is cached too (its UserError raised again), so a broken mesh is read once."""
-    from ..world import load_world
+    """(WorldMesh, load warnings) for the scene's objects, from this process's cache: the files
+    are read once whatever the modes (a mode that needs the adaptive edge table gets it built
+    once from the loaded world). A failed load is cached too (its UserError raised again), so a
+    broken mesh is read once."""
+    from ..world import load_world, with_edge_table
 
-    key = (scene.objects, MODES[scene.render.shading].edge_table, _stats(scene))
+    key = (scene.objects, _stats(scene))
+    needs_edges = MODES[scene.render.shading].edge_table
     if key not in state.worlds:
         warnings = []
         try:
-            world = load_world(scene, warnings)
+            loaded = {needs_edges: load_world(scene, warnings)}
         except UserError as exc:
-            world = exc
-        state.worlds[key] = (world, warnings)
+            loaded = exc
+        state.worlds[key] = (loaded, warnings)
         while len(state.worlds) > WORLDS_KEPT:
             state.worlds.popitem(last=False)
     state.worlds.move_to_end(key)
-    world, warnings = state.worlds[key]
-    if isinstance(world, UserError):
-        raise UserError(str(world))
-    return world, list(warnings)
+    loaded, warnings = state.worlds[key]
+    if isinstance(loaded, UserError):
+        raise UserError(str(loaded))
+    if needs_edges not in loaded:
+        other = loaded[not needs_edges]
+        # Exactly what load_world gives for this mode: the table added, or left out.
+        loaded[needs_edges] = with_edge_table(other) if needs_edges else other._replace(edges=None)
+    return loaded[needs_edges], list(warnings)
 
 
 def _stats(scene):
