@@ -22,6 +22,9 @@ from tests.render_helpers import read_image
 
 # Bound on starting a scheduler and its workers, and on any one batch on the cluster (s).
 CLUSTER_START_S = 90
+# A cluster is stopped this long after it started, whatever its tests are doing: a batch that
+# would hang then fails (its jobs report the lost scheduler) instead of holding up the suite.
+CLUSTER_LIFE_S = 600
 SIZE = ("--width", "40", "--height", "30")
 
 
@@ -299,6 +302,54 @@ def test_a_glob_on_the_command_line_takes_every_match(tmp_path, meshes):
     assert summary["inputs_failed"][0]["error"].endswith("nothing*.obj: no file matches")
 
 
+# The command under a wrapper of click.progressbar that reports its show_eta, so the test sees
+# the ETA is asked for without waiting the second click takes to estimate one.
+_REPORT_BAR = """import sys, click
+real = click.progressbar
+def bar(*args, **kwargs):
+    print(f"[bar show_eta={kwargs.get('show_eta')}]", file=sys.stderr)
+    return real(*args, **kwargs)
+click.progressbar = bar
+from gouraud_cli.main import main
+sys.argv[0] = "gouraud"
+main()
+"""
+
+
+def _batch_on_a_terminal(*args):
+    """stderr of `gouraud batch ARGS` run with its stderr on a pseudo-terminal."""
+    import pty  # noqa: F401  (POSIX only, as the terminal check is)
+
+    master, slave = os.openpty()
+    proc = subprocess.Popen([sys.executable, "-c", _REPORT_BAR, "batch", *map(str, args)],
+                            stdout=subprocess.DEVNULL, stderr=slave, stdin=subprocess.DEVNULL)
+    os.close(slave)
+    out = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the command exited and closed the terminal
+            break
+        if not chunk:
+            break
+        out += chunk
+    os.close(master)
+    assert proc.wait(timeout=120) == 0, out
+    return out.decode()
+
+
+def test_progress_bar_with_eta_on_a_terminal_only(tmp_path, meshes):
+    args = (meshes["ball"], "-o", tmp_path / "{frame}.png", "--orbit", 4, *SIZE)
+    shown = _batch_on_a_terminal(*args, "--force")
+    assert "[bar show_eta=True]" in shown
+    for done in range(5):
+        assert f" {done}/4" in shown  # click's bar, redrawn as each job finishes
+    assert "batch: 4 done, 0 skipped, 0 failed" in shown
+    r = run(*args, "--force")  # CliRunner's stderr is not a terminal: no bar
+    assert r.exit_code == 0 and "/4" not in r.output and "[#" not in r.output
+    assert "batch" not in [line.strip() for line in r.output.splitlines()]  # nor its label
+
+
 def test_a_broken_input_fails_its_jobs_and_the_batch_goes_on(tmp_path, meshes):
     bad_scene = tmp_path / "bad.toml"
     bad_scene.write_text("[image]\nwidht = 3\n")
@@ -430,7 +481,10 @@ def test_movie_holds_the_orbit_frames(tmp_path, meshes):
 @contextlib.contextmanager
 def dask_cluster(folder, workers=2):
     """A scheduler and `workers` worker processes (1 thread each, no nanny, so a killed worker
-    stays dead) on 127.0.0.1; yields (address, {worker address: pid}); stops them all."""
+    stays dead) on 127.0.0.1, stopped after CLUSTER_LIFE_S at the latest; yields (address,
+    {worker address: pid}, scheduler process); stops them all."""
+    import threading
+
     distributed = pytest.importorskip("distributed")
     scheduler_file = os.path.join(folder, "scheduler.json")
     env = dict(os.environ, OMP_WAIT_POLICY="PASSIVE")
@@ -438,6 +492,15 @@ def dask_cluster(folder, workers=2):
                                "--port", "0", "--no-dashboard", "--scheduler-file",
                                scheduler_file], env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)]
+
+    def stop():
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+
+    watchdog = threading.Timer(CLUSTER_LIFE_S, stop)
+    watchdog.daemon = True
+    watchdog.start()
     try:
         deadline = time.monotonic() + CLUSTER_START_S
         while not os.path.exists(scheduler_file) and time.monotonic() < deadline:
@@ -453,10 +516,10 @@ def dask_cluster(folder, workers=2):
             pids = client.run(os.getpid)
             address = client.scheduler.address
         # No other client in this process while a batch runs (two share one event loop badly).
-        yield address, pids
+        yield address, pids, procs[0]
     finally:
-        for p in reversed(procs):
-            p.terminate()
+        watchdog.cancel()
+        stop()
         for p in reversed(procs):
             try:
                 p.wait(timeout=20)
@@ -472,7 +535,7 @@ def cluster(tmp_path_factory):
 
 
 def test_a_dask_cluster_gives_the_local_pixels_and_a_rerun_skips(tmp_path, meshes, cluster):
-    address, _ = cluster
+    address, _, _ = cluster
     args = ("--orbit", 4, "--shading", "gouraud,adaptive", "--threads", 1, *SIZE)
     assert run(meshes["ring"], "-o", tmp_path / "local" / "{shading}_{frame}.png", *args
                ).exit_code == 0
@@ -499,7 +562,7 @@ def test_a_worker_killed_mid_batch_costs_no_frame(tmp_path, meshes):
     local = run_batch([meshes["ring"]], str(tmp_path / "local" / "{frame}.png"),
                       ("adaptive",), frames, settings)
     assert local["counts"]["done"] == frames
-    with dask_cluster(str(tmp_path)) as (address, pids):
+    with dask_cluster(str(tmp_path)) as (address, pids, _):
         killed = []
 
         def on_record(record):
@@ -521,16 +584,44 @@ def test_a_worker_killed_mid_batch_costs_no_frame(tmp_path, meshes):
     _assert_same_pixels(tmp_path / "local", tmp_path / "dask", frames)
 
 
+def test_a_scheduler_lost_mid_batch_fails_the_rest_in_one_line_each(tmp_path, meshes):
+    out = tmp_path / "out"
+    with dask_cluster(str(tmp_path), workers=1) as (address, _, scheduler):
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "gouraud_cli.main", "batch", meshes["ring"], "-o",
+             str(out / "{frame:03d}.png"), "--orbit", "400", "--width", "160", "--height", "120",
+             "--threads", "1", "--scheduler", address], stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + CLUSTER_START_S
+        while not outputs(out) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        scheduler.kill()
+        stdout, stderr = proc.communicate(timeout=CLUSTER_START_S)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr
+    counts = summary_of(out)["counts"]
+    assert counts["done"] >= 1 and counts["failed"] >= 1 and counts["done"] + counts["failed"] == 400
+    lines = stderr.splitlines()
+    assert lines[-1].startswith(f"batch: {counts['done']} done, 0 skipped, {counts['failed']} failed")
+    errors = [line for line in lines if line.strip()][:-1]
+    assert len(errors) == counts["failed"]
+    assert all(line.startswith(f"error: {meshes['ring']}: not rendered: ") for line in errors)
+
+
 def test_scheduler_errors_are_one_line(tmp_path, meshes, monkeypatch):
     from gouraud.batch import execute
 
+    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://x:1",
+            "--workers", 2)
+    assert r.exit_code == 1 and "give one" in r.output
+    with monkeypatch.context() as patch:
+        patch.setitem(sys.modules, "distributed", None)  # as where the extra is absent
+        r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler",
+                "tcp://127.0.0.1:9")
+        assert r.exit_code == 1 and "needs Dask: pip install" in r.output
+    assert "Traceback" not in r.output
+    pytest.importorskip("distributed")  # the rest needs the dask extra
     monkeypatch.setattr(execute, "CONNECT_TIMEOUT", 2)
     r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://127.0.0.1:9")
     assert r.exit_code == 1 and "--scheduler tcp://127.0.0.1:9: cannot connect" in r.output
     assert "Traceback" not in r.output
-    monkeypatch.setitem(sys.modules, "distributed", None)  # as where the extra is absent
-    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://127.0.0.1:9")
-    assert r.exit_code == 1 and "needs Dask: pip install" in r.output
-    r = run(meshes["ball"], "-o", tmp_path / "{stem}.png", "--scheduler", "tcp://x:1",
-            "--workers", 2)
-    assert r.exit_code == 1 and "give one" in r.output

@@ -1,5 +1,6 @@
 """Where a batch's jobs run: in this process, in N local worker processes, or on a Dask
 cluster. Each yields the jobs' records (worker.render_job) as they finish."""
+import contextlib
 import os
 
 from ..errors import UserError
@@ -54,28 +55,49 @@ def run_workers(jobs, workers):
 def run_dask(jobs, address):
     """Jobs as tasks of the Dask cluster at `address` (tcp://host:8786). The workers need this
     package installed and the output folder at the same path. Dask re-runs the tasks of a worker
-    that dies (up to its distributed.scheduler.allowed-failures)."""
+    that dies (up to its distributed.scheduler.allowed-failures); if the scheduler goes away, the
+    jobs not yet done fail with one line each."""
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise UserError("--scheduler needs Dask: pip install 'gouraud-highlight[dask]'") from None
+    with _quiet_dask_logs():
+        try:
+            client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            raise UserError(f"--scheduler {address}: cannot connect ({exc})") from None
+        try:
+            with client.as_current():  # as_completed finds the client through it
+                futures = client.map(render_job, jobs, pure=False,
+                                     key=[f"gouraud-{job.digest}-{job.index}" for job in jobs])
+                by_key = {f.key: job for f, job in zip(futures, jobs)}
+                for future in as_completed(futures):
+                    try:
+                        yield future.result()
+                    except Exception as exc:  # KilledWorker (too many deaths), a lost scheduler
+                        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+                        yield _lost(by_key[future.key], f"{type(exc).__name__}: {first}")
+                    future.release()
+        finally:
+            client.close()
+
+
+@contextlib.contextmanager
+def _quiet_dask_logs():
+    """Dask's client logs a lost scheduler or worker with tracebacks on stderr; the batch reports
+    each job it costs in one line instead."""
+    import logging
+
+    names = ["distributed"] + [n for n in logging.root.manager.loggerDict
+                               if n.startswith("distributed.")]
+    saved = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL + 1)
     try:
-        client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
-        raise UserError(f"--scheduler {address}: cannot connect ({exc})") from None
-    try:
-        with client.as_current():  # as_completed finds the client through it
-            futures = client.map(render_job, jobs, pure=False,
-                                 key=[f"gouraud-{job.digest}-{job.index}" for job in jobs])
-            by_key = {f.key: job for f, job in zip(futures, jobs)}
-            for future in as_completed(futures):
-                try:
-                    yield future.result()
-                except Exception as exc:  # KilledWorker (too many deaths), a lost connection
-                    yield _lost(by_key[future.key], f"{type(exc).__name__}: {exc}")
-                future.release()
+        yield
     finally:
-        client.close()
+        for n, level in saved.items():
+            logging.getLogger(n).setLevel(level)
 
 
 def _lost(job, why):
