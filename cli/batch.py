@@ -39,9 +39,9 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
     --shading mode and --orbit frame to the -o template. Reruns skip outputs that are current."""
     import os
 
-    from gouraud import api
     from gouraud.batch import parse_shadings, run_batch
     from gouraud.errors import UserError
+    from gouraud.io import scene as scene_io  # not gouraud.api: the parent imports no Numba
     from gouraud_cli.main import _exit_now, _fail, _interrupted, _is_command_process
 
     bar = []
@@ -69,7 +69,7 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
         threads = max(1, (os.cpu_count() or 1) // workers)
     try:
         modes = parse_shadings(shadings) if shadings else ()
-        scene_settings = _scene_settings(api, scene_flags, settings)
+        scene_settings = _scene_settings(scene_io, scene_flags, settings)
         summary = run_batch(
             inputs, template, modes, orbit,
             dict(width=width, height=height, threads=threads, q=q, max_depth=max_depth,

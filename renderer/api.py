@@ -9,36 +9,12 @@ from . import __version__
 from .errors import UserError
 from .io.atomic import all_or_nothing, write_json  # noqa: F401  (re-exported for the CLI)
 from .io.image import check_writable, warm_up_encoder, write_image
-from .io.mesh_file import PLAIN_FORMATS, mesh_extensions
+from .io.inputs import load_input  # noqa: F401  (re-exported for the CLI)
 from .jit import on_first_compile  # noqa: F401  (re-exported for the CLI)
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)
 from .warmup import warm_up as warm_up_pipeline
 from .io.scene import (flag_settings, load_scene, parse_setting, scene_for_mesh,  # noqa: F401
                        with_overrides)
-
-# The mesh formats an unknown-extension error names first (trimesh reads more).
-COMMON_MESH = {"obj", "ply", "stl", "off", "glb", "gltf"}
-
-
-def load_input(path, settings=()):
-    """Scene for a scene file (.toml) or a bare mesh file, with settings ((dotted key, value)
-    pairs: io.scene.apply_settings) applied and validated with the scene's own checks."""
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise UserError(f"{path}: no such file")
-    ext = os.path.splitext(path)[1].lower().lstrip(".")
-    if ext == "toml":
-        return load_scene(path, settings)
-    if os.path.isdir(path):
-        raise UserError(f"{path}: is a directory, not a scene or mesh file")
-    # OBJ and PLY are recognised without asking trimesh (importing it costs 0.5 s, and mesh.py
-    # reads plain files of those two itself).
-    known = PLAIN_FORMATS if ext in PLAIN_FORMATS else mesh_extensions()
-    if ext not in known:
-        raise UserError(f"{path}: unknown file type '.{ext}'; give a scene (.toml) or a mesh "
-                        f"({', '.join('.' + e for e in sorted(known) if e in COMMON_MESH)}, ...)")
-    return scene_for_mesh(path, settings)
-
 
 def check_outputs(image_path, stats_path=None, *extra_images):
     """Refuse before rendering if an output cannot be written."""

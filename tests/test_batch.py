@@ -424,6 +424,19 @@ def test_worker_processes_give_the_local_pixels(tmp_path, meshes):
     _assert_same_pixels(tmp_path / "local", tmp_path / "pool", 8)
 
 
+def test_with_workers_the_command_process_imports_no_numba(tmp_path, meshes):
+    # The parent only plans, journals and collects: Numba's import (and the kernels') is for the
+    # workers, whose start-up overlaps the parent's planning.
+    code = ("import sys\nfrom gouraud_cli.main import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit as exc:\n    print('exit', exc.code, 'numba' in sys.modules)\n")
+    proc = subprocess.run([sys.executable, "-c", code, "batch", meshes["ring"], "-o",
+                           str(tmp_path / "{shading}_{frame}.png"), "--orbit", "2", "--shading",
+                           "gouraud,adaptive", "--workers", "2", *SIZE], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.stdout.split() == ["exit", "0", "False"], proc.stderr
+    assert summary_of(tmp_path)["counts"]["done"] == 4
+
+
 def test_a_local_worker_killed_mid_batch_costs_no_frame(tmp_path, meshes):
     from gouraud.batch import run_batch
 
@@ -593,14 +606,16 @@ def test_a_scheduler_lost_mid_batch_fails_the_rest_in_one_line_each(tmp_path, me
              "--threads", "1", "--scheduler", address], stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + CLUSTER_START_S
-        while not outputs(out) and time.monotonic() < deadline and proc.poll() is None:
+        while len(outputs(out)) < 5 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.05)
-        scheduler.kill()
+        scheduler.kill()  # mid-batch: frames are being written, most are still to come
         stdout, stderr = proc.communicate(timeout=CLUSTER_START_S)
     assert proc.returncode == 1, stderr
     assert "Traceback" not in stderr
     counts = summary_of(out)["counts"]
-    assert counts["done"] >= 1 and counts["failed"] >= 1 and counts["done"] + counts["failed"] == 400
+    # A frame written as the scheduler died may not have been reported: then it counts failed
+    # (and is rendered again next time), as the journal does not know it.
+    assert counts["failed"] >= 1 and counts["done"] + counts["failed"] == 400
     lines = stderr.splitlines()
     assert lines[-1].startswith(f"batch: {counts['done']} done, 0 skipped, {counts['failed']} failed")
     errors = [line for line in lines if line.strip()][:-1]

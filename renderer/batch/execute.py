@@ -20,21 +20,41 @@ def run_local(jobs):
 
 
 def _init_worker():
+    import atexit
+
     # As the command does (cli/main.py): idle OpenMP threads must not spin on a shared machine.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    # A worker's results are sent when it exits: skip the interpreter's teardown (freeing
+    # Numba's and LLVM's objects, ~0.2 s), which the pool's shutdown would wait for.
+    atexit.register(os._exit, 0)
+    # What every job imports (numba, the pipeline, the image writer: ~0.7 s), done now, while
+    # the parent is still building the jobs.
+    from .. import api, pipeline  # noqa: F401
 
 
-def run_workers(jobs, workers):
-    """`workers` local processes (spawned: a forked Numba/OpenMP runtime is not safe). A worker
-    that dies costs only its unfinished jobs, which a new pool re-runs."""
+def start_pool(workers):
+    """A pool of `workers` local processes, spawned now (a forked Numba/OpenMP runtime is not
+    safe) so that their start-up overlaps what the caller does before it has jobs for them."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_init_worker)
+    # The pool spawns a process per submitted call while none is idle.
+    for _ in range(workers):
+        pool.submit(int)
+    return pool
+
+
+def run_workers(jobs, workers, pool=None):
+    """`workers` local processes (start_pool; `pool`: one already started, shut down here). A
+    worker that dies costs only its unfinished jobs, which a new pool re-runs."""
+    from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
     pending = {job.index: job for job in jobs}
-    context = multiprocessing.get_context("spawn")
     for attempt in range(POOL_RESTARTS + 1):
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+        pool = pool or start_pool(workers)
         try:
             futures = [pool.submit(render_job, job) for job in pending.values()]
             for future in as_completed(futures):
@@ -48,6 +68,7 @@ def run_workers(jobs, workers):
         finally:
             # On Ctrl-C (or a closed generator) the queued jobs are dropped, not waited for.
             pool.shutdown(wait=True, cancel_futures=True)
+            pool = None
     for job in pending.values():
         yield _lost(job, "a worker process died (and the re-runs too)")
 

@@ -192,7 +192,7 @@ def build_jobs(specs, template):
     """([Job], [Failed]): every (input, shading, frame), with its scene and output. UserError if
     two jobs would write one file."""
     from .. import __version__
-    from ..api import load_input
+    from ..io.inputs import load_input
     from ..io.scene import with_overrides
 
     check_template(template)

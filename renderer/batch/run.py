@@ -30,6 +30,20 @@ def run_batch(inputs, template, shadings=(), orbit=None, settings=None, workers=
         raise UserError("--workers and --scheduler: give one (the cluster has its own workers)")
     check_template(template)
     started = time.time()
+    # Worker processes start first: their start-up overlaps building the jobs.
+    pool = execute.start_pool(workers) if workers is not None else None
+    try:
+        return _run(inputs, template, shadings, orbit, settings, workers, scheduler, force,
+                    movie, fps, on_start, on_record, scene_settings, started, pool)
+    finally:
+        # run_workers shuts the pool down when it is done with it (again here is harmless);
+        # with nothing to render, or after an error, the workers exit without being waited for.
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run(inputs, template, shadings, orbit, settings, workers, scheduler, force, movie, fps,
+         on_start, on_record, scene_settings, started, pool):
     settings = tuple(sorted((k, v) for k, v in (settings or {}).items() if v is not None))
     specs = expand_inputs(inputs, tuple(shadings or ()), orbit, settings, tuple(scene_settings))
     jobs, failed_inputs = build_jobs(specs, template)
@@ -55,7 +69,7 @@ def run_batch(inputs, template, shadings=(), orbit=None, settings=None, workers=
     elif scheduler is not None:
         stream = execute.run_dask(todo, scheduler)
     elif workers is not None:
-        stream = execute.run_workers(todo, workers)
+        stream = execute.run_workers(todo, workers, pool)
     else:
         stream = execute.run_local(todo)
     last_save = time.perf_counter()

@@ -9,7 +9,6 @@ from contextlib import contextmanager
 import numpy as np
 
 from ..errors import UserError
-from ..geometry.mesh import clean_mesh
 
 
 def _file_normals(geometry):
@@ -512,6 +511,8 @@ def load_mesh(path):
     plain = _read_plain(path)
     parts = plain if plain is not None else _parts_trimesh(path, notes)
     positions, normals, faces, albedo = _concatenate(path, parts)
+    from ..geometry.mesh import clean_mesh  # here, so that importing this module loads no Numba
+
     mesh, report = clean_mesh(path, positions, normals, faces, albedo)
     if plain is not None and path.lower().endswith(".obj"):
         # The plain OBJ reader accepts no file naming a material (mtllib / usemtl): nothing to
@@ -559,6 +560,8 @@ def mesh_from_arrays(label, positions, faces, normals=None, colours=None):
                 raise UserError(f"{label}: colours must be finite and >= 0")
             c = np.zeros_like(linear)
     positions, normals, faces, albedo = _concatenate(label, [(v, n, f, c)])
+    from ..geometry.mesh import clean_mesh
+
     return clean_mesh(label, positions, normals, faces, linear if linear is not None else albedo)
 
 
