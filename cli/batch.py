@@ -57,12 +57,14 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
         bar[0].__enter__()
 
     def on_record(record):
+        # On a terminal a message starts below the bar's line; elsewhere there is no bar.
+        lead = "" if isinstance(bar[0], _NoBar) else "\n"
         for line in record["warnings"]:
             if line not in seen_warnings:
                 seen_warnings.add(line)
-                click.echo(f"\nwarning: {line}", err=True)
+                click.echo(f"{lead}warning: {line}", err=True)
         if record["status"] == "failed":
-            click.echo(f"\nerror: {record['error']}", err=True)
+            click.echo(f"{lead}error: {record['error']}", err=True)
         bar[0].update(1)
 
     if threads is None and workers:

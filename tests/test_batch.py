@@ -370,7 +370,8 @@ def test_a_broken_input_fails_its_jobs_and_the_batch_goes_on(tmp_path, meshes):
     errors = {f["input"]: f["error"] for f in summary["inputs_failed"]}
     assert errors[str(tmp_path / "missing.obj")] == f"{tmp_path / 'missing.obj'}: no such file"
     assert "image.widht: unknown key" in errors[str(bad_scene)]
-    # Each error is one line of the command's output.
+    # Each error is one line of the command's output, with no blank lines between (no bar).
+    assert "" not in r.output.splitlines()
     lines = [line for line in r.output.splitlines() if line.startswith("error: ")]
     assert any(meshes["broken"] in line for line in lines)
     assert any("image.widht" in line for line in lines)
