@@ -85,10 +85,11 @@ def scale(teapot, frames, repeats, folder, size=SCALE_SIZE):
 
 
 def scale_figures(runs):
-    """Medians per worker count and the speed-ups the targets read."""
+    """Medians per worker count and the speed-ups the targets read (runs: scale()'s, or its JSON
+    with the counts as strings)."""
     out = {}
     for workers, rs in runs.items():
-        out[workers] = dict(
+        out[int(workers)] = dict(
             wall_s=statistics.median(r["wall_s"] for r in rs),
             elapsed_s=statistics.median(r["elapsed_s"] for r in rs),
             busiest_s=statistics.median(r["busy_s"][0] for r in rs),
