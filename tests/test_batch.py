@@ -149,6 +149,12 @@ def test_rerun_skips_current_outputs_and_force_renders_again(tmp_path, meshes):
     assert summary_of(tmp_path / "out")["counts"]["skipped"] == 6
     r = run(*args, "--q", 0.05, "--force")
     assert summary_of(tmp_path / "out")["counts"]["done"] == 6
+    r = run(*args, "--q", 0.05, "--max-depth", 2)
+    again = summary_of(tmp_path / "out")
+    assert again["counts"]["done"] == 6
+    assert {(j["settings"]["q"], j["settings"]["max_depth"]) for j in again["jobs"]} == {(0.05, 2)}
+    r = run(*args, "--q", 0.05)
+    assert summary_of(tmp_path / "out")["counts"]["done"] == 6
     # An output the journal does not know (or that was removed) is rendered again.
     os.remove(files[0])
     os.remove(tmp_path / "out" / ".gouraud-batch-journal.json")
