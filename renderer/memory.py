@@ -1,5 +1,6 @@
 """Estimate a render's memory before allocating it, and refuse one that cannot fit."""
 import os
+import time
 
 from .errors import UserError
 
@@ -14,8 +15,25 @@ BYTES_PER_TRIANGLE = 360
 BYTES_PER_VERTEX = 128
 
 
-def available_bytes():
-    """MemAvailable from /proc/meminfo, else physical memory, else None (unknown)."""
+# How long a reading of the available memory is reused: a frame's check then costs nothing in
+# a run of frames, and memory seldom changes by a frame's size within it.
+AVAILABLE_REUSE_S = 0.5
+_last_available = (-AVAILABLE_REUSE_S, None)  # (time.monotonic(), bytes)
+
+
+def available_bytes(now=None):
+    """MemAvailable from /proc/meminfo, else physical memory, else None (unknown); a reading
+    less than AVAILABLE_REUSE_S old is reused. now: time.monotonic() (a test's clock)."""
+    global _last_available
+    now = time.monotonic() if now is None else now
+    if now - _last_available[0] < AVAILABLE_REUSE_S:
+        return _last_available[1]
+    _last_available = (now, _read_available_bytes())
+    return _last_available[1]
+
+
+def _read_available_bytes():
+    """available_bytes without the reuse."""
     # One raw read (MemAvailable is the third line): this runs every frame, and reading the
     # file line by line through Python's text layer cost several times as much.
     try:

@@ -1,5 +1,6 @@
 """The render pipeline, stage by stage: load, plan, camera, split (paper / adaptive), light faces
 or vertices, project, rasterize, shade pixels, extra outputs, stats."""
+import functools
 import time
 from contextlib import contextmanager
 
@@ -25,6 +26,25 @@ def _stage(timings, name):
     timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t) * 1e3
 
 
+def _scene_tables(scene):
+    """(EffectPlan before culling, SceneArrays) of a scene: functions of the scene's values
+    alone, so a scene rendered again (frames of an animation, a benchmark, a notebook) reuses
+    them: on an empty frame they were a fifth of the per-frame cost. The arrays are shared
+    between those renders; the stages only read them."""
+    try:
+        return _scene_tables_cached(scene)
+    except TypeError:  # a Scene built in code with unhashable values (numpy arrays)
+        return _scene_tables_of(scene)
+
+
+def _scene_tables_of(scene):
+    plan = plan_effects(scene)
+    return plan, scene_arrays(scene, plan.active_lights)
+
+
+_scene_tables_cached = functools.lru_cache(maxsize=8)(_scene_tables_of)
+
+
 def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
     """RenderResult for a validated Scene. `world` may be passed in to skip loading; meshes:
     {object mesh name: (MeshData, LoadReport)} given in code instead of read from files;
@@ -39,9 +59,9 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
         source = load_world(scene, warnings, meshes) if world is None else world
     with _stage(timings, "prepare"):
         camera = frame_camera(scene, source)
-        plan = plan_effects(scene).with_culling(*backface_culling(scene, source, camera))
+        plan, arrays = _scene_tables(scene)
+        plan = plan.with_culling(*backface_culling(scene, source, camera))
         eye = np.asarray(camera.eye, np.float64)
-        arrays = scene_arrays(scene, plan.active_lights)
     world, split = source, None
     if plan.split_objects:
         with _stage(timings, "split"):

@@ -1,5 +1,6 @@
 """The scene as arrays: its objects placed in one world-space mesh, its materials and lights as
 the kernels take them, the camera that frames it and the projection to clip space."""
+import functools
 import os
 
 import numpy as np
@@ -100,6 +101,18 @@ def frame_camera(scene, world):
 
 def clip_positions(camera, aspect, positions):
     """(V, 4) float64 clip-space positions of world positions (V, 3) seen by camera."""
-    clip_from_world = (cam.clip_from_view(camera.fov_y, aspect, camera.near, camera.far)
-                       @ cam.view_from_world(camera.eye, camera.target, camera.up))
-    return to_clip(clip_from_world, positions)
+    try:
+        matrix = _clip_from_world_cached(camera, aspect)
+    except TypeError:  # a Camera built in code with unhashable values (numpy arrays)
+        matrix = _clip_from_world(camera, aspect)
+    return to_clip(matrix, positions)
+
+
+def _clip_from_world(camera, aspect):
+    return (cam.clip_from_view(camera.fov_y, aspect, camera.near, camera.far)
+            @ cam.view_from_world(camera.eye, camera.target, camera.up))
+
+
+# A camera seen again (every frame of a still view) reuses its matrix: on an empty frame its
+# small numpy calls were a tenth of the per-frame cost. Read only (to_clip).
+_clip_from_world_cached = functools.lru_cache(maxsize=8)(_clip_from_world)

@@ -309,3 +309,17 @@ def test_available_bytes_reads_memavailable():
         kib = [int(line.split()[1]) for line in fh if line.startswith("MemAvailable:")]
     got = available_bytes()
     assert kib and abs(got - kib[0] * 1024) < 64 * 2**20  # memory moves between the two reads
+
+
+def test_available_bytes_reuses_a_recent_reading(monkeypatch):
+    # Within AVAILABLE_REUSE_S a reading is reused (the per-frame check costs nothing in a run
+    # of frames); after it, memory is read again.
+    from gouraud import memory
+
+    reads = []
+    monkeypatch.setattr(memory, "_read_available_bytes", lambda: reads.append(1) or len(reads))
+    monkeypatch.setattr(memory, "_last_available", (-memory.AVAILABLE_REUSE_S, None))
+    assert memory.available_bytes(now=100.0) == 1
+    assert memory.available_bytes(now=100.0 + 0.9 * memory.AVAILABLE_REUSE_S) == 1
+    assert memory.available_bytes(now=100.0 + 1.1 * memory.AVAILABLE_REUSE_S) == 2
+    assert len(reads) == 2

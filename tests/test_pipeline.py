@@ -54,3 +54,43 @@ def test_hybrid_equals_gouraud_where_nothing_is_flagged_and_phong_like_where_it_
     np.testing.assert_array_equal(h.image[unflagged], g.image[unflagged])
     # The highlight lies on flagged faces: hybrid shows Phong's peak there, Gouraud does not.
     assert h.image.max() >= PEAK_RECOVERY * p.image.max() > g.image.max()
+
+
+@pytest.mark.parametrize("mode", ["gouraud", "adaptive", "phong", "hybrid"])
+def test_scenes_rendered_again_reuse_unchanged_tables(mode):
+    # A scene's plan and material/light tables are reused across renders (pipeline
+    # _scene_tables): after renders of the scene and of a different one, the tables must still
+    # equal freshly built ones (no stage wrote into them), the images must repeat exactly, and
+    # the other scene must not get the first one's tables.
+    from dataclasses import replace
+
+    from gouraud.pipeline import _scene_tables
+    from gouraud.plan import plan_effects
+    from gouraud.world import scene_arrays
+
+    scene = with_overrides(load_scene(f"{SCENES}/torus.toml"), width=96, height=72, shading=mode)
+    red = replace(scene, lights=tuple(replace(l, color=(1.0, 0.2, 0.2)) for l in scene.lights))
+    first = render(scene).image
+    other = render(red).image
+    again = render(scene).image
+    np.testing.assert_array_equal(first, again)
+    assert np.abs(other - first).max() > 0.05
+    plan, arrays = _scene_tables(scene)
+    assert plan == plan_effects(scene)
+    for cached, fresh in zip(arrays, scene_arrays(scene, plan.active_lights)):
+        np.testing.assert_array_equal(cached, fresh)
+
+
+def test_scene_with_array_values_renders_as_with_tuples():
+    # Scenes and cameras built in code may hold numpy arrays (unhashable): the per-scene caches
+    # fall back to building the tables each time, with the same image.
+    from dataclasses import replace
+
+    from gouraud.world import frame_camera, load_world
+
+    scene = with_overrides(load_scene(f"{SCENES}/lowpoly_sphere.toml"), width=64, height=48)
+    cam = frame_camera(scene, load_world(scene, []))
+    as_tuples = replace(scene, camera=cam)
+    as_arrays = replace(scene, camera=replace(cam, eye=np.asarray(cam.eye)),
+                        ambient=np.asarray(scene.ambient))
+    np.testing.assert_array_equal(render(as_tuples).image, render(as_arrays).image)
