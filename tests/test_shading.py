@@ -89,3 +89,24 @@ def test_oriented_face_normals_match_numpy(rng):
     ref[flip] *= -1
     np.testing.assert_allclose(out, ref, atol=FLOAT64_ATOL)
     assert (out[0] == 0).all()
+
+
+def test_specular_cutoffs_match_their_definition():
+    # Per material: the cosine c with max(ks * spec * radiance) * c^n = SPECULAR_FLOOR (a
+    # numpy statement of the definition), -inf for n = 0, 2 where even c = 1 stays below it.
+    from gouraud.kernels.lighting import (LIGHT_RADIANCE, MAT_KS, MAT_SHININESS, MAT_SPECULAR,
+                                          SPECULAR_FLOOR, specular_cutoffs)
+
+    rng = np.random.default_rng(7)
+    for n_mat, n_light in ((1, 1), (5, 3), (4, 0), (3, 8)):
+        mat = rng.random((n_mat, 11))
+        mat[:, MAT_SHININESS] = rng.choice([0.0, 1.0, 64.0, 400.0], n_mat)
+        mat[0, MAT_KS] = 1e-9  # a term never visible
+        light = rng.random((n_light, 7))
+        peak = (mat[:, MAT_KS] * mat[:, MAT_SPECULAR:MAT_SPECULAR + 3].max(axis=1)
+                * (light[:, LIGHT_RADIANCE:LIGHT_RADIANCE + 3].max() if n_light else 0.0))
+        with np.errstate(divide="ignore"):
+            want = np.where(peak <= SPECULAR_FLOOR, 2.0,
+                            (SPECULAR_FLOOR / peak) ** (1.0 / mat[:, MAT_SHININESS]))
+        want[mat[:, MAT_SHININESS] == 0.0] = -np.inf
+        np.testing.assert_array_equal(specular_cutoffs(mat, light), want)

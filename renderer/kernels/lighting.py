@@ -84,14 +84,17 @@ def specular_cutoffs(mat, light):
     """(M,) float64: per material, the cosine below which ks * specular_color * radiance *
     cos^n < SPECULAR_FLOOR for every light, so lighting may skip the power; -inf where nothing
     may be skipped (n = 0: cos^0 = 1), 2 where the term is never visible."""
-    peak = (mat[:, MAT_KS] * mat[:, MAT_SPECULAR:MAT_SPECULAR + 3].max(axis=1)
-            * (light[:, LIGHT_RADIANCE:LIGHT_RADIANCE + 3].max() if len(light) else 0.0))
+    # Plain floats: the tables have a few rows, and numpy's per-call costs on them were most of
+    # an empty frame's shading set-up. The same operations in the same order as numpy's.
+    radiance = max((max(row[LIGHT_RADIANCE:LIGHT_RADIANCE + 3]) for row in light.tolist()),
+                   default=0.0)
     out = np.full(len(mat), -np.inf)
-    for m in range(len(out)):
-        n = mat[m, MAT_SHININESS]
+    for m, row in enumerate(mat.tolist()):
+        n = row[MAT_SHININESS]
         if n == 0.0:
             continue
-        out[m] = 2.0 if peak[m] <= SPECULAR_FLOOR else (SPECULAR_FLOOR / peak[m]) ** (1.0 / n)
+        peak = row[MAT_KS] * max(row[MAT_SPECULAR:MAT_SPECULAR + 3]) * radiance
+        out[m] = 2.0 if peak <= SPECULAR_FLOOR else (SPECULAR_FLOOR / peak) ** (1.0 / n)
     return out
 
 
