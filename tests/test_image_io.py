@@ -1,4 +1,4 @@
-"""The 8-bit sRGB encode: the threshold kernel against the float64 numpy twin (tests/naive.py)."""
+"""The 8-bit sRGB encode: the bucket-table kernel against the float64 numpy twin (tests/naive.py)."""
 import numpy as np
 import pytest
 
@@ -94,3 +94,21 @@ def test_png_of_a_render_decodes_to_its_pixels(tmp_path):
     np.testing.assert_array_equal(decoded, expected)
     assert b"sRGB" in path.read_bytes()[:256]  # the sRGB chunk, before the image data
     assert "srgb" in colour_space.lower()
+
+
+def test_bucket_table_holds_each_threshold_once():
+    # Rebuilt from the table, the thresholds come back: each bucket's base plus its step.
+    t = _thresholds()
+    base, step = image_io._BUCKETS_F32
+    has_step = step != np.iinfo(np.int32).max
+    inside = step[has_step]
+    # A bucket starting one code above where the previous one ended starts at a threshold.
+    b = base[:-1].astype(int)
+    at_start = np.flatnonzero(b[1:] - b[:-1] - has_step[:-2] == 1) + 1
+    rebuilt = np.sort(np.concatenate([inside, at_start << image_io.BUCKET_SHIFT]))
+    np.testing.assert_array_equal(rebuilt, t[:255].view(np.int32))
+    # Two thresholds in one bucket cannot be expressed: the builder refuses them.
+    fake = np.array(t)
+    fake[1] = np.nextafter(fake[0], np.float32(1))
+    with pytest.raises(AssertionError):
+        image_io._buckets(np.sort(fake[:255]).astype(np.float32))

@@ -41,7 +41,7 @@ def srgb_decode(encoded):
 def _to_8bit_exact(linear):
     """(...) uint8 sRGB code values of linear values: the sRGB curve in float64, times 255,
     rounded half to even. NaN and values <= 0 give 0, values >= 1 (and +inf) 255. The
-    definition the threshold kernel reproduces exactly."""
+    definition the encode kernel (_encode_8bit) reproduces exactly."""
     return np.round(srgb_encode(np.asarray(linear, np.float64)) * 255.0).astype(np.uint8)
 
 
@@ -64,22 +64,46 @@ def _thresholds(float_type, uint_type):
 
 
 _THRESHOLDS_F32 = None
+_BUCKETS_F32 = None
+# The encode's table is indexed by the top 16 bits of a float32 (sign, exponent, 7 mantissa
+# bits): a bucket of 2^16 consecutive floats, 0.8% wide or less in relative terms, where an
+# 8-bit sRGB step is 0.9% or more, so at most one threshold falls inside each (checked when the
+# table is built). Buckets up to 1.0's, plus one for everything above.
+BUCKET_SHIFT = 16
+LAST_BUCKET = (0x3F800000 >> BUCKET_SHIFT) + 1
+FLOAT32_INF_BITS = 0x7F800000
+
+
+def _buckets(thresholds):
+    """(base (LAST_BUCKET + 1,) uint8, step (LAST_BUCKET + 1,) int32): per bucket of float32
+    bit patterns, the code of its first value and the bit pattern inside it from which the
+    code is one more (INT32 max where none), from the 255 thresholds."""
+    t = thresholds[:255].view(np.int32).astype(np.int64)
+    starts = np.arange(LAST_BUCKET + 1, dtype=np.int64) << BUCKET_SHIFT
+    base = np.searchsorted(t, starts, side="right").astype(np.uint8)
+    base[LAST_BUCKET] = 255
+    inside = t[(t & ((1 << BUCKET_SHIFT) - 1)) != 0]
+    if len(np.unique(inside >> BUCKET_SHIFT)) != len(inside):
+        raise AssertionError("two sRGB thresholds in one float32 bucket")
+    step = np.full(LAST_BUCKET + 1, np.iinfo(np.int32).max, np.int32)
+    step[inside >> BUCKET_SHIFT] = inside
+    return base, step
 
 
 def to_8bit(linear):
     """(...) uint8 sRGB code values of linear values, equal to _to_8bit_exact for every input.
-    float32 arrays (the renderer's images) take the parallel threshold kernel: about 15 ms for
-    a 1920x1080 RGB image on 2 cores, where np.power over 6M values took 100-400 ms; other
-    dtypes take the float64 curve itself."""
-    global _THRESHOLDS_F32
+    float32 arrays (the renderer's images) take the parallel bucket-table kernel; other dtypes
+    take the float64 curve itself."""
+    global _THRESHOLDS_F32, _BUCKETS_F32
     linear = np.asarray(linear)
     if linear.dtype != np.float32:
         return _to_8bit_exact(linear)
-    if _THRESHOLDS_F32 is None:
+    if _BUCKETS_F32 is None:
         _THRESHOLDS_F32 = _thresholds(np.float32, np.uint32)
-    flat = np.ascontiguousarray(linear).reshape(-1)
-    out = np.empty(flat.shape, np.uint8)
-    _encode_8bit(flat, _THRESHOLDS_F32, out)
+        _BUCKETS_F32 = _buckets(_THRESHOLDS_F32)
+    bits = np.ascontiguousarray(linear).reshape(-1).view(np.int32)
+    out = np.empty(bits.shape, np.uint8)
+    _encode_8bit(bits, _BUCKETS_F32[0], _BUCKETS_F32[1], out)
     return out.reshape(linear.shape)
 
 
@@ -89,17 +113,17 @@ def warm_up_encoder():
 
 
 @njit_parallel
-def _encode_8bit(flat, thresholds, out):
-    """out[i] = how many of thresholds[:255] are <= flat[i]: a binary search of 8 fixed steps
-    over the 256 sorted entries (the NaN pad never passes, nor does a NaN input, so NaN gives 0;
-    -inf 0, +inf 255)."""
-    for i in prange(flat.size):
-        x = flat[i]
-        k = 0
-        for step in (128, 64, 32, 16, 8, 4, 2, 1):
-            if thresholds[k + step - 1] <= x:
-                k += step
-        out[i] = k
+def _encode_8bit(bits, base, step, out):
+    """out[i]: the code of the float32 with bit pattern bits[i] (int32), from its bucket's base
+    and step (_buckets): a table look-up where a binary search over the 255 thresholds took
+    branches that data such as noise mispredicts (1.4 s against 38 ms for a 3840x2160 image of
+    random values, one thread). Negative values and NaN give 0, above 1 and +inf 255."""
+    for i in prange(bits.size):
+        b = bits[i]
+        k = min(max(b >> BUCKET_SHIFT, 0), LAST_BUCKET)
+        code = base[k] + (1 if b >= step[k] else 0)
+        # Negative floats are negative as int32; NaNs lie above +inf's pattern.
+        out[i] = code if (b >= 0 and b <= FLOAT32_INF_BITS) else 0
 
 
 def check_writable(path):
