@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import njit
+from ..jit import njit, njit_inline
 from ..modes import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG  # noqa: F401
 from .lighting import (LIGHT_RADIANCE, MAT_ALBEDO, MAT_CUTOFF, MAT_KA, MAT_KD, MAT_KS,
                        MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway_cosine,
@@ -223,6 +223,19 @@ def write_pixels(n, xy, rgb, out):
     return bad
 
 
+@njit_inline
+def _plane_at(planes, t, c, x, y):
+    """Plane c of raster triangle t at pixel (x, y): an attribute plane's A, whose attribute
+    there is A / W (attributes.py; _over_w)."""
+    return planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y
+
+
+@njit_inline
+def _over_w(w_plane, t, x, y):
+    """1 / W at pixel (x, y) of raster triangle t (W: row 2 of w_plane, raster.Triangles)."""
+    return 1.0 / _plane_at(w_plane, t, 2, x, y)
+
+
 @njit
 def plane_colours(n, xy, tri, w_plane, planes, rgb):
     """rgb (3, >= n): colours from the triangles' colour planes (attributes.colour_planes)."""
@@ -230,9 +243,9 @@ def plane_colours(n, xy, tri, w_plane, planes, rgb):
         t = tri[k]
         x = np.float64(xy[0, k])
         y = np.float64(xy[1, k])
-        inv = 1.0 / (w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y)
+        inv = _over_w(w_plane, t, x, y)
         for c in range(3):
-            rgb[c, k] = (planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y) * inv
+            rgb[c, k] = _plane_at(planes, t, c, x, y) * inv
 
 
 @njit
@@ -244,13 +257,13 @@ def phong_inputs(n, xy, tri, w_plane, planes, eye, view, nrm):
         t = tri[k]
         x = np.float64(xy[0, k])
         y = np.float64(xy[1, k])
-        inv = 1.0 / (w_plane[t, 2, 0] + w_plane[t, 2, 1] * x + w_plane[t, 2, 2] * y)
+        inv = _over_w(w_plane, t, x, y)
         for c in range(3):
-            view[c, k] = (planes[t, c, 0] + planes[t, c, 1] * x + planes[t, c, 2] * y) * inv
+            view[c, k] = _plane_at(planes, t, c, x, y) * inv
         # W > 0, so the normal plane's value has the interpolated normal's direction.
-        nx = planes[t, 3, 0] + planes[t, 3, 1] * x + planes[t, 3, 2] * y
-        ny = planes[t, 4, 0] + planes[t, 4, 1] * x + planes[t, 4, 2] * y
-        nz = planes[t, 5, 0] + planes[t, 5, 1] * x + planes[t, 5, 2] * y
+        nx = _plane_at(planes, t, 3, x, y)
+        ny = _plane_at(planes, t, 4, x, y)
+        nz = _plane_at(planes, t, 5, x, y)
         d = np.sqrt(nx * nx + ny * ny + nz * nz)
         if d > 1e-300 and d < np.inf:
             nrm[0, k] = nx / d

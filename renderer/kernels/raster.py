@@ -191,6 +191,20 @@ SETUP_CHUNK = 4096
 
 
 @njit
+def _clipped_face(clip_pos, faces, f):
+    """(n, polygon (MAX_POLY, 4), source barycentrics (MAX_POLY, 3)): face f clipped
+    (clip.clip_polygon), n corners."""
+    c = np.empty((3, 4))
+    for i in range(3):
+        for k in range(4):
+            c[i, k] = clip_pos[faces[f, i], k]
+    poly = np.empty((MAX_POLY, 4))
+    bary = np.empty((MAX_POLY, 3))
+    n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
+    return n, poly, bary
+
+
+@njit
 def _count_range(f0, f1, clip_pos, proj, outcode, faces, width, height, cull_back, counts,
                  clipped):
     for f in range(f0, f1):
@@ -201,13 +215,7 @@ def _count_range(f0, f1, clip_pos, proj, outcode, faces, width, height, cull_bac
             continue  # wholly outside one plane (or wholly off-screen)
         if (outcode[i0] | outcode[i1] | outcode[i2]) & OUT_CLIP:
             clipped[f] = True
-            c = np.empty((3, 4))
-            for i in range(3):
-                for k in range(4):
-                    c[i, k] = clip_pos[faces[f, i], k]
-            poly = np.empty((MAX_POLY, 4))
-            bary = np.empty((MAX_POLY, 3))
-            n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
+            n, _, _ = _clipped_face(clip_pos, faces, f)
             counts[f] = max(n - 2, 0)
             continue
         x0, y0 = proj[i0, 0], proj[i0, 1]
@@ -244,13 +252,7 @@ def _fill_range(f0, f1, clip_pos, proj, faces, width, height, counts, clipped, o
                    _vertex(proj, faces[f, 1]),
                    _vertex(proj, faces[f, 2]), f, -1, width, height)
             continue
-        c = np.empty((3, 4))
-        for i in range(3):
-            for k in range(4):
-                c[i, k] = clip_pos[faces[f, i], k]
-        poly = np.empty((MAX_POLY, 4))
-        bary = np.empty((MAX_POLY, 3))
-        n = clip_polygon(c, poly, bary, np.empty((MAX_POLY, 4)), np.empty((MAX_POLY, 3)))
+        n, poly, bary = _clipped_face(clip_pos, faces, f)
         for k in range(n - 2):  # fan: the clipped polygon is convex
             ref = clip_offsets[f] + k
             for i, src in enumerate((0, k + 1, k + 2)):
