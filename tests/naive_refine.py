@@ -223,3 +223,48 @@ def split_face(piece, split, key):
     else:
         out += [tri(a, pm, r), tri(a, r, c)]
     return out
+
+
+def range_may(cones, m, light_kind, light_vector, two_sided, cos_thr, eye, margin):
+    """Twin of refine_bound.may_hold in numpy, over cones (CONE_COLUMNS, F): whether the range
+    bound may let face f's specular error exceed q for some (light, side), or says nothing
+    (wide cone, eye or point light within the face's ball, H turning 90 degrees or more);
+    admitted from `margin` below the threshold cosine up. Written from the bound's definition:
+    N.H over the face is within alpha + beta of its value for the cone's axis and H at the
+    centre, beta the angle whose chord is how far H can move (2 (|dL| + |dV|) / |L + V|)."""
+    ax, cos_a, centre, r = cones[0:3], cones[3], cones[5:8], cones[8]
+    alpha = np.arccos(np.clip(cos_a, -1.0, 1.0))
+    to_eye = np.asarray(eye, np.float64)[:, None] - centre
+    de = np.linalg.norm(to_eye, axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = to_eye / de
+        may = ~((cos_a > 0.05) & (de > 2 * r) & np.isfinite(de))
+        if len(light_kind) > 31:
+            return np.ones(cones.shape[1], bool)
+        for j in range(len(light_kind)):
+            if cos_thr[m, j] == np.inf:
+                continue
+            if light_kind[j] == 0:  # directional: the stored vector is unit L
+                l = np.repeat(light_vector[j][:, None], cones.shape[1], axis=1)
+                dl = np.zeros(cones.shape[1])
+                lit_ok = np.ones(cones.shape[1], bool)
+            else:
+                to_light = light_vector[j][:, None] - centre
+                d = np.linalg.norm(to_light, axis=0)
+                lit_ok = (d > 2 * r) & np.isfinite(d)
+                l = to_light / d
+                dl = 2 * r / d
+            s = l + v
+            ds = np.linalg.norm(s, axis=0)
+            eps = np.where(ds > 1e-3, 2 * (dl + 2 * r / de) / ds * (1 + 1e-9) + 1e-12, 2.0)
+            beta = 2 * np.arcsin(np.clip(eps / 2, 0, 1))
+            gamma = alpha + beta
+            turn_ok = (eps < 1) & (gamma < np.pi / 2)
+            psi = np.arccos(np.clip((ax * s).sum(axis=0) / ds, -1, 1))
+            sides = [psi, np.pi - psi] if two_sided[m] else [psi]
+            hit = np.zeros(cones.shape[1], bool)
+            for angle in sides:
+                c_hi = np.cos(np.maximum(angle - gamma, 0.0))
+                hit |= ~(c_hi < cos_thr[m, j] - margin)
+            may |= ~(lit_ok & turn_ok) | hit
+    return may

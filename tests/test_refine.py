@@ -520,3 +520,58 @@ def test_flat_floor_under_a_point_light_shows_its_highlight():
     assert phong_peak > 0.9
     assert peak >= RF_FLOOR_PEAK * phong_peak, (peak, phong_peak, n_tri)
     assert n_tri <= RF_FLOOR_TRIANGLES
+
+
+def random_cones(rng, n):
+    """(CONE_COLUMNS, n) cones for the range prefilter: axes anywhere, half-angles from a
+    hair to past 90 degrees, balls from tiny to huge, some at the eye or around a light."""
+    from gouraud.highlight.refine_bound import CONE_COLUMNS
+
+    cones = np.zeros((CONE_COLUMNS, n))
+    cones[0:3] = unit(rng.normal(size=(n, 3))).T
+    alpha = rng.choice([1e-6, 0.01, 0.2, 0.8, 1.5, 2.0], n) * rng.uniform(0.5, 1.0, n)
+    cones[3], cones[4] = np.cos(alpha), np.sin(alpha)
+    cones[5:8] = rng.normal(size=(3, n)) * 3.0
+    cones[8] = 10.0 ** rng.uniform(-6, 0.5, n)
+    cones[9] = -1.0
+    return cones
+
+
+@settings(max_examples=120, deadline=None)
+@given(seeds, st.integers(0, 4), st.booleans(), st.sampled_from([0.002, 0.02, 0.3]),
+       st.sampled_from([1.0, 20.0, 400.0]))
+def test_range_prefilter_matches_twin_and_keeps_every_candidate(seed, n_lights, two_sided, q,
+                                                                shininess):
+    # refine_bound.may_hold (the vectorised range test of the first pass) against its numpy
+    # twin, and against cone_bound itself: a face it rules out must have cone_bound's mask 0,
+    # or the refinement would skip a face that may hold a highlight.
+    from gouraud.highlight import refine_bound as rb
+
+    rng = np.random.default_rng(seed)
+    n = 64
+    cones = random_cones(rng, n)
+    eye = rng.normal(size=3) * 4.0
+    cones[5:8, 0] = eye  # the eye at a face's centre
+    rows = []
+    for j in range(n_lights):
+        if rng.uniform() < 0.5:
+            rows.append(("directional", rng.normal(size=3)))
+        else:
+            pos = cones[5:8, 1 + j] + rng.normal(size=3) * 1e-3  # a light inside a ball
+            rows.append(("point", pos if rng.uniform() < 0.5 else rng.normal(size=3) * 5.0))
+    lights = lights_of(rows) if rows else np.zeros((0, 7))
+    materials = material(shininess, two_sided=two_sided)
+    kind, vector, shin, two, scale, cthr = re_.lighting_arrays(materials, lights, q)
+    may = np.zeros(n, np.bool_)
+    rb.may_hold(cones, 0, n, 0, kind, vector, two, cthr, eye, may)
+    # The kernel admits from PREFILTER_MARGIN below the threshold: the twin with the same
+    # margin agrees except where rounding sits on the line; with no margin it admits less.
+    twin = naive.range_may(cones, 0, kind, vector, two, cthr, eye, rb.PREFILTER_MARGIN)
+    strict = naive.range_may(cones, 0, kind, vector, two, cthr, eye, 0.0)
+    assert (may | ~strict).all()
+    loose = naive.range_may(cones, 0, kind, vector, two, cthr, eye, 2 * rb.PREFILTER_MARGIN)
+    assert (~may | loose).all()
+    assert (may == twin).mean() > 0.95
+    for i in np.flatnonzero(~may):
+        mask, _, _ = rb.cone_bound(*cones[:, i], 0, kind, vector, shin, two, scale, cthr, eye)
+        assert mask == 0, i

@@ -29,7 +29,8 @@ from numba import prange
 from ..jit import njit, njit_inline, njit_parallel
 from ..kernels.lighting import unit3
 from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
-                           CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone)
+                           CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone,
+                           may_hold)
 from .refine_error import (MODEL_NONE, MODEL_QUADRATIC, MODEL_QUIET, child_model, estimate_over,
                            face_over, lighting_arrays, model_error, model_width)
 from ..geometry.edges import edge_faces, mesh_edges
@@ -122,15 +123,18 @@ def refine_tables(positions, faces, normals=None):
 
 
 def face_cones(positions, unit_normals, faces):
-    """(cones (F, CONE_COLUMNS), (order (F,) int32, cluster_cones (ceil(F / CLUSTER),
-    CONE_COLUMNS))): each input face's cone; the faces in Morton order of their centroids, and
-    cones holding every normal and point of each CLUSTER faces in that order (neighbours in
-    space, so most clusters lie away from any highlight and one test rejects them all)."""
-    cones = np.empty((len(faces), CONE_COLUMNS))
-    _face_cones(positions, unit_normals, faces, cones)
-    order = _morton_order(cones[:, CONE_CENTRE:CONE_CENTRE + 3])
+    """(cones (CONE_COLUMNS, F), (order (F,) int32, cluster_cones (ceil(F / CLUSTER),
+    CONE_COLUMNS))): the faces in Morton order of their centroids (neighbours in space), column
+    i of cones the cone of input face order[i] (structure of arrays, so a cluster's rows are
+    contiguous for refine_bound.may_hold), and cones holding every normal and point of each
+    CLUSTER faces in that order (most clusters lie away from any highlight, and one test
+    rejects them all)."""
+    by_face = np.empty((len(faces), CONE_COLUMNS))
+    _face_cones(positions, unit_normals, faces, by_face)
+    order = _morton_order(by_face[:, CONE_CENTRE:CONE_CENTRE + 3])
+    cones = np.ascontiguousarray(by_face[order].T)
     clusters = np.empty(((len(faces) + CLUSTER - 1) // CLUSTER, CONE_COLUMNS))
-    _cluster_cones(cones, order, clusters)
+    _cluster_cones(cones, clusters)
     return cones, (order, clusters)
 
 
@@ -159,41 +163,39 @@ def _face_cones(positions, unit_normals, faces, out):
 
 
 @njit_parallel
-def _cluster_cones(cones, order, out):
-    """out[c]: a cone around faces order[c * CLUSTER ... (c + 1) * CLUSTER - 1]: axis the mean of
-    theirs, half-angle the largest of (angle to a face's axis + its half-angle), a ball around
-    their balls; no curvature term. A face whose cone is too wide to say (cos <= 0.05) leaves
+def _cluster_cones(cones, out):
+    """out[c]: a cone around the cones in columns c * CLUSTER ... (c + 1) * CLUSTER - 1 of cones
+    (face_cones' order): axis the mean of theirs, half-angle the largest of (angle to a face's
+    axis + its half-angle), a ball around their balls; no curvature term. A face whose cone is too wide to say (cos <= 0.05) leaves
     the cluster's wide too (never rejected)."""
-    n_f = cones.shape[0]
+    n_f = cones.shape[1]
     for c in prange(out.shape[0]):
         lo = c * CLUSTER
         hi = min(lo + CLUSTER, n_f)
         ax = ay = az = 0.0
         px = py = pz = 0.0
         for i in range(lo, hi):
-            f = order[i]
-            ax += cones[f, CONE_AXIS]
-            ay += cones[f, CONE_AXIS + 1]
-            az += cones[f, CONE_AXIS + 2]
-            px += cones[f, CONE_CENTRE]
-            py += cones[f, CONE_CENTRE + 1]
-            pz += cones[f, CONE_CENTRE + 2]
+            ax += cones[CONE_AXIS, i]
+            ay += cones[CONE_AXIS + 1, i]
+            az += cones[CONE_AXIS + 2, i]
+            px += cones[CONE_CENTRE, i]
+            py += cones[CONE_CENTRE + 1, i]
+            pz += cones[CONE_CENTRE + 2, i]
         ax, ay, az = unit3(ax, ay, az)
         px, py, pz = px / (hi - lo), py / (hi - lo), pz / (hi - lo)
         angle = 0.0
         radius = 0.0
         for i in range(lo, hi):
-            f = order[i]
-            d = (ax * cones[f, CONE_AXIS] + ay * cones[f, CONE_AXIS + 1]
-                 + az * cones[f, CONE_AXIS + 2])
-            if not (cones[f, CONE_COS] > 0.05):
+            d = (ax * cones[CONE_AXIS, i] + ay * cones[CONE_AXIS + 1, i]
+                 + az * cones[CONE_AXIS + 2, i])
+            if not (cones[CONE_COS, i] > 0.05):
                 angle = np.inf
             angle = max(angle, np.arccos(min(1.0, max(-1.0, d)))
-                        + np.arccos(min(1.0, cones[f, CONE_COS])))
-            dx = cones[f, CONE_CENTRE] - px
-            dy = cones[f, CONE_CENTRE + 1] - py
-            dz = cones[f, CONE_CENTRE + 2] - pz
-            radius = max(radius, np.sqrt(dx * dx + dy * dy + dz * dz) + cones[f, CONE_RADIUS])
+                        + np.arccos(min(1.0, cones[CONE_COS, i])))
+            dx = cones[CONE_CENTRE, i] - px
+            dy = cones[CONE_CENTRE + 1, i] - py
+            dz = cones[CONE_CENTRE + 2, i] - pz
+            radius = max(radius, np.sqrt(dx * dx + dy * dy + dz * dz) + cones[CONE_RADIUS, i])
         # Rounding of the sums: 1e-9 widens both.
         angle = angle + 1e-9
         out[c, CONE_AXIS] = ax
@@ -274,9 +276,11 @@ def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
                  eye, q, out, model, state):
     """out[order[lo:hi]] (lo a multiple of CLUSTER): whether input face f requests its edges,
     from its cone (built at load): the bound first, the estimate only where the bound exceeds
-    q (state[f]: refine_error's MODEL_* for its pieces, model[f] its quadratic model); a
+    q (state[f]: refine_error's MODEL_* for its pieces, model[f] its quadratic model). A
     cluster of faces whose common cone the range bound rejects (for their common material)
-    skips the faces' own tests."""
+    skips the faces' own tests; in the others, refine_bound.may_hold's vectorised range test
+    picks the faces cone_bound must see (most of a cluster near a highlight lies outside it)."""
+    may = np.empty(CLUSTER, np.bool_)
     for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
         first = c * CLUSTER
         last = min(first + CLUSTER, hi)
@@ -295,21 +299,31 @@ def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
                     out[order[i]] = False
                     state[order[i]] = MODEL_QUIET
                 continue
-        _first_faces(first, last, cones, order, positions, unit_normals, faces, face_material,
-                     light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                     out, model, state)
+            may_hold(cones, first, last, m, light_kind, light_vector, two_sided, cos_thr, eye,
+                     may)
+        else:
+            for i in range(last - first):
+                may[i] = True
+        _first_faces(first, last, may, cones, order, positions, unit_normals, faces,
+                     face_material, light_kind, light_vector, shininess, two_sided, scale,
+                     cos_thr, eye, q, out, model, state)
 
 
 @njit
-def _first_faces(lo, hi, cones, order, positions, unit_normals, faces, face_material,
+def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face_material,
                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
                  model, state):
-    """_first_range's per-face test for faces order[lo..hi - 1]."""
+    """_first_range's per-face test for faces order[lo..hi - 1] (cones' columns lo..hi - 1);
+    may[i - lo] False: the range bound rules face order[i] out (cone_bound's mask 0)."""
     for i in range(lo, hi):
         f = order[i]
+        if not may[i - lo]:
+            out[f] = False
+            state[f] = MODEL_QUIET
+            continue
         mask, bound, quadratic = cone_bound(
-            cones[f, 0], cones[f, 1], cones[f, 2], cones[f, 3], cones[f, 4], cones[f, 5],
-            cones[f, 6], cones[f, 7], cones[f, 8], cones[f, 9], face_material[f], light_kind,
+            cones[0, i], cones[1, i], cones[2, i], cones[3, i], cones[4, i], cones[5, i],
+            cones[6, i], cones[7, i], cones[8, i], cones[9, i], face_material[f], light_kind,
             light_vector, shininess, two_sided, scale, cos_thr, eye)
         if bound > q:
             out[f] = estimate_over(

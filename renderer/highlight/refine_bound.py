@@ -44,6 +44,9 @@ CURVATURE_SLACK = 1.5
 # n Theta^2 at or below which the face is small against its highlight (refine_error samples it
 # at its edge midpoints and centroid only).
 QUADRATIC = 4.0
+# cone_bound admits a (light, side) whose c_hi is this close below the threshold cosine
+# (rounding of the unit vectors).
+RANGE_MARGIN = 1e-9
 
 
 @njit_inline
@@ -143,39 +146,13 @@ def cone_bound(ax, ay, az, cos_a, sin_a, cx, cy, cz, r, curve, m, light_kind, li
         if cos_thr[m, j] == np.inf:
             continue  # scale <= q: never above q
         bits = 3 if n_sides == 2 else 1
-        if light_kind[j] == LIGHT_DIRECTIONAL:
-            lx, ly, lz = light_vector[j, 0], light_vector[j, 1], light_vector[j, 2]
-            dl = 0.0
-        else:
-            lx = light_vector[j, 0] - cx
-            ly = light_vector[j, 1] - cy
-            lz = light_vector[j, 2] - cz
-            d = np.sqrt(lx * lx + ly * ly + lz * lz)
-            if not (d > 2.0 * r and d < np.inf):
-                mask |= bits << (2 * j)
-                bound = np.inf
-                quadratic = False
-                continue
-            lx, ly, lz = lx / d, ly / d, lz / d
-            dl = 2.0 * r / d
+        lx, ly, lz, dl, lit_ok = _towards_light(light_kind, light_vector, j, cx, cy, cz, r)
         sx = lx + vx
         sy = ly + vy
         sz = lz + vz
         ds = np.sqrt(sx * sx + sy * sy + sz * sz)
-        # |H(p) - H(c)| <= 2 |dS| / |S(c)| (chord); grazing L + V ~ 0 leaves it unbounded.
-        eps = 2.0 * (dl + dv) / ds * (1.0 + 1e-9) + 1e-12 if ds > 1e-3 else 2.0
-        if not (eps < 1.0):
-            mask |= bits << (2 * j)
-            bound = np.inf
-            quadratic = False
-            continue
-        cos_b = 1.0 - 0.5 * eps * eps
-        sin_b = eps * np.sqrt(1.0 - 0.25 * eps * eps)
-        # cos and sin of alpha + beta: N.H over the face is within that angle of its value
-        # for the axis and H(c).
-        cos_g = cos_a * cos_b - sin_a * sin_b
-        sin_g = sin_a * cos_b + cos_a * sin_b
-        if not (cos_g > 0.0):
+        eps, cos_g, sin_g, turn_ok = _turn(cos_a, sin_a, ds, dl, dv)
+        if not (lit_ok and turn_ok):
             mask |= bits << (2 * j)
             bound = np.inf
             quadratic = False
@@ -189,9 +166,8 @@ def cone_bound(ax, ay, az, cos_a, sin_a, cx, cy, cz, r, curve, m, light_kind, li
         s = scale[m, j]
         for side in range(n_sides):
             ct = theta if side == 0 else -theta
-            st = np.sqrt(max(0.0, 1.0 - ct * ct))
-            c_hi = 1.0 if ct >= cos_g else ct * cos_g + st * sin_g
-            if c_hi + 1e-9 < cos_thr[m, j]:
+            c_hi, st = _reach(ct, cos_g, sin_g)
+            if c_hi + RANGE_MARGIN < cos_thr[m, j]:
                 continue  # range bound <= q
             mask |= 1 << (2 * j + side)
             # N.L > 0 over the face: the axis is more than alpha + (L's turn) from the
@@ -211,6 +187,102 @@ def cone_bound(ax, ay, az, cos_a, sin_a, cx, cy, cz, r, curve, m, light_kind, li
     if mask == 0 and n_l <= MASK_LIGHTS:
         quadratic = False
     return mask, bound, quadratic
+
+
+@njit_inline
+def _towards_light(light_kind, light_vector, j, cx, cy, cz, r):
+    """(lx, ly, lz, dl, ok) for light j seen from a ball (centre c, radius r): unit L at c and
+    the chord it turns over the ball (|unit(l - p) - unit(l - c)| <= 2 r / d); ok False where
+    a point light is within 2 r or not finite away (then L and dl are not meaningful)."""
+    if light_kind[j] == LIGHT_DIRECTIONAL:
+        return light_vector[j, 0], light_vector[j, 1], light_vector[j, 2], 0.0, True
+    lx = light_vector[j, 0] - cx
+    ly = light_vector[j, 1] - cy
+    lz = light_vector[j, 2] - cz
+    d = np.sqrt(lx * lx + ly * ly + lz * lz)
+    ok = d > 2.0 * r and d < np.inf
+    d = d if ok else 1.0
+    return lx / d, ly / d, lz / d, 2.0 * r / d, ok
+
+
+@njit_inline
+def _turn(cos_a, sin_a, ds, dl, dv):
+    """(eps, cos_g, sin_g, ok): the chord eps H turns over the face (|H(p) - H(c)| <= 2 |dS| /
+    |S(c)|, S = L + V of length ds), and cos and sin of alpha + beta (the cone's half-angle
+    plus H's turn): N.H over the face is within that angle of its value for the axis and H(c).
+    ok False where that says nothing (grazing L + V ~ 0, eps >= 1, alpha + beta >= 90 deg)."""
+    eps = 2.0 * (dl + dv) / ds * (1.0 + 1e-9) + 1e-12 if ds > 1e-3 else 2.0
+    cos_b = 1.0 - 0.5 * eps * eps
+    sin_b = eps * np.sqrt(max(0.0, 1.0 - 0.25 * eps * eps))
+    cos_g = cos_a * cos_b - sin_a * sin_b
+    sin_g = sin_a * cos_b + cos_a * sin_b
+    return eps, cos_g, sin_g, eps < 1.0 and cos_g > 0.0
+
+
+@njit_inline
+def _reach(ct, cos_g, sin_g):
+    """(c_hi, sin): the largest N.H over the face, from ct = cos(axis, H(c)) (one side) and
+    alpha + beta (_turn); and sin of ct's angle."""
+    st = np.sqrt(max(0.0, 1.0 - ct * ct))
+    return (1.0 if ct >= cos_g else ct * cos_g + st * sin_g), st
+
+
+# The prefilter below (may_hold) is cone_bound's range test for many faces at once; it admits a
+# face from this much below the threshold up, so that its rounding (a loop LLVM vectorises,
+# with fused multiply-adds) can only admit more faces than cone_bound's own test.
+PREFILTER_MARGIN = 1e-6
+
+
+@njit_inline
+def may_hold(cones, lo, hi, m, light_kind, light_vector, two_sided, cos_thr, eye, may):
+    """may[i - lo] for the faces whose cones are columns lo..hi - 1 of cones (CONE_COLUMNS, F),
+    all of material m: False only where cone_bound's mask is 0 (its range bound rules out
+    every (light, side)), so cone_bound need not run; True where it may hold a candidate or
+    where a guard of cone_bound's fails. Branch-free per face: the loops vectorise."""
+    n = hi - lo
+    eye_x, eye_y, eye_z = eye[0], eye[1], eye[2]
+    if light_kind.shape[0] > MASK_LIGHTS:
+        for i in range(n):
+            may[i] = True
+        return
+    for i in range(n):
+        vx = eye_x - cones[CONE_CENTRE, lo + i]
+        vy = eye_y - cones[CONE_CENTRE + 1, lo + i]
+        vz = eye_z - cones[CONE_CENTRE + 2, lo + i]
+        de = np.sqrt(vx * vx + vy * vy + vz * vz)
+        r = cones[CONE_RADIUS, lo + i]
+        may[i] = not (cones[CONE_COS, lo + i] > 0.05 and de > 2.0 * r and de < np.inf)
+    two = two_sided[m]
+    for j in range(light_kind.shape[0]):
+        thr = cos_thr[m, j] - PREFILTER_MARGIN
+        if cos_thr[m, j] == np.inf:
+            continue
+        for i in range(n):
+            c = lo + i
+            cx = cones[CONE_CENTRE, c]
+            cy = cones[CONE_CENTRE + 1, c]
+            cz = cones[CONE_CENTRE + 2, c]
+            r = cones[CONE_RADIUS, c]
+            vx = eye_x - cx
+            vy = eye_y - cy
+            vz = eye_z - cz
+            de = np.sqrt(vx * vx + vy * vy + vz * vz)
+            de = de if de > 0.0 else 1.0  # (a guard above already admits such a face)
+            vx, vy, vz = vx / de, vy / de, vz / de
+            lx, ly, lz, dl, lit_ok = _towards_light(light_kind, light_vector, j, cx, cy, cz, r)
+            sx = lx + vx
+            sy = ly + vy
+            sz = lz + vz
+            ds = np.sqrt(sx * sx + sy * sy + sz * sz)
+            _, cos_g, sin_g, turn_ok = _turn(cones[CONE_COS, c], cones[CONE_SIN, c], ds, dl,
+                                             2.0 * r / de)
+            theta = (cones[CONE_AXIS, c] * sx + cones[CONE_AXIS + 1, c] * sy
+                     + cones[CONE_AXIS + 2, c] * sz) / (ds if ds > 0.0 else 1.0)
+            front, _ = _reach(theta, cos_g, sin_g)
+            back, _ = _reach(-theta, cos_g, sin_g)
+            # Written as cone_bound's test is, so NaN admits a face as it does there.
+            may[i] = (may[i] or not (lit_ok and turn_ok) or not (front < thr)
+                      or (two and not (back < thr)))
 
 
 @njit_inline
