@@ -301,13 +301,13 @@ def test_available_bytes_reads_memavailable():
     # The fast raw read must agree with reading /proc/meminfo line by line.
     import os
 
-    from gouraud.memory import available_bytes
+    from gouraud.memory import _read_available_bytes
 
     if not os.path.exists("/proc/meminfo"):
         pytest.skip("no /proc/meminfo")
     with open("/proc/meminfo") as fh:
         kib = [int(line.split()[1]) for line in fh if line.startswith("MemAvailable:")]
-    got = available_bytes()
+    got = _read_available_bytes()  # the reading itself, not one reused from a render
     assert kib and abs(got - kib[0] * 1024) < 64 * 2**20  # memory moves between the two reads
 
 
