@@ -42,7 +42,8 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
     from gouraud import api
     from gouraud.batch import parse_shadings, run_batch
     from gouraud.errors import UserError
-    from gouraud_cli.main import _exit_now, _fail, _interrupted, _is_command_process
+    from gouraud_cli.main import (_exit_now, _fail, _interrupted, _is_command_process,
+                                  _user_error)
 
     bar = []
     seen_warnings = set()
@@ -78,7 +79,7 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
             on_start=on_start, on_record=on_record, scene_settings=scene_settings)
     except UserError as exc:
         _close(bar)
-        _fail(str(exc), verbose)
+        _user_error(exc, verbose)
     except KeyboardInterrupt as exc:
         _close(bar)
         _interrupted(exc)

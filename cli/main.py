@@ -88,12 +88,20 @@ from gouraud_cli.scene_flags import (DEFAULT_CULL, DEFAULT_HEIGHT,  # noqa: E402
                                      scene_options, setting_options)
 
 
-def _fail(message, verbose):
+def _fail(message, verbose, code=1):
     if verbose:
         import traceback
         traceback.print_exc()
     click.echo(f"error: {message}", err=True)
-    sys.exit(1)
+    sys.exit(code)
+
+
+def _user_error(exc, verbose):
+    """Exit on a UserError: 2 for a bad command-line setting (a usage error, as click's own
+    are), else 1."""
+    from gouraud.errors import SettingError
+
+    _fail(str(exc), verbose, 2 if isinstance(exc, SettingError) else 1)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]},
@@ -175,7 +183,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
             if stats_json:
                 api.write_json(stats_json, stats)
     except UserError as exc:
-        _fail(str(exc), verbose)
+        _user_error(exc, verbose)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
     except MemoryError:
@@ -244,7 +252,7 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
                     rows = api.compare(scene, methods, out_dir, repeats=repeats,
                                        with_flip=flip, warn=notes.append)
     except UserError as exc:
-        _fail(str(exc), verbose)
+        _user_error(exc, verbose)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
     except Exception as exc:  # a bug, not a user mistake

@@ -308,7 +308,7 @@ def test_batch_manifests_take_the_same_values(tmp_path):
 def test_the_command_rejects_a_bad_scene_value(tmp_path):
     r = CliRunner().invoke(main, ["render", f"{SCENES}/torus.toml", "-o", str(tmp_path / "t.png"),
                                   "--set", "render.cull_backfaces=maybe"])
-    assert r.exit_code == 1
+    assert r.exit_code == 2
     assert r.output.strip().splitlines()[-1].startswith("error: ") and "cull_backfaces" in r.output
 
 

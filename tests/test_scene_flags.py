@@ -128,25 +128,52 @@ def test_set_on_a_bare_mesh_sees_the_key_light(tmp_path):
     assert np.allclose(scene.lights[0].vector, right - up - toward_eye)
 
 
-@pytest.mark.parametrize("setting, code, message", [
-    ("render.qq=1", 1, "render.qq: unknown key (did you mean 'q'?)"),
-    ("image.width=0", 1, "image.width: 0 is out of range [1, 16384]"),
-    ("camera.fov_y=200", 1, "camera.fov_y: 200 is out of range (0, 180)"),
-    ("render.shading=blinn", 1, "render.shading: 'blinn' is not one of"),
-    ("lights[4].intensity=1", 1, "lights[4]: no such entry"),
-    ("image.background=[1,2", 1, "--set image.background: cannot read the value"),
-    ("image..width=1", 1, "is not a key name"),
-    ("no_equals_sign", 2, "is not KEY=VALUE"),
+@pytest.mark.parametrize("setting, message", [
+    ("render.qq=1", "--set render.qq: unknown key (did you mean 'q'?)"),
+    ("image.width=0", "--set image.width: 0 is out of range [1, 16384]"),
+    ("camera.fov_y=200", "--set camera.fov_y: 200 is out of range (0, 180)"),
+    ("render.shading=blinn", "--set render.shading: 'blinn' is not one of"),
+    ("objects[*].material.ks=abc", "--set objects[*].material.ks: objects[0].material.ks: "
+                                   "expected a number"),
+    ("lights[4].intensity=1", "--set lights[4].intensity: lights[4]: no such entry"),
+    ("image.background=[1,2", "--set image.background: cannot read the value"),
+    ("image..width=1", "is not a key name"),
+    ("no_equals_sign", "is not KEY=VALUE"),
 ])
-def test_set_errors(tmp_path, setting, code, message):
+def test_set_errors(tmp_path, setting, message):
+    # A bad --set is a usage error (exit 2, as click's own): one line naming the setting, not
+    # the scene file it was applied to.
     path = quad_scene(str(tmp_path))
     out = tmp_path / "x.png"
     r = run("render", path, "-o", out, "--set", setting)
-    assert r.exit_code == code, r.output
+    assert r.exit_code == 2, r.output
     assert message in r.stderr and "Traceback" not in r.output
-    if code == 1:
+    if setting != "no_equals_sign":  # click's own usage message for a malformed --set
         assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("error: ")
+        assert path not in r.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", ["render", "compare"])
+def test_set_errors_on_a_bare_mesh_name_the_setting(tmp_path, command):
+    mesh = write(str(tmp_path / "wall.obj"), WALL_OBJ)
+    r = run(command, mesh, "--set", "lights[0].intensity=-1", "--set", "render.q=0.01",
+            *(["-o", tmp_path / "x.png"] if command == "render" else
+              ["--out-dir", tmp_path / "c", "--no-flip"]))
+    assert r.exit_code == 2, r.output
+    assert r.stderr.strip() == "error: --set lights[0].intensity: -1 is out of range [0, 1e+06]"
+
+
+def test_a_bad_scene_file_stays_the_files_error(tmp_path):
+    # The file's own bad key is the file's (exit 1), whatever --set adds beside it.
+    path = quad_scene(str(tmp_path), extra="[render]\n        q = -1")
+    for extra in ([], ["--set", "render.shading=phong"], ["--set", "image.width=0"]):
+        r = run("render", path, "-o", tmp_path / "x.png", *extra)
+        assert r.exit_code == 1, r.output
+        assert r.stderr.strip() == f"error: {path}: render.q: -1 is out of range [0, inf]"
+    # ... and a --set that repairs it is fine.
+    assert run("render", path, "-o", tmp_path / "x.png", "--width", 16, "--height", 12,
+               "--set", "render.q=0.01").exit_code == 0
 
 
 def test_angles_need_an_automatic_camera(tmp_path):

@@ -2,15 +2,17 @@
 
 Every error names the file and the key (dotted, e.g. `lights[1].direction`) and is a UserError.
 Settings (`--set KEY=VALUE` and the command line's scene flags) are applied to the TOML document
-before validation, so they are checked exactly as the file's own keys are.
+before validation, so they are checked exactly as the file's own keys are; an error a setting
+causes names the setting instead of the file (a SettingError).
 """
+import copy
 import math
 import os
 from dataclasses import replace
 
 import numpy as np
 
-from ..errors import UserError
+from ..errors import SettingError, UserError
 from ..modes import SHADING_MODES
 from ..geometry.camera import key_light_direction
 from ..types import (CULL_AUTO, Camera, Framing, Light, Material,  # noqa: F401
@@ -139,8 +141,12 @@ def parse_scene_text(text, path, settings=()):
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: TOML syntax error: {exc}") from None
-    apply_settings(doc, settings, path)
-    return parse_scene_doc(doc, path)
+
+    def build(chosen):
+        trial = copy.deepcopy(doc)
+        apply_settings(trial, chosen)
+        return parse_scene_doc(trial, path)
+    return _settled(build, settings, path)
 
 
 def parse_scene_doc(doc, path):
@@ -379,9 +385,14 @@ def scene_for_mesh(mesh_path, settings=()):
     the key light as lights[0] (so `lights[0].intensity=2` brightens it, `lights=[...]`
     replaces it)."""
     path = os.path.abspath(os.fspath(mesh_path))
+    return _settled(lambda chosen: _mesh_scene(path, chosen), settings, path)
+
+
+def _mesh_scene(path, settings):
+    """scene_for_mesh's scene for the absolute path, settings applied."""
     doc = {"objects": [{"mesh": path}]}
     light_settings = [(k, v) for k, v in settings if _key_steps(k)[0][0] == "lights"]
-    apply_settings(doc, [(k, v) for k, v in settings if _key_steps(k)[0][0] != "lights"], path)
+    apply_settings(doc, [(k, v) for k, v in settings if _key_steps(k)[0][0] != "lights"])
     scene = parse_scene_doc(doc, path)
     key_light = replace(KEY_LIGHT, vector=tuple(float(x)
                                                for x in key_light_direction(scene.framing)))
@@ -389,13 +400,41 @@ def scene_for_mesh(mesh_path, settings=()):
         return replace(scene, lights=(key_light,))
     doc["lights"] = [{"type": "directional", "direction": list(key_light.vector),
                       "color": list(key_light.color), "intensity": key_light.intensity}]
-    apply_settings(doc, light_settings, path)
+    apply_settings(doc, light_settings)
     return parse_scene_doc(doc, path)
 
 
 # ---------------------------------------------------------------------------------------------
 # Settings: dotted keys with values, applied to the TOML document before it is validated
 # ---------------------------------------------------------------------------------------------
+
+def _settled(build, settings, path):
+    """build(settings) -> Scene (the settings applied to the document, then validated). An error
+    that only the settings cause is the command line's, not the file's: a SettingError naming the
+    first setting that brings it about (`--set lights[0].intensity: ...`); an error the file has
+    on its own stays the file's."""
+    try:
+        return build(settings)
+    except SettingError:
+        raise
+    except UserError as exc:
+        if not settings:
+            raise
+        detail = str(exc).removeprefix(f"{path}: ")
+    build(())  # the file's own error, if it has one, is reported as the file's
+
+    def causes(chosen):
+        try:
+            build(chosen)
+        except UserError as exc:
+            return str(exc).removeprefix(f"{path}: ") == detail
+        return False
+    culprit = next((key for i, (key, _) in enumerate(settings) if causes(settings[:i + 1])),
+                   None)
+    if culprit is None:
+        raise SettingError(f"the command line's settings: {detail}") from None
+    raise SettingError(f"--set {culprit}: {detail.removeprefix(f'{culprit}: ')}") from None
+
 
 def parse_setting(text):
     """(dotted key, value) from "KEY=VALUE" (`--set`). VALUE is a TOML value (0.5, true,
@@ -407,12 +446,12 @@ def parse_setting(text):
     key, sep, raw = text.partition("=")
     key, raw = key.strip(), raw.strip()
     if not sep or not key:
-        raise UserError(f"--set {text}: expected KEY=VALUE, e.g. render.q=0.01")
+        raise SettingError(f"--set {text}: expected KEY=VALUE, e.g. render.q=0.01")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         if not raw or any(ch in raw for ch in "[]{}\"=,"):
-            raise UserError(f"--set {key}: cannot read the value '{raw}' (give a TOML value: "
+            raise SettingError(f"--set {key}: cannot read the value '{raw}' (give a TOML value: "
                             "0.5, true, [1, 0, 0], \"text\")") from None
         value = raw
     return key, value
@@ -426,7 +465,7 @@ def _key_steps(key):
     for part in key.split("."):
         m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+|\*)\])?", part)
         if m is None:
-            raise UserError(f"--set {key}: '{part}' is not a key name (keys look like "
+            raise SettingError(f"--set {key}: '{part}' is not a key name (keys look like "
                             "render.q, lights[0].direction or objects[*].material.ks)")
         index = m.group(2)
         steps.append((m.group(1), None if index is None else
@@ -434,11 +473,12 @@ def _key_steps(key):
     return steps
 
 
-def apply_settings(doc, settings, path):
+def apply_settings(doc, settings):
     """Set each (dotted key, value) of settings in the TOML document doc (a dict, changed in
     place), in order, creating the tables on the way. `lights[1]` is an entry of an array of
     tables (the next free index appends one), `objects[*]` every entry. Only the structure is
-    checked here (names and indices); the values are checked with the rest of the scene."""
+    checked here (names and indices: a SettingError); the values are checked with the rest of the
+    scene."""
     for key, value in settings:
         steps = _key_steps(key)
         targets = [doc]
@@ -448,8 +488,8 @@ def apply_settings(doc, settings, path):
             following = []
             for table in targets:
                 if not isinstance(table, dict):
-                    raise UserError(f"{path}: {where}: cannot set a key inside "
-                                    f"{_kind(table)}")
+                    raise SettingError(f"--set {key}: {where}: cannot set a key inside "
+                                       f"{_kind(table)}")
                 if index is None:
                     if last:
                         table[name] = value
@@ -458,7 +498,8 @@ def apply_settings(doc, settings, path):
                     continue
                 entries = table.setdefault(name, [])
                 if not isinstance(entries, list):
-                    raise UserError(f"{path}: {where}: {name} is not an array of tables")
+                    raise SettingError(f"--set {key}: {where}: {name} is not an array of "
+                                       "tables")
                 if index == "*":
                     chosen = list(range(len(entries)))
                 elif index < len(entries):
@@ -467,8 +508,8 @@ def apply_settings(doc, settings, path):
                     entries.append({})
                     chosen = [index]
                 else:
-                    raise UserError(f"{path}: {where}: no such entry ({name} has "
-                                    f"{len(entries)}; the next one is {name}[{len(entries)}])")
+                    raise SettingError(f"--set {key}: {where}: no such entry ({name} has "
+                                       f"{len(entries)}; the next one is {name}[{len(entries)}])")
                 for i in chosen:
                     if last:
                         entries[i] = value
