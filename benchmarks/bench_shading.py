@@ -903,9 +903,10 @@ def main(full, tiny, out_dir, repeats, flip_max_pixels, omp_wait_policy, sweeps,
             raise click.BadParameter(f"{', '.join(unknown)} not in this mode's sweeps "
                                      f"({', '.join(known)})", param_hint="--only")
         config["cases"] = [c for c in config["cases"] if c.sweep in sweeps]
-    if not tiny and not os.path.isdir(SHARED_MESHES):
-        click.echo(f"note: GOURAUD_TEST_MESHES={SHARED_MESHES} not found; generated stand-ins "
-                   "(tests/mesh_generators.py) are measured instead", err=True)
+    missing = [n for n in sorted(STAND_IN_FOR) if not mesh_path(n)]
+    if not tiny and missing:
+        click.echo(f"note: GOURAUD_TEST_MESHES={SHARED_MESHES} lacks {', '.join(missing)}; their "
+                   "generated stand-ins (tests/mesh_generators.py) are measured instead", err=True)
     t = time.perf_counter()
     if readme is None:
         readme = not (tiny or sweeps)

@@ -69,19 +69,27 @@ QUICK_LEVELS = (1, 2, 3)             # 80 .. 1,280 faces
 
 # ---- The run's context (shared with bench_crossover.py) -------------------------------------
 
-def shared_meshes(folder=None, only=None):
-    """[(name, path)] of every .obj / .ply in the shared folder (tests/real_meshes.py:
-    GOURAUD_TEST_MESHES); where it is absent, the generated stand-ins for them
-    (tests/mesh_generators.py), named by what they are. only: file stems to keep."""
+def shared_files(folder=None):
+    """Names of the .obj / .ply files in the shared folder (tests/real_meshes.py:
+    GOURAUD_TEST_MESHES); [] where it is absent or holds none."""
     folder = meshes_dir() if folder is None else folder
-    if not os.path.isdir(folder):
+    return (sorted(n for n in os.listdir(folder) if n.lower().endswith((".obj", ".ply")))
+            if os.path.isdir(folder) else [])
+
+
+def shared_meshes(folder=None, only=None):
+    """[(name, path)] of every .obj / .ply in the shared folder; where it is absent or holds
+    none, the generated stand-ins for them (tests/mesh_generators.py), named by what they are.
+    only: file stems to keep."""
+    folder = meshes_dir() if folder is None else folder
+    names = shared_files(folder)
+    if not names:
         from tests.mesh_generators import STAND_IN_FOR, stand_in_path
 
         return [(STAND_IN_FOR[n], stand_in_path(n)) for n in sorted(STAND_IN_FOR)
                 if only is None or os.path.splitext(n)[0] in only]
-    names = sorted(n for n in os.listdir(folder) if n.lower().endswith((".obj", ".ply"))
-                   and (only is None or os.path.splitext(n)[0] in only))
-    return [(os.path.splitext(n)[0], os.path.join(folder, n)) for n in names]
+    return [(os.path.splitext(n)[0], os.path.join(folder, n)) for n in names
+            if only is None or os.path.splitext(n)[0] in only]
 
 
 def write_icospheres(folder, levels):
@@ -368,7 +376,7 @@ def run(meshes, width, height, threads, repeats, out_dir, argv, progress=True):
 def select_meshes(tmp, quick, names):
     levels = QUICK_LEVELS if quick else FULL_LEVELS
     generated = [(n, p, "generated") for n, p in write_icospheres(tmp, levels)]
-    origin = "shared" if os.path.isdir(meshes_dir()) else "stand-in"
+    origin = "shared" if shared_files() else "stand-in"
     shared = [] if quick else [(n, p, origin) for n, p in shared_meshes()]
     chosen = shared + generated
     if names:
@@ -402,9 +410,9 @@ def main(quick, repeats, width, height, threads, names, out_dir, readme):
     """Time the adaptive split and check issue 12's targets."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     repeats = repeats or (3 if quick else 7)
-    if not quick and not os.path.isdir(meshes_dir()):
-        click.echo(f"note: GOURAUD_TEST_MESHES={meshes_dir()} not found; generated stand-ins "
-                   "measured instead of the shared meshes", err=True)
+    if not quick and not shared_files():
+        click.echo(f"note: GOURAUD_TEST_MESHES={meshes_dir()} holds no meshes; generated "
+                   "stand-ins measured instead of the shared meshes", err=True)
     with tempfile.TemporaryDirectory() as tmp:
         meshes = select_meshes(tmp, quick, names)
         result, md = run(meshes, width, height, threads, repeats, out_dir,

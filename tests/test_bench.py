@@ -214,13 +214,16 @@ def test_cli_rejects_full_with_tiny(bench):
     assert result.exit_code == 2 and "exclude" in result.output
 
 
-def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch):
-    # A lone clone: the quick and full configurations still hold a case for every shared mesh's
-    # role, on a generated stand-in that loads, and target 1 counts those cases.
+@pytest.mark.parametrize("folder", ["absent", "empty"])
+def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch, tmp_path, folder):
+    # A lone clone (or an empty folder): the quick and full configurations still hold a case for
+    # every shared mesh's role, on a generated stand-in that loads, and target 1 counts those.
     from gouraud.io.mesh_file import load_mesh
     from tests.mesh_generators import STAND_IN_FOR
 
-    monkeypatch.setenv("GOURAUD_TEST_MESHES", "/nonexistent")
+    if folder == "empty":
+        (tmp_path / "meshes").mkdir()
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", str(tmp_path / "meshes"))
     bench = load_bench()
     for config in (bench.config_quick(), bench.config_full()):
         meshes = {c.mesh: c.source for c in config["cases"] if c.sweep == "meshes"}

@@ -220,3 +220,20 @@ def test_crossover_summary_counts_wins_per_mesh(crossover_bench, crossover_run):
         assert f"| {mesh} | {rows[0]['triangles']:,} | {wins} of {len(rows)} |" in text
     total = sum(r["methods"]["adaptive"]["phong_over"] > 1 for r in records)
     assert f"faster than phong in {total} of {len(records)} configurations" in text
+
+
+@pytest.mark.parametrize("folder", ["absent", "empty"])
+def test_split_without_shared_meshes_measures_their_stand_ins(split_bench, tmp_path, monkeypatch,
+                                                              folder):
+    # A lone clone (no folder) or an empty GOURAUD_TEST_MESHES folder: the shared-mesh rows
+    # are the generated stand-ins, marked as such, not nothing.
+    from tests.mesh_generators import STAND_IN_FOR
+
+    path = tmp_path / "meshes"
+    if folder == "empty":
+        path.mkdir()
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", str(path))
+    chosen = split_bench.select_meshes(str(tmp_path), False, ())
+    stand_ins = {n for n, _, origin in chosen if origin == "stand-in"}
+    assert stand_ins == set(STAND_IN_FOR.values())
+    assert all(os.path.isfile(p) for _, p, _ in chosen)
