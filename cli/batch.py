@@ -7,7 +7,15 @@ import click
 from gouraud_cli.scene_flags import _scene_settings, cull_option, scene_options, setting_options
 
 
-@click.command()
+BATCH_EXAMPLES = """\b
+Examples:
+  gouraud batch scenes/torus.toml -o 'orbit/{shading}_{frame:03d}.png' --orbit 24
+  gouraud batch 'scans/*.ply' -o 'out/{stem}_{shading}.png' --up +z --shading gouraud,phong
+  gouraud batch jobs.toml -o 'out/{stem}_{frame:03d}.png' --orbit 120 --movie 'out/{stem}.mp4'
+"""
+
+
+@click.command(epilog=BATCH_EXAMPLES)
 @click.argument("inputs", metavar="INPUT...", nargs=-1, required=True)
 @click.option("-o", "--output", "template", required=True,
               help="Output template, e.g. 'out/{stem}/{shading}_{frame:04d}.png' (fields: stem, "

@@ -40,7 +40,7 @@ def examples(command):
     return [shlex.split(line.strip()) for line in lines if line.strip().startswith("gouraud ")]
 
 
-@pytest.mark.parametrize("command", ["render", "compare"])
+@pytest.mark.parametrize("command", ["render", "compare", "batch"])
 def test_examples_parse(command):
     found = examples(command)
     assert len(found) >= 2
@@ -58,3 +58,16 @@ def test_render_example_on_a_shipped_scene_runs(tmp_path):
     r = CliRunner().invoke(cli.main, args[1:] + ["--width", "64", "--height", "48"])
     assert r.exit_code == 0, r.output
     assert os.path.exists(args[out])
+
+
+def test_batch_example_on_a_shipped_scene_runs(tmp_path):
+    args = next(a for a in examples("batch") if a[2].startswith("scenes/"))
+    args[2] = os.path.join(PROJECT, args[2])
+    template = args.index("-o") + 1
+    args[template] = str(tmp_path / args[template])
+    orbit = args.index("--orbit") + 1
+    args[orbit] = "2"
+    r = CliRunner().invoke(cli.main, args[1:] + ["--width", "32", "--height", "24"])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in (tmp_path / "orbit").glob("*.png")) == ["gouraud_000.png",
+                                                                     "gouraud_001.png"]
