@@ -134,7 +134,8 @@ def main(ctx):
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
 @click.option("--depth", "depth_path", type=click.Path(dir_okay=False),
-              help="Also write depth: one 32-bit float channel named Z in EXR or TIFF. "
+              help="Also write depth: one 32-bit float channel, in EXR (named Z) or TIFF "
+                   "(which names no channels). "
                    "Default (--depth-kind camera): linear camera-space depth, the distance from "
                    "the eye along the view axis in scene units, 0 where nothing was drawn.")
 @click.option("--depth-kind", type=click.Choice(["camera", "window"]),

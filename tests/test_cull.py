@@ -15,7 +15,7 @@ from gouraud.types import CULL_AUTO, RenderSettings
 from gouraud_cli.main import main
 from tests import mesh_generators as gen
 from tests import naive_mesh
-from tests.conftest import SCENES, shared_mesh
+from tests.conftest import GENERATED_NAMES, SCENES, any_mesh
 from tests.render_helpers import write
 
 CLOSED = {"icosphere_0": gen.icosphere(0), "icosphere_3": gen.icosphere(3),
@@ -318,11 +318,14 @@ REAL = ["stanford-bunny.obj", "bunny.ply", "teapot.obj", "suzanne.obj", "spot.ob
         "cube_compressed.obj", "cylinder.obj"]
 
 
-@pytest.mark.parametrize("name", REAL)
+# The real meshes' checks run on the generated stand-ins too, so a lone clone makes them. Not
+# against trimesh on scan_with_defects: the loader drops its duplicate faces (a repair), which
+# trimesh counts on their edges (test_defects_turn_auto_culling_off and the fin test cover it).
+@pytest.mark.parametrize("name", REAL + sorted(set(GENERATED_NAMES) - {"scan_with_defects"}))
 def test_real_mesh_closure_agrees_with_trimesh(name):
     import trimesh
 
-    path = shared_mesh(name)
+    path = any_mesh(name)
     c = load_mesh(path)[0].closure
     # trimesh reads the file itself; merging vertices by position alone (its rounding to 1e-8
     # digits) matches the loader's exact weld on these files.
@@ -334,9 +337,9 @@ def test_real_mesh_closure_agrees_with_trimesh(name):
         assert c.solid == (c.consistent and other.volume > 0)
 
 
-@pytest.mark.parametrize("name", REAL)
+@pytest.mark.parametrize("name", REAL + sorted(GENERATED_NAMES))
 def test_real_meshes_cull_only_when_the_image_cannot_change(name):
-    path = shared_mesh(name)
+    path = any_mesh(name)
     c = load_mesh(path)[0].closure
     for azimuth, elevation in VIEWS:
         auto = view(path, azimuth, elevation)

@@ -177,9 +177,13 @@ def test_a_bad_scene_file_stays_the_files_error(tmp_path):
 
 
 def test_angles_need_an_automatic_camera(tmp_path):
+    # A flag the scene's own checks refuse is a usage error naming the flag.
     r = run("render", quad_scene(str(tmp_path)), "-o", tmp_path / "x.png", "--azimuth", 10)
-    assert r.exit_code == 1
-    assert "camera.azimuth: only for a camera framed automatically" in r.stderr
+    assert r.exit_code == 2
+    assert r.stderr.startswith("error: --azimuth: only for a camera framed automatically")
+    r = run("render", quad_scene(str(tmp_path)), "-o", tmp_path / "x.png", "--color", "2e7")
+    assert r.exit_code == 2
+    assert r.stderr.startswith("error: --color: objects[0].material.color[0]: ")
 
 
 @pytest.mark.parametrize("flags", [("--up", "+w"), ("--elevation", "90"), ("--fov", "0"),

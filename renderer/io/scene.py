@@ -429,11 +429,24 @@ def _settled(build, settings, path):
         except UserError as exc:
             return str(exc).removeprefix(f"{path}: ") == detail
         return False
-    culprit = next((key for i, (key, _) in enumerate(settings) if causes(settings[:i + 1])),
-                   None)
+    culprit = next((s for i, s in enumerate(settings) if causes(settings[:i + 1])), None)
     if culprit is None:
         raise SettingError(f"the command line's settings: {detail}") from None
-    raise SettingError(f"--set {culprit}: {detail.removeprefix(f'{culprit}: ')}") from None
+    key = culprit[0]
+    raise SettingError(f"{getattr(culprit, 'flag', None) or '--set ' + key}: "
+                       f"{detail.removeprefix(f'{key}: ')}") from None
+
+
+class FlagSetting(tuple):
+    """A (dotted key, value) setting that a scene flag made; .flag names the flag in errors."""
+
+    def __new__(cls, key, value, flag):
+        setting = super().__new__(cls, (key, value))
+        setting.flag = flag
+        return setting
+
+    def __getnewargs__(self):  # pickled to batch worker processes
+        return (*self, self.flag)
 
 
 def parse_setting(text):
@@ -520,18 +533,22 @@ def apply_settings(doc, settings):
 
 def flag_settings(up=None, azimuth=None, elevation=None, fov=None, background=None, color=None,
                   ks=None, shininess=None, light_dir=None):
-    """The (dotted key, value) settings of the command line's scene flags (None: not given):
+    """The (dotted key, value) settings of the command line's scene flags (None: not given),
+    each a FlagSetting naming its flag:
     up one of UP_AXES; colours and light_dir sequences of 3 numbers. light_dir replaces the
     scene's lights with one white directional light travelling that way; the material flags
     apply to every object."""
-    pairs = [("camera.up", list(UP_AXES[up]) if up else None),
-             ("camera.azimuth", azimuth), ("camera.elevation", elevation),
-             ("camera.fov_y", fov), ("image.background", background),
-             ("objects[*].material.color", color), ("objects[*].material.ks", ks),
-             ("objects[*].material.shininess", shininess),
-             ("lights", None if light_dir is None else
+    pairs = [("--up", "camera.up", list(UP_AXES[up]) if up else None),
+             ("--azimuth", "camera.azimuth", azimuth),
+             ("--elevation", "camera.elevation", elevation), ("--fov", "camera.fov_y", fov),
+             ("--background", "image.background", background),
+             ("--color", "objects[*].material.color", color),
+             ("--ks", "objects[*].material.ks", ks),
+             ("--shininess", "objects[*].material.shininess", shininess),
+             ("--light-dir", "lights", None if light_dir is None else
               [{"type": "directional", "direction": list(light_dir)}])]
-    return [(k, list(v) if isinstance(v, tuple) else v) for k, v in pairs if v is not None]
+    return [FlagSetting(k, list(v) if isinstance(v, tuple) else v, flag)
+            for flag, k, v in pairs if v is not None]
 
 
 def with_overrides(scene, **overrides):
