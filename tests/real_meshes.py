@@ -22,4 +22,5 @@ def mesh_path(name):
 
 def missing_reason(name):
     """Why a test or benchmark that needs mesh `name` cannot run."""
-    return f"{SETTING}={meshes_dir()} has no {name}; set it to a folder of the shared meshes"
+    return (f"{SETTING}={meshes_dir()} has no {name}; set it to a folder of the shared meshes "
+            "(README.md, Tests: what it holds and where the public meshes come from)")
