@@ -40,6 +40,8 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from tests.mesh_generators import mesh_or_stand_in  # noqa: E402
 
 OUT = os.path.join(PROJECT, "benchmarks", "results")
+TARGET_SCALE = 1.8            # --workers 2 over --workers 1 (issue 16)
+TARGET_BATCH_OVER_ALONE = 1.15  # run_batch per frame / render + write_image alone
 MODES = ("gouraud", "paper", "adaptive", "phong")
 SPHERE = os.path.join(PROJECT, "scenes", "meshes", "sphere_lowpoly.obj")
 
@@ -218,14 +220,33 @@ def markdown(ctx, frames, walls, busy, batch_runs, direct_runs, rows, stability_
     return "\n".join(lines) + "\n"
 
 
+def targets(walls, batch_runs, direct_runs):
+    """[(description, met, detail)] for readme_block, from medians of this run."""
+    speed = statistics.median(walls[1]) / statistics.median(walls[2])
+    ratio = statistics.median(batch_runs) / statistics.median(direct_runs)
+    return [(f"`gouraud batch --workers 2 --threads 1` >= {TARGET_SCALE:g}x as fast as "
+             "`--workers 1 --threads 1` (the whole command)", speed >= TARGET_SCALE,
+             f"{speed:.2f}x"),
+            (f"run_batch per frame <= {TARGET_BATCH_OVER_ALONE:g} x render + write_image alone",
+             ratio <= TARGET_BATCH_OVER_ALONE, f"{ratio:.3f}x")]
+
+
 @click.command()
 @click.option("--frames", type=click.IntRange(2, 1000), default=48, show_default=True)
 @click.option("--repeats", type=click.IntRange(1, 20), default=2, show_default=True)
 @click.option("--stability-size", default="480x270", show_default=True)
 @click.option("--out", "out_dir", default=OUT, show_default=True)
-def main(frames, repeats, stability_size, out_dir):
+@click.option("--readme/--no-readme", default=None,
+              help="Write this run's figures block into benchmarks/README.md (default: yes "
+                   "when writing to the default --out).")
+def main(frames, repeats, stability_size, out_dir, readme):
     from gouraud.io.atomic import write_json, write_text
 
+    sys.path.insert(0, os.path.join(PROJECT, "benchmarks"))
+    from bench_split import command_line, run_context
+
+    block_ctx = run_context(command_line(__file__), [1, os.cpu_count()])
+    t0 = time.perf_counter()
     ctx = context()
     teapot, origin = mesh_or_stand_in("teapot.obj")
     width, height = (int(x) for x in stability_size.split("x"))
@@ -247,6 +268,15 @@ def main(frames, repeats, stability_size, out_dir):
         scale_wall_s={str(k): v for k, v in walls.items()}, busy_s=busy,
         in_process_batch_s_per_frame=batch_runs, in_process_direct_s_per_frame=direct_runs,
         stability=rows, stability_series=series))
+    if readme is None:
+        readme = os.path.abspath(out_dir) == os.path.abspath(OUT)
+    if readme:
+        from readme_block import write_figures_block
+
+        block_ctx["duration_s"] = time.perf_counter() - t0
+        write_figures_block("bench_batch", block_ctx, targets(walls, batch_runs, direct_runs),
+                            # the block states the run's context itself
+                            f"Teapot: {origin} mesh.\n\n" + md.split("\n", 2)[2])
     print(md)
 
 

@@ -72,7 +72,7 @@ for _path in (PROJECT, HERE, os.path.join(PROJECT, "scenes")):
 
 import peer_gl  # noqa: E402
 from bench_shading import _load_average, _spread, _sphere_world  # noqa: E402
-from bench_split import cpu_model  # noqa: E402
+from bench_split import cpu_model, run_context  # noqa: E402
 from generate_meshes import torus  # noqa: E402
 from gouraud.geometry import camera as cam  # noqa: E402
 from gouraud.io.atomic import write_text  # noqa: E402
@@ -430,22 +430,14 @@ def report(head, workers, records):
     lines += _culling_section(records)
     lines += ["", f"Ours 2-thread vs 1-thread speed-up, 3840x2160 phong (target >= "
               f"{TARGET_THREAD_SPEEDUP:g}; llvmpipe's alongside; back faces drawn):", ""]
-    by = {(r["scene"], r["width"], r["height"], r["shading"], r["threads"]): r for r in records
-          if _cull(r) == "off"}
-    rows = sorted({k[0] for k in by if k[1:4] == (3840, 2160, "phong")})
-    any_row = False
-    for name in rows:
-        one, two = (by.get((name, 3840, 2160, "phong", t)) for t in (1, 2))
-        if one and two:
-            any_row = True
-            s = one["ours_ms"]["median"] / two["ours_ms"]["median"]
-            g = one["gl_ms"]["median"] / two["gl_ms"]["median"]
-            lines.append(f"- {name}: ours {one['ours_ms']['median']:.1f} -> "
-                         f"{two['ours_ms']['median']:.1f} ms, x{s:.2f} "
-                         f"({'met' if s >= TARGET_THREAD_SPEEDUP else 'not met'}); llvmpipe "
-                         f"{one['gl_ms']['median']:.1f} -> {two['gl_ms']['median']:.1f} ms, "
-                         f"x{g:.2f}")
-    if not any_row:
+    speedups = thread_speedups(records)
+    for name, one, two, s, g in speedups:
+        lines.append(f"- {name}: ours {one['ours_ms']['median']:.1f} -> "
+                     f"{two['ours_ms']['median']:.1f} ms, x{s:.2f} "
+                     f"({'met' if s >= TARGET_THREAD_SPEEDUP else 'not met'}); llvmpipe "
+                     f"{one['gl_ms']['median']:.1f} -> {two['gl_ms']['median']:.1f} ms, "
+                     f"x{g:.2f}")
+    if not speedups:
         lines.append("- (needs 3840x2160 phong at 1 and 2 threads)")
 
     psnrs = [r["psnr"] for r in records if r["shading"] == "phong"]
@@ -456,6 +448,31 @@ def report(head, workers, records):
               f"{len(psnrs)} rows; coverage mismatches off silhouettes: "
               f"{sum(r['mismatch'] for r in records)} pixels in all rows."]
     return "\n".join(lines) + "\n"
+
+
+def thread_speedups(records):
+    """[(scene, 1-thread record, 2-thread record, ours' speed-up, llvmpipe's)] of the 3840x2160
+    phong rows with back faces drawn, measured at both 1 and 2 threads."""
+    by = {(r["scene"], r["width"], r["height"], r["shading"], r["threads"]): r for r in records
+          if _cull(r) == "off"}
+    out = []
+    for name in sorted({k[0] for k in by if k[1:4] == (3840, 2160, "phong")}):
+        one, two = (by.get((name, 3840, 2160, "phong", t)) for t in (1, 2))
+        if one and two:
+            out.append((name, one, two, one["ours_ms"]["median"] / two["ours_ms"]["median"],
+                        one["gl_ms"]["median"] / two["gl_ms"]["median"]))
+    return out
+
+
+def targets(records):
+    """[(description, met or None, detail)] for readme_block: the ratio and thread targets."""
+    met = sum(r["ratio"] >= TARGET_RATIO for r in records)
+    speedups = thread_speedups(records)
+    return [(f"llvmpipe ms / ours ms >= {TARGET_RATIO:g} in every row",
+             (met == len(records)) if records else None, f"{met}/{len(records)} rows meet it"),
+            (f"ours 2-thread / 1-thread speed-up >= {TARGET_THREAD_SPEEDUP:g} at 3840x2160 phong",
+             all(s >= TARGET_THREAD_SPEEDUP for _, _, _, s, _ in speedups) if speedups else None,
+             ", ".join(f"{name} x{s:.2f}" for name, _, _, s, _ in speedups) or None)]
 
 
 def _cull(record):
@@ -497,8 +514,9 @@ def _culling_section(records):
     return lines
 
 
-def run(config_name, threads, out_dir, color_format, argv, culls=("off",)):
-    """Parent: check the peer, run one worker per thread count, write JSONL and Markdown."""
+def run(config_name, threads, out_dir, color_format, argv, culls=("off",), readme=False):
+    """Parent: check the peer, run one worker per thread count, write JSONL and Markdown (and,
+    with readme, the run's figures block in benchmarks/README.md)."""
     try:
         probe = peer_gl.create_context()
     except peer_gl.PeerUnavailable as e:
@@ -511,6 +529,7 @@ def run(config_name, threads, out_dir, color_format, argv, culls=("off",)):
               file=sys.stderr)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")   # as renderer/jit.py and bench_shading
     config = CONFIGS[config_name](threads)
+    ctx = run_context([os.path.relpath(argv[0], PROJECT)] + list(argv[1:]), list(threads))
     head = header(config, argv, _load_average(), gl_info, color_format)
     workers, records = [], []
     t0 = time.perf_counter()
@@ -541,6 +560,16 @@ def run(config_name, threads, out_dir, color_format, argv, culls=("off",)):
     write_text(os.path.join(out_dir, "peer.md"), text)
     print(f"wrote {os.path.join(out_dir, 'peer.jsonl')} and peer.md ({head['run_s']} s)",
           file=sys.stderr)
+    if readme:
+        from readme_block import write_figures_block
+
+        ctx["duration_s"] = head["run_s"]
+        name = "bench_peer" if config_name == "default" else f"bench_peer-{config_name}"
+        write_figures_block(name, ctx, targets(records),
+                            f"llvmpipe {head['color_format'].upper()}, GL_RENDERER "
+                            f"`{gl_info.get('GL_RENDERER')}`; medians of {head['repeats']} "
+                            "interleaved repeats in ms (the method is above and in the "
+                            "script's docstring):\n\n" + text[text.index("| scene"):])
     return 0
 
 
@@ -562,6 +591,9 @@ def main(argv=None):
     p.add_argument("--color-format", choices=sorted(peer_gl.COLOR_FORMATS), default="rgba32f",
                    help="GL colour attachment (default rgba32f: like our float32 image)")
     p.add_argument("--out", default=DEFAULT_OUT, help="folder for peer.jsonl and peer.md")
+    p.add_argument("--no-readme", action="store_true",
+                   help="do not write the run's figures block into benchmarks/README.md "
+                        "(written by default when --out is the default)")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--worker-out", help=argparse.SUPPRESS)
     args = p.parse_args(argv[1:])
@@ -576,7 +608,8 @@ def main(argv=None):
     if args.worker:
         worker(config, threads[0], args.worker_out, args.color_format, culls)
         return 0
-    return run(config, threads, args.out, args.color_format, argv, culls)
+    readme = not args.no_readme and os.path.abspath(args.out) == os.path.abspath(DEFAULT_OUT)
+    return run(config, threads, args.out, args.color_format, argv, culls, readme)
 
 
 if __name__ == "__main__":

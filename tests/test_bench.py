@@ -233,3 +233,18 @@ def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch, tmp_p
         assert bench._mesh_origin(case) == "stand-in"
         mesh, _ = load_mesh(case.source)
         assert len(mesh.faces) >= 12
+
+
+def test_batch_benchmark_targets():
+    # bench_batch's README lines: the scale target from the two worker counts' median walls,
+    # the per-frame target from the in-process medians.
+    spec = importlib.util.spec_from_file_location(
+        "bench_batch", os.path.join(PROJECT, "benchmarks", "bench_batch.py"))
+    bench_batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_batch)
+    (_, scale_met, scale), (_, frame_met, frame) = bench_batch.targets(
+        {1: [10.0, 12.0], 2: [5.0, 6.0]}, [1.1, 1.3], [1.0, 1.0])
+    assert (scale_met, scale, frame_met, frame) == (True, "2.00x", False, "1.200x")
+    (_, scale_met, _), (_, frame_met, _) = bench_batch.targets(
+        {1: [10.0], 2: [6.0]}, [1.1], [1.0])
+    assert scale_met is False and frame_met is True

@@ -167,3 +167,34 @@ def test_silhouette_masks():
     shifted = np.roll(covered, 1, axis=1)
     assert peer_gl.coverage_mismatch_off_silhouette(covered, shifted) == 0
     assert peer_gl.coverage_mismatch_off_silhouette(covered, np.zeros_like(covered)) > 0
+
+
+def test_peer_targets_for_the_readme_block(bench_peer, tmp_path):
+    # The README block's target lines come from the run's records: the ratio row by row, the
+    # thread speed-up from the 3840x2160 phong rows at 1 and 2 threads; nothing measured: None.
+    from readme_block import write_figures_block
+
+    def rec(threads, ours, gl, shading="phong", width=3840, height=2160):
+        return dict(scene="sphere_5120", width=width, height=height, threads=threads,
+                    shading=shading, ours_ms={"median": ours}, gl_ms={"median": gl},
+                    ratio=gl / ours)
+
+    records = [rec(1, 100.0, 250.0), rec(2, 50.0, 130.0), rec(2, 10.0, 15.0, "gouraud")]
+    (ratio, ratio_met, ratio_detail), (speed, speed_met, speed_detail) = \
+        bench_peer.targets(records)
+    assert ratio_met is False and ratio_detail == "2/3 rows meet it"
+    assert speed_met is True and speed_detail == "sphere_5120 x2.00"
+    records[1] = rec(2, 60.0, 130.0)
+    assert bench_peer.targets(records)[1][1:] == (False, "sphere_5120 x1.67")
+    assert [t[1] for t in bench_peer.targets([rec(2, 10.0, 25.0, width=1920, height=1080)])] \
+        == [True, None]
+    assert [t[1] for t in bench_peer.targets([])] == [None, None]
+    readme = tmp_path / "README.md"
+    readme.write_text("# Benchmarks\n")
+    ctx = dict(date="2026-01-01T00:00:00+00:00", command="benchmarks/bench_peer.py --quick",
+               commit="0123456789abcdef", dirty=False, threads=[1, 2], load_average_before=[0.1],
+               machine=dict(cpu="cpu", cores=2, platform="linux", python="3.11", numba="0.6"))
+    block = write_figures_block("bench_peer-quick", ctx, bench_peer.targets(records), "| x |",
+                                readme=str(readme))
+    assert "- **missed**: ours 2-thread / 1-thread speed-up >= 1.8 at 3840x2160 phong" in block
+    assert "commit 0123456789" in block and block in readme.read_text()
