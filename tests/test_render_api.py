@@ -155,16 +155,37 @@ def test_readme_example_runs():
 
 
 ENV_PROBE = """
-import os, sys
-before = dict(os.environ)
+import logging, os, signal, sys, warnings
+import numba, numpy as np
+
+def state():
+    loggers = {name: (lg.level, len(lg.handlers), lg.propagate, lg.disabled)
+               for name, lg in logging.root.manager.loggerDict.items()
+               if isinstance(lg, logging.Logger) and (lg.level or lg.handlers or lg.disabled
+                                                       or not lg.propagate)}
+    return dict(environ=dict(os.environ), root_logger=(logging.root.level,
+                len(logging.root.handlers), logging.root.manager.disable), loggers=loggers,
+                warnings=list(warnings.filters), numpy_errors=np.geterr(),
+                threading_layer=numba.config.THREADING_LAYER, threads=numba.get_num_threads(),
+                signals=[signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)])
+
+before = state()
 import gouraud
 img = gouraud.render([[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]], width=8, height=8)
-changed = sorted(k for k in set(before) | set(os.environ) if before.get(k) != os.environ.get(k))
+import trimesh
+gouraud.render(trimesh.creation.icosphere(1), shading="adaptive", width=8, height=8)
+after = state()
+changed = sorted(k for k in before if before[k] != after[k])
+changed += sorted(f"environ {k}" for k in set(before["environ"]) | set(after["environ"])
+                  if before["environ"].get(k) != after["environ"].get(k))
 print(changed)
 """
 
 
 def test_importing_and_rendering_change_no_environment():
+    # Nothing process-wide a program using the library did not ask for: environment, logging
+    # configuration, warning filters, numpy's error state, Numba's threading layer and thread
+    # count, signal handlers.
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
     proc = subprocess.run([sys.executable, "-c", ENV_PROBE], env=env, cwd=PROJECT,
                           capture_output=True, text=True, timeout=600)
