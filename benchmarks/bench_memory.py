@@ -30,6 +30,23 @@ import numpy as np
 
 PROJECT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MB = 2**20
+# Issue 7's targets: (triangles, max RSS limit in MB) at 1920x1080.
+TARGETS = ((1_000_000, 2048), (10_000_000, 24 * 1024))
+
+
+def targets(rows):
+    """[(description, met or None, detail)] for readme_block: every shading of the target's
+    mesh size at 1920x1080 (rows of one width and height) renders within its limit."""
+    out = []
+    for n, limit in TARGETS:
+        mine = [r for r in rows if r["requested"] == n]
+        out.append((f"a {n:,}-triangle mesh at 1920x1080 renders within {limit / 1024:g} GB max "
+                    "RSS, every shading", all(r["code"] == 0 and r["max_rss_mb"] <= limit
+                                              for r in mine) if mine else None,
+                    ", ".join(f"{r['shading']}{' (normals)' if r['normals'] else ''} "
+                              + (f"{r['max_rss_mb']} MB" if r["code"] == 0 else "failed")
+                              for r in mine) or None))
+    return out
 
 
 def torus(triangles, normals=True):
@@ -226,10 +243,18 @@ def run_worker(mesh, shading, width, height, out_json):
 @click.option("--stages/--no-stages", default=True, show_default=True,
               help="Per-stage resident set from an in-process worker run.")
 @click.option("--worker", nargs=5, hidden=True, default=None)
-def main(sizes, width, height, shadings, adaptive_up_to, normals, stages, worker):
+@click.option("--readme/--no-readme", default=None,
+              help="Write this run's figures block into benchmarks/README.md (default: yes at "
+                   "1920x1080 with both target sizes in --sizes).")
+def main(sizes, width, height, shadings, adaptive_up_to, normals, stages, worker, readme):
     if worker:
         mesh, shading, w, h, out_json = worker
         return run_worker(mesh, shading, int(w), int(h), out_json)
+    sys.path.insert(0, os.path.join(PROJECT, "benchmarks"))
+    from bench_split import command_line, run_context
+
+    ctx = run_context(command_line(__file__), os.cpu_count())
+    t_run = time.perf_counter()
     work = tempfile.mkdtemp(prefix="bench-memory-")
     base = gouraud_command()
     print(f"machine: {platform.node()}, {os.cpu_count()} cores, "
@@ -273,9 +298,9 @@ def main(sizes, width, height, shadings, adaptive_up_to, normals, stages, worker
                     else:
                         tris = "-"
                         print(f"  {shading}: FAILED ({code}): {err.strip().splitlines()[-1:]}")
-                    row = dict(mesh=os.path.basename(mesh), triangles=tris, shading=shading,
-                               max_rss_mb=round(rss / MB), wall_s=round(wall, 2), code=code,
-                               timings_ms=timings)
+                    row = dict(mesh=os.path.basename(mesh), requested=n, normals=with_normals,
+                               triangles=tris, shading=shading, max_rss_mb=round(rss / MB),
+                               wall_s=round(wall, 2), code=code, timings_ms=timings)
                     rows.append(row)
                     print(f"  {shading:9s} max RSS {rss / MB:7.0f} MB  wall {wall:6.2f} s  "
                           f"exit {code}  stages ms {timings}")
@@ -299,6 +324,21 @@ def main(sizes, width, height, shadings, adaptive_up_to, normals, stages, worker
         print("\n" + json.dumps(rows))
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    if readme is None:
+        readme = (width, height) == (1920, 1080) and all(
+            str(n) in sizes.split(",") for n, _ in TARGETS)
+    if readme:
+        from readme_block import write_figures_block
+
+        ctx["duration_s"] = time.perf_counter() - t_run
+        table = ["| mesh | triangles | shading | max RSS MB | wall s | exit |",
+                 "|---|---:|---|---:|---:|---:|"]
+        table += [f"| {r['mesh']} | {r['triangles']} | {r['shading']} | {r['max_rss_mb']} "
+                  f"| {r['wall_s']:.2f} | {r['code']} |" for r in rows]
+        write_figures_block("bench_memory", ctx, targets(rows),
+                            f"`gouraud render` at {width}x{height}, one subprocess per row (max "
+                            "RSS from its rusage, wall from spawn to exit):\n\n"
+                            + "\n".join(table))
 
 
 if __name__ == "__main__":

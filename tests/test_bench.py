@@ -248,3 +248,25 @@ def test_batch_benchmark_targets():
     (_, scale_met, _), (_, frame_met, _) = bench_batch.targets(
         {1: [10.0], 2: [6.0]}, [1.1], [1.0])
     assert scale_met is False and frame_met is True
+
+
+def test_memory_benchmark_targets():
+    # bench_memory's README lines: every shading of a target size within its limit; a failed
+    # render misses it; a size not run is not measured.
+    spec = importlib.util.spec_from_file_location(
+        "bench_memory", os.path.join(PROJECT, "benchmarks", "bench_memory.py"))
+    bench_memory = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_memory)
+
+    def row(n, shading, mb, code=0):
+        return dict(requested=n, normals=False, shading=shading, max_rss_mb=mb, code=code)
+
+    (_, one_met, one), (_, ten_met, ten) = bench_memory.targets(
+        [row(1_000_000, "gouraud", 450), row(1_000_000, "phong", 2100),
+         row(10_000_000, "gouraud", 1500)])
+    assert (one_met, one) == (False, "gouraud 450 MB, phong 2100 MB")
+    assert (ten_met, ten) == (True, "gouraud 1500 MB")
+    (_, one_met, _), (_, ten_met, ten) = bench_memory.targets(
+        [row(1_000_000, "gouraud", 450), row(10_000_000, "gouraud", 0, code=1)])
+    assert one_met is True and ten_met is False and ten == "gouraud failed"
+    assert [t[1] for t in bench_memory.targets([])] == [None, None]
