@@ -160,7 +160,10 @@ def command_line(script):
         flag = param.opts[0]
         value = ctx.params[param.name]
         if getattr(param, "is_flag", False):
-            words += [flag] if value else []
+            if value:
+                words.append(flag)
+            elif param.secondary_opts:   # --no-x of an --x/--no-x pair
+                words.append(param.secondary_opts[0])
         elif param.multiple:
             for v in value:
                 words += [flag, str(v)]

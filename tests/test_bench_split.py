@@ -237,3 +237,22 @@ def test_split_without_shared_meshes_measures_their_stand_ins(split_bench, tmp_p
     stand_ins = {n for n, _, origin in chosen if origin == "stand-in"}
     assert stand_ins == set(STAND_IN_FOR.values())
     assert all(os.path.isfile(p) for _, p, _ in chosen)
+
+
+def test_command_line_names_the_options_given(split_bench):
+    # The figures blocks quote the command: --no-x of an --x/--no-x pair must show.
+    import click
+
+    seen = []
+
+    @click.command()
+    @click.option("--stages/--no-stages", default=True)
+    @click.option("--quick", is_flag=True)
+    @click.option("--size", default=3)
+    def probe(stages, quick, size):
+        seen.append(split_bench.command_line(os.path.join(BENCHMARKS, "probe.py")))
+
+    assert CliRunner().invoke(probe, ["--no-stages", "--size", "4"]).exit_code == 0
+    assert CliRunner().invoke(probe, ["--stages", "--quick"]).exit_code == 0
+    assert seen == [["benchmarks/probe.py", "--no-stages", "--size", "4"],
+                    ["benchmarks/probe.py", "--stages", "--quick"]]
