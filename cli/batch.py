@@ -7,7 +7,15 @@ import click
 from gouraud_cli.scene_flags import _scene_settings, cull_option, scene_options, setting_options
 
 
-@click.command()
+BATCH_EXAMPLES = """\b
+Examples:
+  gouraud batch scenes/torus.toml -o 'orbit/{shading}_{frame:03d}.png' --orbit 24
+  gouraud batch 'scans/*.ply' -o 'out/{stem}_{shading}.png' --up +z --shading gouraud,phong
+  gouraud batch jobs.toml -o 'out/{stem}_{frame:03d}.png' --orbit 120 --movie 'out/{stem}.mp4'
+"""
+
+
+@click.command(epilog=BATCH_EXAMPLES)
 @click.argument("inputs", metavar="INPUT...", nargs=-1, required=True)
 @click.option("-o", "--output", "template", required=True,
               help="Output template, e.g. 'out/{stem}/{shading}_{frame:04d}.png' (fields: stem, "
@@ -42,7 +50,8 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
     from gouraud import api
     from gouraud.batch import parse_shadings, run_batch
     from gouraud.errors import UserError
-    from gouraud_cli.main import _exit_now, _fail, _interrupted, _is_command_process
+    from gouraud_cli.main import (_exit_now, _fail, _interrupted, _is_command_process,
+                                  _user_error)
 
     bar = []
     seen_warnings = set()
@@ -78,7 +87,7 @@ def batch(inputs, template, orbit, shadings, width, height, threads, q, max_dept
             on_start=on_start, on_record=on_record, scene_settings=scene_settings)
     except UserError as exc:
         _close(bar)
-        _fail(str(exc), verbose)
+        _user_error(exc, verbose)
     except KeyboardInterrupt as exc:
         _close(bar)
         _interrupted(exc)

@@ -88,12 +88,20 @@ from gouraud_cli.scene_flags import (DEFAULT_CULL, DEFAULT_HEIGHT,  # noqa: E402
                                      scene_options, setting_options)
 
 
-def _fail(message, verbose):
+def _fail(message, verbose, code=1):
     if verbose:
         import traceback
         traceback.print_exc()
     click.echo(f"error: {message}", err=True)
-    sys.exit(1)
+    sys.exit(code)
+
+
+def _user_error(exc, verbose):
+    """Exit on a UserError: 2 for a bad command-line setting (a usage error, as click's own
+    are), else 1."""
+    from gouraud.errors import SettingError
+
+    _fail(str(exc), verbose, 2 if isinstance(exc, SettingError) else 1)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]},
@@ -126,7 +134,8 @@ def main(ctx):
 @click.option("--debug-splits", type=click.Path(dir_okay=False),
               help="Also write an image colouring each triangle by how it was split (Fig. 4).")
 @click.option("--depth", "depth_path", type=click.Path(dir_okay=False),
-              help="Also write depth: one 32-bit float channel named Z in EXR or TIFF. "
+              help="Also write depth: one 32-bit float channel, in EXR (named Z) or TIFF "
+                   "(which names no channels). "
                    "Default (--depth-kind camera): linear camera-space depth, the distance from "
                    "the eye along the view axis in scene units, 0 where nothing was drawn.")
 @click.option("--depth-kind", type=click.Choice(["camera", "window"]),
@@ -175,7 +184,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
             if stats_json:
                 api.write_json(stats_json, stats)
     except UserError as exc:
-        _fail(str(exc), verbose)
+        _user_error(exc, verbose)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
     except MemoryError:
@@ -244,7 +253,7 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
                     rows = api.compare(scene, methods, out_dir, repeats=repeats,
                                        with_flip=flip, warn=notes.append)
     except UserError as exc:
-        _fail(str(exc), verbose)
+        _user_error(exc, verbose)
     except KeyboardInterrupt as exc:
         _interrupted(exc)
     except Exception as exc:  # a bug, not a user mistake

@@ -214,13 +214,16 @@ def test_cli_rejects_full_with_tiny(bench):
     assert result.exit_code == 2 and "exclude" in result.output
 
 
-def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch):
-    # A lone clone: the quick and full configurations still hold a case for every shared mesh's
-    # role, on a generated stand-in that loads, and target 1 counts those cases.
+@pytest.mark.parametrize("folder", ["absent", "empty"])
+def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch, tmp_path, folder):
+    # A lone clone (or an empty folder): the quick and full configurations still hold a case for
+    # every shared mesh's role, on a generated stand-in that loads, and target 1 counts those.
     from gouraud.io.mesh_file import load_mesh
     from tests.mesh_generators import STAND_IN_FOR
 
-    monkeypatch.setenv("GOURAUD_TEST_MESHES", "/nonexistent")
+    if folder == "empty":
+        (tmp_path / "meshes").mkdir()
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", str(tmp_path / "meshes"))
     bench = load_bench()
     for config in (bench.config_quick(), bench.config_full()):
         meshes = {c.mesh: c.source for c in config["cases"] if c.sweep == "meshes"}
@@ -230,3 +233,40 @@ def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch):
         assert bench._mesh_origin(case) == "stand-in"
         mesh, _ = load_mesh(case.source)
         assert len(mesh.faces) >= 12
+
+
+def test_batch_benchmark_targets():
+    # bench_batch's README lines: the scale target from the two worker counts' median walls,
+    # the per-frame target from the in-process medians.
+    spec = importlib.util.spec_from_file_location(
+        "bench_batch", os.path.join(PROJECT, "benchmarks", "bench_batch.py"))
+    bench_batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_batch)
+    (_, scale_met, scale), (_, frame_met, frame) = bench_batch.targets(
+        {1: [10.0, 12.0], 2: [5.0, 6.0]}, [1.1, 1.3], [1.0, 1.0])
+    assert (scale_met, scale, frame_met, frame) == (True, "2.00x", False, "1.200x")
+    (_, scale_met, _), (_, frame_met, _) = bench_batch.targets(
+        {1: [10.0], 2: [6.0]}, [1.1], [1.0])
+    assert scale_met is False and frame_met is True
+
+
+def test_memory_benchmark_targets():
+    # bench_memory's README lines: every shading of a target size within its limit; a failed
+    # render misses it; a size not run is not measured.
+    spec = importlib.util.spec_from_file_location(
+        "bench_memory", os.path.join(PROJECT, "benchmarks", "bench_memory.py"))
+    bench_memory = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_memory)
+
+    def row(n, shading, mb, code=0):
+        return dict(requested=n, normals=False, shading=shading, max_rss_mb=mb, code=code)
+
+    (_, one_met, one), (_, ten_met, ten) = bench_memory.targets(
+        [row(1_000_000, "gouraud", 450), row(1_000_000, "phong", 2100),
+         row(10_000_000, "gouraud", 1500)])
+    assert (one_met, one) == (False, "gouraud 450 MB, phong 2100 MB")
+    assert (ten_met, ten) == (True, "gouraud 1500 MB")
+    (_, one_met, _), (_, ten_met, ten) = bench_memory.targets(
+        [row(1_000_000, "gouraud", 450), row(10_000_000, "gouraud", 0, code=1)])
+    assert one_met is True and ten_met is False and ten == "gouraud failed"
+    assert [t[1] for t in bench_memory.targets([])] == [None, None]
