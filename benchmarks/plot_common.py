@@ -29,9 +29,14 @@ def tidy_log_axes(ax):
 
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
+    def plain(value):
+        # "%g" turns 1000000 into 1e+06 beside a plain 100000: whole numbers from 1,000 up are
+        # written out with separators instead.
+        return f"{value:,.0f}" if value >= 1000 and value == round(value) else f"{value:g}"
+
     def two_and_five(value, _):
         mantissa = value / 10 ** _math.floor(_math.log10(value)) if value > 0 else 0
-        return f"{value:g}" if round(mantissa, 6) in (2.0, 5.0) else ""
+        return plain(value) if round(mantissa, 6) in (2.0, 5.0) else ""
 
     for axis, limits in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
         if axis.get_scale() != "log" or min(limits) <= 0:
@@ -39,7 +44,7 @@ def tidy_log_axes(ax):
         decades = _math.log10(max(limits) / min(limits))
         axis.set_minor_formatter(NullFormatter() if decades > 2.0 else FuncFormatter(two_and_five))
         if decades <= 3.0:  # few labels: plain numbers (0.5, 1, 2) read faster than 10^0
-            axis.set_major_formatter(FuncFormatter(lambda value, _: f"{value:g}"))
+            axis.set_major_formatter(FuncFormatter(lambda value, _: plain(value)))
 
 
 def _texts(fig):

@@ -270,3 +270,28 @@ def test_memory_benchmark_targets():
         [row(1_000_000, "gouraud", 450), row(10_000_000, "gouraud", 0, code=1)])
     assert one_met is True and ten_met is False and ten == "gouraud failed"
     assert [t[1] for t in bench_memory.targets([])] == [None, None]
+
+
+def test_log_axis_labels_are_written_one_way():
+    # Over three decades the major labels are plain numbers, and 1e6 must not appear as
+    # "1e+06" beside a plain "100000" (the first-hour issue's plot review).
+    pytest.importorskip("matplotlib")
+    import matplotlib
+    matplotlib.use("Agg")
+    import sys
+
+    import matplotlib.pyplot as plt
+
+    sys.path.insert(0, os.path.join(PROJECT, "benchmarks"))
+    from plot_common import tidy_log_axes
+
+    fig, ax = plt.subplots()
+    ax.plot([2e4, 3e6], [1.0, 2.0])
+    ax.set_xscale("log")
+    tidy_log_axes(ax)
+    fig.canvas.draw()
+    lo, hi = ax.get_xlim()
+    labels = [t.get_text() for t in ax.get_xticklabels() if lo <= t.get_position()[0] <= hi]
+    plt.close(fig)
+    assert "100,000" in labels and "1,000,000" in labels
+    assert not any("e+" in text for text in labels), labels
