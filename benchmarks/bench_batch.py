@@ -329,7 +329,7 @@ def main(frames, repeats, size_text, stability_size, out_dir, readme):
 
     size = parse_size(size_text)
     width, height = parse_size(stability_size)
-    ctx = run_context(command_line(__file__), 1)
+    ctx = run_context(command_line(__file__), [1, os.cpu_count()])  # scale; in one process
     t0 = time.perf_counter()
     teapot, origin = mesh_or_stand_in("teapot.obj")
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as folder:

@@ -214,13 +214,16 @@ def test_cli_rejects_full_with_tiny(bench):
     assert result.exit_code == 2 and "exclude" in result.output
 
 
-def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch):
-    # A lone clone: the quick and full configurations still hold a case for every shared mesh's
-    # role, on a generated stand-in that loads, and target 1 counts those cases.
+@pytest.mark.parametrize("folder", ["absent", "empty"])
+def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch, tmp_path, folder):
+    # A lone clone (or an empty folder): the quick and full configurations still hold a case for
+    # every shared mesh's role, on a generated stand-in that loads, and target 1 counts those.
     from gouraud.io.mesh_file import load_mesh
     from tests.mesh_generators import STAND_IN_FOR
 
-    monkeypatch.setenv("GOURAUD_TEST_MESHES", "/nonexistent")
+    if folder == "empty":
+        (tmp_path / "meshes").mkdir()
+    monkeypatch.setenv("GOURAUD_TEST_MESHES", str(tmp_path / "meshes"))
     bench = load_bench()
     for config in (bench.config_quick(), bench.config_full()):
         meshes = {c.mesh: c.source for c in config["cases"] if c.sweep == "meshes"}
@@ -230,3 +233,76 @@ def test_without_shared_meshes_every_mesh_case_has_a_stand_in(monkeypatch):
         assert bench._mesh_origin(case) == "stand-in"
         mesh, _ = load_mesh(case.source)
         assert len(mesh.faces) >= 12
+
+
+def test_batch_benchmark_targets():
+    # bench_batch's README lines: the scale target from the two worker counts' median walls
+    # (judged only at the issue's 48 frames of 1920x1080), the per-frame target from the
+    # in-process medians.
+    spec = importlib.util.spec_from_file_location(
+        "bench_batch", os.path.join(PROJECT, "benchmarks", "bench_batch.py"))
+    bench_batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_batch)
+
+    def runs(walls_1, walls_2):
+        return {w: [dict(wall_s=x, elapsed_s=x - 0.5, busy_s=[x - 1.0] * w) for x in walls]
+                for w, walls in ((1, walls_1), (2, walls_2))}
+
+    fig = bench_batch.scale_figures(runs([10.0, 12.0], [5.0, 6.0]))
+    (_, scale_met, scale), (_, frame_met, frame) = bench_batch.targets(
+        48, (1920, 1080), fig, [1.1, 1.3], [1.0, 1.0])
+    assert (scale_met, frame_met, frame) == (True, False, "1.200x")
+    assert scale.startswith("2.00x; the batch alone (without the command's start-up) 2.10x")
+    fig = bench_batch.scale_figures(runs([10.0], [6.0]))
+    (_, scale_met, _), (_, frame_met, _) = bench_batch.targets(48, (1920, 1080), fig, [1.1],
+                                                               [1.0])
+    assert scale_met is False and frame_met is True
+    (_, scale_met, _), _ = bench_batch.targets(8, (1920, 1080), fig, [1.1], [1.0])
+    assert scale_met is None  # another workload: not the issue's target
+
+
+def test_memory_benchmark_targets():
+    # bench_memory's README lines: every shading of a target size within its limit; a failed
+    # render misses it; a size not run is not measured.
+    spec = importlib.util.spec_from_file_location(
+        "bench_memory", os.path.join(PROJECT, "benchmarks", "bench_memory.py"))
+    bench_memory = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_memory)
+
+    def row(n, shading, mb, code=0):
+        return dict(requested=n, normals=False, shading=shading, max_rss_mb=mb, code=code)
+
+    (_, one_met, one), (_, ten_met, ten) = bench_memory.targets(
+        [row(1_000_000, "gouraud", 450), row(1_000_000, "phong", 2100),
+         row(10_000_000, "gouraud", 1500)])
+    assert (one_met, one) == (False, "gouraud 450 MB, phong 2100 MB")
+    assert (ten_met, ten) == (True, "gouraud 1500 MB")
+    (_, one_met, _), (_, ten_met, ten) = bench_memory.targets(
+        [row(1_000_000, "gouraud", 450), row(10_000_000, "gouraud", 0, code=1)])
+    assert one_met is True and ten_met is False and ten == "gouraud failed"
+    assert [t[1] for t in bench_memory.targets([])] == [None, None]
+
+
+def test_log_axis_labels_are_written_one_way():
+    # Over three decades the major labels are plain numbers, and 1e6 must not appear as
+    # "1e+06" beside a plain "100000" (the first-hour issue's plot review).
+    pytest.importorskip("matplotlib")
+    import matplotlib
+    matplotlib.use("Agg")
+    import sys
+
+    import matplotlib.pyplot as plt
+
+    sys.path.insert(0, os.path.join(PROJECT, "benchmarks"))
+    from plot_common import tidy_log_axes
+
+    fig, ax = plt.subplots()
+    ax.plot([2e4, 3e6], [1.0, 2.0])
+    ax.set_xscale("log")
+    tidy_log_axes(ax)
+    fig.canvas.draw()
+    lo, hi = ax.get_xlim()
+    labels = [t.get_text() for t in ax.get_xticklabels() if lo <= t.get_position()[0] <= hi]
+    plt.close(fig)
+    assert "100,000" in labels and "1,000,000" in labels
+    assert not any("e+" in text for text in labels), labels
