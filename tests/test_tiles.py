@@ -288,3 +288,35 @@ def test_streaming_background_gives_the_same_image(rng, monkeypatch):
     for image in images[1:]:
         np.testing.assert_array_equal(image, images[0])
     assert np.isfinite(images[0]).all()
+
+
+@pytest.mark.parametrize("mode", ["gouraud", "phong"])
+def test_kept_planes_buffer_leaves_no_trace_between_frames(mode):
+    # The attribute planes go into a buffer kept from the last frame (tiles._planes_buffer): a
+    # frame after a larger and a smaller mesh's must be bit-identical to the first one.
+    from gouraud.io.scene import load_scene, with_overrides
+    from tests.conftest import SCENES
+    from tests.render_helpers import render
+
+    scenes = [with_overrides(load_scene(f"{SCENES}/{name}.toml"), width=160, height=120,
+                             shading=mode, cull_backfaces=False)
+              for name in ("torus", "shapes", "lowpoly_sphere")]
+    first = render(scenes[0]).image
+    for other in scenes[1:]:
+        render(other)
+    np.testing.assert_array_equal(render(scenes[0]).image, first)
+
+
+def test_planes_buffer_is_per_thread():
+    # Renders on two threads must never write one buffer.
+    import threading
+
+    from gouraud.kernels import tiles
+
+    mine = tiles._planes_buffer(10, 3)
+    theirs = []
+    worker = threading.Thread(target=lambda: theirs.append(tiles._planes_buffer(10, 3)))
+    worker.start()
+    worker.join()
+    assert not np.shares_memory(mine, theirs[0])
+    assert np.shares_memory(mine, tiles._planes_buffer(5, 7))  # the same thread's is reused

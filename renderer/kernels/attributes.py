@@ -92,18 +92,21 @@ def _planes(tris, faces, face_material, two_sided, values, sign_back, fallback, 
         _planes_parallel(*args)
 
 
-def colour_planes(tris, faces, face_material, two_sided, vertex_rgb):
+def colour_planes(tris, faces, face_material, two_sided, vertex_rgb, out=None):
     """(T, 3, 3) float64: planes of the perspective-correct interpolation of vertex_rgb
-    (S, V, 3) (Gouraud's colours; side [1] for the back of two-sided faces)."""
-    out = np.empty((len(tris.face), 3, 3))
+    (S, V, 3) (Gouraud's colours; side [1] for the back of two-sided faces); written into out
+    if given (a C-contiguous array of that shape)."""
+    out = np.empty((len(tris.face), 3, 3)) if out is None else out
     _planes(tris, faces, face_material, two_sided, vertex_rgb, 1.0, np.zeros((0, 3)), out, 0)
     return out
 
 
-def phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal):
+def phong_planes(tris, faces, face_material, two_sided, positions, normals, face_normal,
+                 out=None):
     """(T, PHONG_ROWS, 3) float64: position and (signed for the back of two-sided faces)
-    normal planes, and the fallback face normal, per raster triangle."""
-    out = np.empty((len(tris.face), PHONG_ROWS, 3))
+    normal planes, and the fallback face normal, per raster triangle; written into out if
+    given (a C-contiguous array of that shape)."""
+    out = np.empty((len(tris.face), PHONG_ROWS, 3)) if out is None else out
     _planes(tris, faces, face_material, two_sided, positions[None], 1.0, np.zeros((0, 3)), out,
             PHONG_POSITION)
     _planes(tris, faces, face_material, two_sided, normals[None], -1.0, face_normal, out,

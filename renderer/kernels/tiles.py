@@ -5,11 +5,13 @@ The tile's depth and triangle buffers (TILE x TILE) stay in the core's cache, no
 visibility buffer is written or read back unless an output asks for it (raster.rasterize), and
 hidden fragments are never shaded (deferred shading per tile).
 """
+import threading
+
 import numpy as np
 from numba import prange
 
 from ..jit import njit, njit_parallel
-from .attributes import colour_planes, phong_planes
+from .attributes import PHONG_ROWS, colour_planes, phong_planes
 from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
                        with_specular_cutoffs)
 from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, add_ambient, add_light, add_specular,
@@ -226,13 +228,34 @@ def _pixel_kernel(mode, dense, tris, surface, mat):
     if mode == MODE_GOURAUD:
         if dense:
             return PIXELS_GOURAUD_VERTICES, none
-        return PIXELS_GOURAUD_PLANES, colour_planes(tris, surface.faces, surface.face_material,
-                                                    two_sided, surface.vertex_rgb)
+        return PIXELS_GOURAUD_PLANES, colour_planes(
+            tris, surface.faces, surface.face_material, two_sided, surface.vertex_rgb,
+            _planes_buffer(len(tris.face), 3))
     if dense:
         return PIXELS_PHONG_VERTICES, none
-    return PIXELS_PHONG_PLANES, phong_planes(tris, surface.faces, surface.face_material,
-                                             two_sided, surface.positions, surface.normals,
-                                             surface.face_normal)
+    return PIXELS_PHONG_PLANES, phong_planes(
+        tris, surface.faces, surface.face_material, two_sided, surface.positions,
+        surface.normals, surface.face_normal, _planes_buffer(len(tris.face), PHONG_ROWS))
+
+
+# The attribute planes are rebuilt every frame. Written into a new array each time, their
+# kernel first touched its pages: for 81,920 triangles at 3840x2160 phong on 2 threads, 12-18 ms
+# (292 page faults) against 4 ms into a buffer kept from the last frame. One buffer per thread
+# (renders on several threads must not share one), kept up to PLANES_KEEP_BYTES; render_image
+# is done with it before it returns.
+PLANES_KEEP_BYTES = 256 << 20
+_scratch = threading.local()
+
+
+def _planes_buffer(n, rows):
+    """A (n, rows, 3) float64 C-contiguous array, this thread's kept buffer where it fits."""
+    need = n * rows * 3
+    buffer = getattr(_scratch, "planes", None)
+    if buffer is None or buffer.size < need:
+        buffer = np.empty(need)
+        if buffer.nbytes <= PLANES_KEEP_BYTES:
+            _scratch.planes = buffer
+    return buffer[:need].reshape(n, rows, 3)
 
 
 def render_image(mode, tris, width, height, surface, materials, lights, ambient, eye, terms,
