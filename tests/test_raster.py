@@ -236,3 +236,20 @@ def test_kernels_compile_once():
     raster.setup_triangles(clip, np.arange(3 * n, dtype=np.int32).reshape(n, 3), 8, 8, False)
     assert len(raster._visibility_tiles.signatures) == 1
     assert len(raster._fill.signatures) == 1
+
+
+def test_triangle_arrays_share_one_block_without_overlap():
+    # setup's arrays are views of one allocation (raster._one_block): each must be
+    # C-contiguous, of its shape and dtype, 64-byte aligned, and apart from every other.
+    from gouraud.kernels.raster import _one_block
+
+    specs = [((5, 3), np.int32), ((0, 3, 3), np.float64), ((7,), np.uint8), ((5, 3, 3), np.float64),
+             ((1,), np.int32)]
+    arrays = _one_block(specs)
+    for a, (shape, dtype) in zip(arrays, specs):
+        assert a.shape == shape and a.dtype == dtype and a.flags.c_contiguous
+        assert a.__array_interface__["data"][0] % 64 == 0
+    for i, a in enumerate(arrays):
+        a[...] = i + 1
+    for i, a in enumerate(arrays):
+        assert (a == i + 1).all()  # no later array wrote over it

@@ -272,6 +272,19 @@ def _fill(clip_pos, proj, faces, width, height, counts, clipped, offsets, clip_o
                     width, height, counts, clipped, offsets, clip_offsets, tris, clip_bary)
 
 
+def _one_block(specs):
+    """Empty arrays of the given (shape, dtype), C-contiguous, as views of one allocation: large
+    enough for numpy to ask for huge pages, so the fill faults in a few 2 MiB pages where the
+    separate arrays (each below numpy's 4 MiB threshold) took thousands of 4 KiB ones (81,920
+    faces: 2,121 faults per frame)."""
+    sizes = [int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in specs]
+    # 64-byte offsets: every view aligned for its dtype, and no two arrays share a cache line.
+    offsets = np.cumsum([0] + [-(-n // 64) * 64 for n in sizes])
+    block = np.empty(int(offsets[-1]), np.uint8)
+    return [block[o:o + n].view(dtype).reshape(shape)
+            for (shape, dtype), o, n in zip(specs, offsets, sizes)]
+
+
 def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
     """Triangles for an indexed mesh: clip_pos (V, 4) float64 homogeneous clip coordinates,
     faces (F, 3) int32. Faces that cannot cover a pixel centre are dropped here."""
@@ -299,10 +312,11 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
         np.cumsum((counts * clipped)[:-1], out=clip_offsets[1:])
     total = int(counts.sum())
     n_clip = int((counts * clipped).sum())
-    tris = Triangles(np.empty((total, 3), np.int32), np.empty((total, 3), np.int32),
-                     np.empty((total, 3)), np.empty((total, 3, 3)), np.empty((total, 4), np.int32),
-                     np.empty(total, np.uint8), np.empty(total, np.int32),
-                     np.empty(total, np.int32), np.empty((n_clip, 3, 3)))
+    tris = Triangles(*_one_block([((total, 3), np.int32), ((total, 3), np.int32),
+                                  ((total, 3), np.float64), ((total, 3, 3), np.float64),
+                                  ((total, 4), np.int32), ((total,), np.uint8),
+                                  ((total,), np.int32), ((total,), np.int32),
+                                  ((n_clip, 3, 3), np.float64)]))
     if small:
         _fill_range(0, len(faces), clip_pos, proj, faces, width, height, counts, clipped, offsets,
                     clip_offsets, tris, tris.clip_bary)
