@@ -248,7 +248,8 @@ def test_triangle_arrays_share_one_block_without_overlap():
     arrays = _one_block(specs)
     for a, (shape, dtype) in zip(arrays, specs):
         assert a.shape == shape and a.dtype == dtype and a.flags.c_contiguous
-        assert a.__array_interface__["data"][0] % 64 == 0
+        # (numpy may give an empty view any address)
+        assert a.size == 0 or a.__array_interface__["data"][0] % 64 == 0
     for i, a in enumerate(arrays):
         a[...] = i + 1
     for i, a in enumerate(arrays):

@@ -280,8 +280,9 @@ def _one_block(specs):
     sizes = [int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in specs]
     # 64-byte offsets: every view aligned for its dtype, and no two arrays share a cache line.
     offsets = np.cumsum([0] + [-(-n // 64) * 64 for n in sizes])
-    block = np.empty(int(offsets[-1]), np.uint8)
-    return [block[o:o + n].view(dtype).reshape(shape)
+    block = np.empty(int(offsets[-1]) + 64, np.uint8)
+    start = -block.__array_interface__["data"][0] % 64  # numpy aligns to 16 bytes only
+    return [block[start + o:start + o + n].view(dtype).reshape(shape)
             for (shape, dtype), o, n in zip(specs, offsets, sizes)]
 
 
