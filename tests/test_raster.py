@@ -243,9 +243,13 @@ def test_triangle_arrays_share_one_block_without_overlap():
     # C-contiguous, of its shape and dtype, 64-byte aligned, and apart from every other.
     from gouraud.kernels.raster import _one_block
 
-    specs = [((5, 3), np.int32), ((0, 3, 3), np.float64), ((7,), np.uint8), ((5, 3, 3), np.float64),
-             ((1,), np.int32)]
+    from gouraud.kernels.raster import ONE_BLOCK_MIN_BYTES
+
+    big = ONE_BLOCK_MIN_BYTES // 72 + 1  # rows of 9 float64: over the one-block size
+    specs = [((5, 3), np.int32), ((0, 3, 3), np.float64), ((7,), np.uint8),
+             ((big, 3, 3), np.float64), ((1,), np.int32)]
     arrays = _one_block(specs)
+    assert arrays[0].base is not None and arrays[0].base is arrays[3].base  # one block
     for a, (shape, dtype) in zip(arrays, specs):
         assert a.shape == shape and a.dtype == dtype and a.flags.c_contiguous
         # (numpy may give an empty view any address)

@@ -14,6 +14,8 @@ centres at +0.5.
 """
 from typing import NamedTuple
 
+import math
+
 import numba
 import numpy as np
 from numba import prange
@@ -272,16 +274,26 @@ def _fill(clip_pos, proj, faces, width, height, counts, clipped, offsets, clip_o
                     width, height, counts, clipped, offsets, clip_offsets, tris, clip_bary)
 
 
+# Below this, setup's arrays are allocated one by one: few pages to fault, and the views of one
+# block cost more per frame (~45 us) than they save.
+ONE_BLOCK_MIN_BYTES = 1 << 20
+
+
 def _one_block(specs):
     """Empty arrays of the given (shape, dtype), C-contiguous, as views of one allocation: large
     enough for numpy to ask for huge pages, so the fill faults in a few 2 MiB pages where the
     separate arrays (each below numpy's 4 MiB threshold) took thousands of 4 KiB ones (81,920
     faces: 2,121 faults per frame)."""
-    sizes = [int(np.prod(shape)) * np.dtype(dtype).itemsize for shape, dtype in specs]
+    # Plain ints: numpy calls on these few numbers cost 30 times the allocation itself.
+    sizes = [math.prod(shape) * np.dtype(dtype).itemsize for shape, dtype in specs]
+    if sum(sizes) < ONE_BLOCK_MIN_BYTES:
+        return [np.empty(shape, dtype) for shape, dtype in specs]
     # 64-byte offsets: every view aligned for its dtype, and no two arrays share a cache line.
-    offsets = np.cumsum([0] + [-(-n // 64) * 64 for n in sizes])
-    block = np.empty(int(offsets[-1]) + 64, np.uint8)
-    start = -block.__array_interface__["data"][0] % 64  # numpy aligns to 16 bytes only
+    offsets = [0]
+    for n in sizes:
+        offsets.append(offsets[-1] + -(-n // 64) * 64)
+    block = np.empty(offsets[-1] + 64, np.uint8)
+    start = -block.ctypes.data % 64  # numpy aligns to 16 bytes only
     return [block[start + o:start + o + n].view(dtype).reshape(shape)
             for (shape, dtype), o, n in zip(specs, offsets, sizes)]
 
