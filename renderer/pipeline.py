@@ -1,6 +1,5 @@
 """The render pipeline, stage by stage: load, plan, camera, split (paper / adaptive), light faces
 or vertices, project, rasterize, shade pixels, extra outputs, stats."""
-import functools
 import time
 from contextlib import contextmanager
 
@@ -16,7 +15,7 @@ from .plan import backface_culling, plan_effects
 from .stats import render_stats
 from .surface import light_surface, shade_pixels, split_surface, split_warnings
 from .types import RenderResult, WorldMesh  # noqa: F401  (WorldMesh: importable from here)
-from .world import clip_positions, frame_camera, load_world, scene_arrays
+from .world import cached_by_value, clip_positions, frame_camera, load_world, scene_arrays
 
 
 @contextmanager
@@ -26,23 +25,14 @@ def _stage(timings, name):
     timings[name] = timings.get(name, 0.0) + (time.perf_counter() - t) * 1e3
 
 
+@cached_by_value
 def _scene_tables(scene):
     """(EffectPlan before culling, SceneArrays) of a scene: functions of the scene's values
     alone, so a scene rendered again (frames of an animation, a benchmark, a notebook) reuses
     them: on an empty frame they were a fifth of the per-frame cost. The arrays are shared
     between those renders; the stages only read them."""
-    try:
-        return _scene_tables_cached(scene)
-    except TypeError:  # a Scene built in code with unhashable values (numpy arrays)
-        return _scene_tables_of(scene)
-
-
-def _scene_tables_of(scene):
     plan = plan_effects(scene)
     return plan, scene_arrays(scene, plan.active_lights)
-
-
-_scene_tables_cached = functools.lru_cache(maxsize=8)(_scene_tables_of)
 
 
 def render(scene, world=None, keep_visibility=False, out=None, meshes=None):

@@ -99,20 +99,30 @@ def frame_camera(scene, world):
                                        scene.width / scene.height, scene.framing)
 
 
+def cached_by_value(func):
+    """func with its results kept for the last 8 argument values seen again (frozen scenes and
+    cameras compare by value); arguments built in code with unhashable values (numpy arrays)
+    are computed each time. Callers only read the results."""
+    cached = functools.lru_cache(maxsize=8)(func)
+
+    @functools.wraps(func)
+    def wrapper(*args):
+        try:
+            return cached(*args)
+        except TypeError:  # unhashable arguments
+            return func(*args)
+
+    return wrapper
+
+
 def clip_positions(camera, aspect, positions):
     """(V, 4) float64 clip-space positions of world positions (V, 3) seen by camera."""
-    try:
-        matrix = _clip_from_world_cached(camera, aspect)
-    except TypeError:  # a Camera built in code with unhashable values (numpy arrays)
-        matrix = _clip_from_world(camera, aspect)
-    return to_clip(matrix, positions)
-
-
-def _clip_from_world(camera, aspect):
-    return (cam.clip_from_view(camera.fov_y, aspect, camera.near, camera.far)
-            @ cam.view_from_world(camera.eye, camera.target, camera.up))
+    return to_clip(_clip_from_world(camera, aspect), positions)
 
 
 # A camera seen again (every frame of a still view) reuses its matrix: on an empty frame its
-# small numpy calls were a tenth of the per-frame cost. Read only (to_clip).
-_clip_from_world_cached = functools.lru_cache(maxsize=8)(_clip_from_world)
+# small numpy calls were a tenth of the per-frame cost.
+@cached_by_value
+def _clip_from_world(camera, aspect):
+    return (cam.clip_from_view(camera.fov_y, aspect, camera.near, camera.far)
+            @ cam.view_from_world(camera.eye, camera.target, camera.up))
