@@ -56,10 +56,18 @@ def _preset(**options):
 
 njit = _preset()
 njit_parallel = _preset(parallel=True)
+# Without Numba's runtime (no reference counting, no allocation): for per-face work taking many
+# arrays, called from a loop. Numba counts each array argument (and each alias an IR-inlined
+# helper binds) on entry and exit with atomic adds, and where a call or an allocation lies in
+# between LLVM cannot drop the pairs; in the adaptive split's decisions that was a fifth of the
+# time. Such a function gets its scratch arrays from its caller.
+njit_no_nrt = _preset(_nrt=False)
 # For small helpers taking arrays, called per face or per pixel: inlined at Numba's IR level, so
 # no call passes the arrays (a call increments and decrements each array's reference count, and
-# on several threads those shared counters cost more than the work). Reading an array field of
-# a tuple in a hot loop is counted the same way, so callers bind such fields once, outside.
+# on several threads those shared counters cost more than the work). The inlined body still
+# counts the aliases it binds where LLVM cannot prove the pairs away (see njit_no_nrt). Reading
+# an array field of a tuple in a hot loop is counted the same way, so callers bind such fields
+# once, outside.
 njit_inline = _preset(inline="always")
 
 

@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from gouraud.kernels.lighting import (TERMS_ALL, make_lights, make_materials, shade_vertices,
-                                      specular_power)
+from gouraud.jit import njit
+from gouraud.kernels.lighting import (SQUARING_MAX_EXPONENT, TERMS_ALL, make_lights,
+                                      make_materials, shade_vertices, specular_power,
+                                      specular_power_squaring)
 from tests import naive
 from tests.tolerances import FLOAT64_ATOL, LIGHTING_ATOL, LIGHTING_RTOL
 
@@ -48,6 +50,38 @@ def test_specular_power_guards():
     assert specular_power(1.0 + 1e-15, 1e6) == 1.0  # rounding above 1 is clamped, not amplified
     assert specular_power(0.0, 0.0) == 1.0
     assert np.isfinite(specular_power(1e-300, 1e6))
+
+
+@njit
+def _squared_powers(c, n, out):
+    for i in range(c.shape[0]):
+        out[i] = specular_power_squaring(c[i], n[i])
+
+
+def _power_twin(c, n):
+    """numpy's float64 power with specular_power's conventions (clamped cosine, 0^0 = 1)."""
+    return np.where(n == 0.0, 1.0, np.power(np.clip(c, 0.0, 1.0), n))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_specular_power_squaring_matches_numpy(seed):
+    rng = np.random.default_rng(seed)
+    m = 500
+    # Whole exponents (the squaring path, up to and past its limit) and fractional ones (pow);
+    # cosines across [-0.5, 1 + 1e-12], crowded near 1 where highlights are, and tiny ones.
+    n = np.concatenate([rng.integers(0, SQUARING_MAX_EXPONENT + 2, m).astype(np.float64),
+                        rng.uniform(0.0, 2000.0, m), [0.0, 1.0, 1024.0, 1025.0, 1e6]])
+    c = np.concatenate([rng.uniform(-0.5, 1.0, m), 1.0 - rng.exponential(1e-3, m),
+                        [0.0, 1.0, 1.0 + 1e-12, 1e-300, 0.5]])
+    got = np.empty_like(c)
+    _squared_powers(c, n, got)
+    ref = _power_twin(c, n)
+    assert np.isfinite(got).all()
+    # A whole exponent k takes <= 2 log2(k) roundings: a few ulps, far inside the split's use.
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-300)
+    assert (got[(c <= 0.0) & (n > 0.0)] == 0.0).all()
+    assert (got[n == 0.0] == 1.0).all()
 
 
 def _shade_one(materials, lights, ambient, eye):

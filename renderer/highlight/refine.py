@@ -26,13 +26,13 @@ Method (issue 12, replacing an earlier per-edge split that sampled each edge den
 import numpy as np
 from numba import prange
 
-from ..jit import njit, njit_inline, njit_parallel
+from ..jit import njit, njit_inline, njit_no_nrt, njit_parallel
 from ..kernels.lighting import unit3
 from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
                            CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone,
                            may_hold)
 from .refine_error import (MODEL_NONE, MODEL_QUADRATIC, MODEL_QUIET, child_model, estimate_over,
-                           face_over, lighting_arrays, model_error, model_width)
+                           estimate_work, face_over, lighting_arrays, model_error, model_width)
 from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
 from .common import coerce_inputs, unit_copy
@@ -281,6 +281,7 @@ def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
     skips the faces' own tests; in the others, refine_bound.may_hold's vectorised range test
     picks the faces cone_bound must see (most of a cluster near a highlight lies outside it)."""
     may = np.empty(CLUSTER, np.bool_)
+    work = np.empty(estimate_work(light_kind.shape[0]))
     for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
         first = c * CLUSTER
         last = min(first + CLUSTER, hi)
@@ -306,13 +307,13 @@ def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
                 may[i] = True
         _first_faces(first, last, may, cones, order, positions, unit_normals, faces,
                      face_material, light_kind, light_vector, shininess, two_sided, scale,
-                     cos_thr, eye, q, out, model, state)
+                     cos_thr, eye, q, out, model, state, work)
 
 
-@njit
+@njit_no_nrt
 def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face_material,
                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
-                 model, state):
+                 model, state, work):
     """_first_range's per-face test for faces order[lo..hi - 1] (cones' columns lo..hi - 1);
     may[i - lo] False: the range bound rules face order[i] out (cone_bound's mask 0)."""
     for i in range(lo, hi):
@@ -329,7 +330,7 @@ def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face
             out[f] = estimate_over(
                 positions, unit_normals, faces[f, 0], faces[f, 1], faces[f, 2],
                 face_material[f], mask, quadratic, light_kind, light_vector, shininess,
-                two_sided, scale, eye, q, model, f)
+                two_sided, scale, eye, q, model, f, work)
             state[f] = MODEL_QUADRATIC if quadratic else MODEL_NONE
         else:
             out[f] = False
@@ -359,12 +360,12 @@ def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_m
                  eye, q, out, model, state)
 
 
-@njit
+@njit_no_nrt
 def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                   shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fstate):
+                   shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fstate, work):
     """out[lo:hi]: whether face record f requests its edges (estimated error > q): never for
     a piece of a quiet face, from the model for a piece of a modelled one, else by face_over
-    (which says what the record's own pieces will inherit)."""
+    (which says what the record's own pieces will inherit). work: estimate_work(L) floats."""
     for f in range(lo, hi):
         m = face_material[froot[f]]
         if fstate[f] == MODEL_QUIET:
@@ -374,7 +375,7 @@ def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_v
         else:
             out[f], fstate[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], m, light_kind,
                                         light_vector, shininess, two_sided, scale, cos_thr,
-                                        eye, q, fmodel, f)
+                                        eye, q, fmodel, f, work)
 
 
 @njit_parallel
@@ -384,9 +385,10 @@ def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, lig
     n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
     for c in prange(n_chunks):
         start = lo + c * REQUEST_CHUNK
+        work = np.empty(estimate_work(light_kind.shape[0]))
         _request_range(start, min(start + REQUEST_CHUNK, hi), fv, froot, face_material, vp, vn,
                        light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                       out, fmodel, fstate)
+                       out, fmodel, fstate, work)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -496,6 +498,7 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
     for f in range(n_f):
         request[f] = first_request[froot[f]]
 
+    work = np.empty(estimate_work(light_kind.shape[0]))
     mids = np.empty(3, np.int32)    # per split face: vertex on edge k, or -1
     half_a = np.empty(3, np.int32)  # half of edge k at v_k
     half_b = np.empty(3, np.int32)  # half of edge k at v_{k+1}
@@ -523,7 +526,7 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
             else:
                 _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                               request, fmodel, fstate)
+                               request, fmodel, fstate, work)
             # An input edge requested for the first time brings the input faces beside it.
             n_touch = 0
             for f in range(lo, hi):
@@ -698,7 +701,7 @@ def _corner(fv, mids, f, x):
     return 0.5, 0.5
 
 
-@njit
+@njit_no_nrt
 def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, position_id,
               in_set, local, fv, fe, froot, fcls, fdep, dead, vp, vn, vm, vid, vkey, vglob,
               first_model, first_state, fmodel, fstate, n_f, n_v):
@@ -854,7 +857,7 @@ def _piece(fv, fe, o, a, b, c, ea, eb, ec):
     fe[o, 2] = ec
 
 
-@njit
+@njit_no_nrt
 def _emit(f, fv, fe, mids, half_a, half_b, vp, vid, n_f, n_e, e0, e1, esplit, n_split):
     """Write the pieces of face record f (METHOD.md step 5) at n_f with their new interior
     edges at n_e; every piece keeps the parent's winding. Returns (n_f, n_e)."""

@@ -27,13 +27,15 @@ Conventions
 """
 import numpy as np
 
-from ..jit import njit, njit_inline
+from ..jit import njit, njit_inline, njit_no_nrt
 from ..kernels.lighting import (LIGHT_DIRECTIONAL, LIGHT_KIND, LIGHT_RADIANCE, LIGHT_VECTOR,
                                 MAT_KS, MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway,
-                                specular_power, unit3)
+                                specular_power_squaring, unit3)
 from .refine_bound import MASK_LIGHTS, face_bound
 
 LATTICE = 3
+# The lattice's points inside the face or on its edges (not its vertices), and the centroid.
+N_LATTICE = (LATTICE + 1) * (LATTICE + 2) // 2 - 3 + 1
 # Peak searches: the closed-form peak for H at a first guess, then once more with H where
 # that put it (H turns little across a face that is a candidate at all).
 PEAK_ITERATIONS = 2
@@ -126,7 +128,7 @@ def _spec(scale, n_exp, nx, ny, nz, hx, hy, hz, lx, ly, lz):
     """S for unit normal n (0 where N.L <= 0), as blinn_phong lights it."""
     if nx * lx + ny * ly + nz * lz <= 0.0:
         return 0.0
-    return scale * specular_power(nx * hx + ny * hy + nz * hz, n_exp)
+    return scale * specular_power_squaring(nx * hx + ny * hy + nz * hz, n_exp)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -439,11 +441,12 @@ def _edge_search(P, T, E, S, sg, k):
 
 @njit_inline
 def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
-               cos_thr, eye, stop, model):
+               cos_thr, eye, stop, model, work):
     """Estimated largest |Phong - Gouraud| of the specular term over face (i0, i1, i2) of
     material m (module docstring); returns as soon as the estimate exceeds `stop` (inf: the
     full estimate). 0 where the rejection test rules every light out. model: a
-    (1, model_width(L)) scratch row for the quick form."""
+    (1, model_width(L)) scratch row for the quick form; work: estimate_work(L) floats of
+    scratch for the full one."""
     mask, _, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess,
                                     two_sided, scale, cos_thr, eye)
     if mask == 0 and light_kind.shape[0] <= MASK_LIGHTS:
@@ -452,12 +455,12 @@ def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_si
         return _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
                                two_sided, scale, eye, model, 0)
     return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
-                     two_sided, scale, eye, stop)
+                     two_sided, scale, eye, stop, work)
 
 
 @njit_inline
 def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
-              cos_thr, eye, q, model, row):
+              cos_thr, eye, q, model, row, work):
     """(over, state): whether face (i0, i1, i2)'s estimated error exceeds q, the refinement's
     decision (never where refine_bound's bound is <= q, else estimate_over), and what that
     says of its pieces (MODEL_*: QUADRATIC where model[row] now holds its quadratic model).
@@ -467,20 +470,20 @@ def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sid
     if not bound > q:
         return False, MODEL_QUIET
     over = estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector,
-                         shininess, two_sided, scale, eye, q, model, row)
+                         shininess, two_sided, scale, eye, q, model, row, work)
     return over, MODEL_QUADRATIC if quadratic else MODEL_NONE
 
 
-@njit
+@njit_inline
 def estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector, shininess,
-                  two_sided, scale, eye, q, model, row):
+                  two_sided, scale, eye, q, model, row, work):
     """Whether face_error's estimate exceeds q, given face_bound's mask and quadratic (then
-    also writing the face's quadratic model to model[row])."""
+    also writing the face's quadratic model to model[row]); work: estimate_work(L) floats."""
     if quadratic:
         return _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
                                two_sided, scale, eye, model, row) > q
     return _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
-                     two_sided, scale, eye, q) > q
+                     two_sided, scale, eye, q, work) > q
 
 
 @njit_inline
@@ -494,17 +497,31 @@ def _face_values(p, nt, i0, i1, i2, eye):
 
 
 @njit
+def estimate_work(n_lights):
+    """Length of _estimate's scratch for n_lights lights: the vertex values, then the sample
+    points' u and v."""
+    return 6 * n_lights + 2 * (8 * n_lights + N_LATTICE)
+
+
+# The estimates run once per face decision, taking a dozen arrays: without Numba's reference
+# counting (no allocation inside, scratch from the caller), as counting every argument on
+# entry and exit cost about a fifth of the whole split.
+@njit_no_nrt
 def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, two_sided,
-              scale, eye, stop):
+              scale, eye, stop, work):
     """face_error's samples, for the (light, side) pairs in mask: the peaks first (where the
-    error is likeliest to exceed stop), then the lattice."""
+    error is likeliest to exceed stop), then the lattice. work: estimate_work(L) floats."""
     n_l = light_kind.shape[0]
     n_sides = 2 if two_sided[m] else 1
     P, T, E = _face_values(p, nt, i0, i1, i2, eye)
     n_exp = shininess[m]
 
     # Vertex values, as Gouraud lights them (unit normals, H at each vertex).
-    vertex_s = np.zeros(6 * n_l)
+    n_points = 8 * n_l + N_LATTICE  # 4 peaks per (light, side)
+    vertex_s = work[:6 * n_l]
+    su = work[6 * n_l:6 * n_l + n_points]
+    sv = work[6 * n_l + n_points:6 * n_l + 2 * n_points]
+    vertex_s[:] = 0.0
     for k in range(3):
         nx, ny, nz = unit3(T[3 * k], T[3 * k + 1], T[3 * k + 2])
         for j in range(n_l):
@@ -518,9 +535,6 @@ def _estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess, t
 
     # Sample points: per candidate (light, side) its interior peak and three edge peaks, then
     # the lattice (vertices excluded: the error is 0 there) and the centroid.
-    n_lattice = (LATTICE + 1) * (LATTICE + 2) // 2 - 3 + 1
-    su = np.empty(8 * n_l + n_lattice)  # 4 peaks per (light, side)
-    sv = np.empty(8 * n_l + n_lattice)
     n_s = 0
     for j in range(n_l):
         S = (float(light_kind[j]), light_vector[j, 0], light_vector[j, 1], light_vector[j, 2])
@@ -601,7 +615,7 @@ def model_width(n_lights):
     return max(1, 6 * min(n_lights, MASK_LIGHTS))
 
 
-@njit
+@njit_no_nrt
 def _quick_estimate(p, nt, i0, i1, i2, m, mask, light_kind, light_vector, shininess,
                     two_sided, scale, eye, model, row):
     """face_error for a face small against its highlight (refine_bound's `quadratic`): Phong's
@@ -703,10 +717,11 @@ def face_errors(p, nt, faces, face_material, light_kind, light_vector, shininess
                 scale, cos_thr, eye, stop, out):
     """out (F,) float64: face_error of every face (the tests' entry point)."""
     model = np.empty((1, model_width(light_kind.shape[0])))
+    work = np.empty(estimate_work(light_kind.shape[0]))
     for f in range(faces.shape[0]):
         out[f] = face_error(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
                             light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye,
-                            stop, model)
+                            stop, model, work)
 
 
 @njit
@@ -715,13 +730,14 @@ def face_bounds(p, nt, faces, face_material, light_kind, light_vector, shininess
     """Per face: refine_bound.face_bound (mask, bound, quadratic) and face_over (the tests'
     entry point)."""
     model = np.empty((1, model_width(light_kind.shape[0])))
+    work = np.empty(estimate_work(light_kind.shape[0]))
     for f in range(faces.shape[0]):
         masks[f], bounds[f], quadratic[f] = face_bound(
             p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f], light_kind,
             light_vector, shininess, two_sided, scale, cos_thr, eye)
         over[f], _ = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
                                light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                               eye, q, model, 0)
+                               eye, q, model, 0, work)
 
 
 @njit
@@ -729,10 +745,11 @@ def face_models(p, nt, faces, face_material, light_kind, light_vector, shininess
                 scale, cos_thr, eye, q, over, state, model):
     """Per face: face_over's (over, state) and its model row in model (F, model_width(L))
     (the tests' entry point)."""
+    work = np.empty(estimate_work(light_kind.shape[0]))
     for f in range(faces.shape[0]):
         over[f], state[f] = face_over(p, nt, faces[f, 0], faces[f, 1], faces[f, 2],
                                       face_material[f], light_kind, light_vector, shininess,
-                                      two_sided, scale, cos_thr, eye, q, model, f)
+                                      two_sided, scale, cos_thr, eye, q, model, f, work)
 
 
 @njit

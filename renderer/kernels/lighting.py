@@ -175,6 +175,35 @@ def specular_power(cos_nh, shininess):
     return c ** shininess
 
 
+# Whole exponents up to this go by repeated squaring in specular_power_squaring.
+SQUARING_MAX_EXPONENT = 1024
+
+
+@njit_inline
+def specular_power_squaring(cos_nh, shininess):
+    """specular_power's value by repeated squaring where the exponent is a whole number up to
+    SQUARING_MAX_EXPONENT (libm's pow otherwise): a handful of multiplies, where the adaptive
+    split's estimates evaluate the power a dozen times per face and pow was a seventh of the
+    split's time. Within a few ulps of specular_power, not bit-equal to it, so only the split's
+    estimates use it (never a pixel or a vertex colour)."""
+    c = min(max(cos_nh, 0.0), 1.0)
+    if shininess == 0.0:
+        return 1.0
+    if c == 0.0:
+        return 0.0
+    if not (shininess == np.floor(shininess) and shininess <= SQUARING_MAX_EXPONENT):
+        return c ** shininess
+    k = np.int64(shininess)
+    value = 1.0
+    while k:
+        if k & 1:
+            value *= c
+        k >>= 1
+        if k:
+            c *= c
+    return value
+
+
 @njit_inline
 def specular_scale(mat, light, m, j):
     """ks * max_rgb(radiance * specular_color) for material m and light j: the largest
