@@ -15,9 +15,11 @@ def split_surface(plan, world, arrays, eye, settings):
     faces of plan.split_objects are classified; the others pass through whole."""
     from . import highlight
 
-    split_object = np.zeros(len(arrays.materials), np.bool_)
-    split_object[np.asarray(plan.split_objects, np.int64)] = True
-    chosen = None if split_object.all() else split_object[world.face_material]
+    chosen = None
+    if len(set(plan.split_objects)) < len(arrays.materials):
+        split_object = np.zeros(len(arrays.materials), np.bool_)
+        split_object[np.asarray(plan.split_objects, np.int64)] = True
+        chosen = split_object[world.face_material]
     every = chosen is None or bool(chosen.all())
     faces = world.faces if every else world.faces[chosen]
     face_material = world.face_material if every else world.face_material[chosen]

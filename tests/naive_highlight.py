@@ -203,3 +203,25 @@ def icosphere(subdivisions, radius=1.0):
             new_faces += [(a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca)]
         faces = new_faces
     return np.array(verts) * radius, np.array(faces, np.int32)
+
+
+def input_problem(positions, normals, vertex_material, faces, face_material, materials, eye,
+                  check_mesh):
+    """Twin of highlight.common.input_problem: the first code of INPUT_PROBLEMS broken, or 0
+    (the numpy reductions that kernel replaced)."""
+    n_v, n_m = len(positions), len(materials)
+    if check_mesh and faces.size and (faces.min() < 0 or faces.max() >= n_v):
+        return 1
+    for code, idx in ((2, vertex_material), (3, face_material)):
+        if idx.size and (idx.min() < 0 or idx.max() >= n_m):
+            return code
+    if check_mesh and not np.isfinite(positions).all():
+        return 4
+    if check_mesh and not np.isfinite(normals).all():
+        return 5
+    if not np.isfinite(eye).all():
+        return 6
+    shininess = materials[:, MAT_SHININESS]
+    if np.isnan(shininess).any() or (shininess < 0).any():
+        return 7
+    return 0

@@ -8,8 +8,8 @@ from hypothesis import given, settings, strategies as st
 from gouraud import highlight as hl
 from gouraud.geometry import edges as edge_table
 from gouraud.highlight import common, paper, pieces as piece_kernels, refine
-from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, make_lights,
-                                      make_materials, unit3_rows)
+from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, MAT_SHININESS,
+                                      make_lights, make_materials, unit3_rows)
 from tests import naive_highlight as naive
 from tests import naive_mesh
 from tests.tolerances import (FLOAT64_ATOL, HL_ADAPTIVE_MAX_ERROR, HL_AREA_ATOL, HL_AREA_RTOL,
@@ -542,6 +542,43 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
                    unit3_rows, edge_table.unique_edges, edge_table._edge_table,
                    refine._refine, refine._first_serial, refine._face_cones):
         assert len(kernel.signatures) <= 1, kernel
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.booleans(),
+       st.lists(st.sampled_from(["face", "vertex_material", "face_material", "position",
+                                 "normal", "eye", "shininess_nan", "shininess_negative"]),
+                max_size=3))
+def test_input_problem_matches_twin(seed, check_mesh, faults):
+    rng = np.random.default_rng(seed)
+    n_v, n_f, n_m = int(rng.integers(0, 6)), int(rng.integers(0, 6)), int(rng.integers(1, 4))
+    positions = rng.normal(size=(n_v, 3))
+    normals = rng.normal(size=(n_v, 3))
+    vertex_material = rng.integers(0, n_m, n_v).astype(np.int32)
+    faces = rng.integers(0, max(n_v, 1), (n_f, 3)).astype(np.int32)
+    face_material = rng.integers(0, n_m, n_f).astype(np.int32)
+    materials = np.concatenate([material(float(rng.uniform(0, 500))) for _ in range(n_m)])
+    eye = rng.normal(size=3)
+    for fault in faults:  # each at a random place, several at once: the first code must win
+        if fault == "face" and n_f:
+            faces[rng.integers(n_f), rng.integers(3)] = rng.choice([-1, n_v, n_v + 7])
+        elif fault == "vertex_material" and n_v:
+            vertex_material[rng.integers(n_v)] = rng.choice([-1, n_m])
+        elif fault == "face_material" and n_f:
+            face_material[rng.integers(n_f)] = rng.choice([-1, n_m])
+        elif fault == "position" and n_v:
+            positions[rng.integers(n_v), rng.integers(3)] = rng.choice([np.nan, np.inf, -np.inf])
+        elif fault == "normal" and n_v:
+            normals[rng.integers(n_v), rng.integers(3)] = rng.choice([np.nan, np.inf])
+        elif fault == "eye":
+            eye[rng.integers(3)] = np.nan
+        elif fault == "shininess_nan":
+            materials[rng.integers(n_m), MAT_SHININESS] = np.nan
+        elif fault == "shininess_negative":
+            materials[rng.integers(n_m), MAT_SHININESS] = -1.0
+    args = (positions, normals, vertex_material, faces, face_material, materials, eye,
+            check_mesh)
+    assert common.input_problem(*args) == naive.input_problem(*args)
 
 
 def test_bad_inputs_raise_clear_errors():

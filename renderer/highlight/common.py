@@ -72,26 +72,65 @@ def coerce_inputs(positions, normals, vertex_material, faces, face_material, mat
     eye = np.ascontiguousarray(eye, np.float64).reshape(3)
     materials = np.ascontiguousarray(materials, np.float64).reshape(-1, MAT_COLUMNS)
     lights = np.ascontiguousarray(lights, np.float64).reshape(-1, LIGHT_COLUMNS)
-    n_v, n_f, n_m = positions.shape[0], faces.shape[0], materials.shape[0]
+    n_v, n_f = positions.shape[0], faces.shape[0]
     if normals.shape[0] != n_v or vertex_material.shape[0] != n_v:
         raise ValueError("positions, normals and vertex_material must have one row per vertex")
     if face_material.shape[0] != n_f:
         raise ValueError("face_material must have one entry per face")
-    if not mesh_checked and n_f and (faces.min() < 0 or faces.max() >= n_v):
-        raise ValueError("faces index a vertex out of range")
-    for name, idx in (("vertex_material", vertex_material), ("face_material", face_material)):
-        if idx.size and (idx.min() < 0 or idx.max() >= n_m):
-            raise ValueError(f"{name} indexes a material out of range")
-    for name, x in (("positions", positions), ("normals", normals), ("eye", eye)):
-        if not (mesh_checked and name != "eye") and not np.isfinite(x).all():
-            raise ValueError(f"{name} must be finite")
-    shininess = materials[:, MAT_SHININESS]
-    if np.isnan(shininess).any() or (shininess < 0).any():
-        raise ValueError("shininess must be >= 0")
+    problem = input_problem(positions, normals, vertex_material, faces, face_material,
+                            materials, eye, not mesh_checked)
+    if problem:
+        raise ValueError(INPUT_PROBLEMS[problem])
     q = float(q)
     if not q >= 0.0:
         raise ValueError("q must be >= 0")
     return positions, normals, vertex_material, faces, face_material, materials, lights, eye, q
+
+
+# input_problem's codes, in the order it checks.
+INPUT_PROBLEMS = {1: "faces index a vertex out of range",
+                  2: "vertex_material indexes a material out of range",
+                  3: "face_material indexes a material out of range",
+                  4: "positions must be finite", 5: "normals must be finite",
+                  6: "eye must be finite", 7: "shininess must be >= 0"}
+
+
+# One pass in one call: a split runs once per frame, and a dozen numpy reductions here cost a
+# fifth of a small mesh's split (each call some microseconds on caches a frame has just swept).
+@njit
+def input_problem(positions, normals, vertex_material, faces, face_material, materials, eye,
+                  check_mesh):
+    """The first INPUT_PROBLEMS code the inputs break, or 0. check_mesh: also the O(V + F)
+    checks of the faces' vertex indices and of finite positions and normals."""
+    n_v = positions.shape[0]
+    n_m = materials.shape[0]
+    if check_mesh:
+        for f in range(faces.shape[0]):
+            for k in range(3):
+                if faces[f, k] < 0 or faces[f, k] >= n_v:
+                    return 1
+    for v in range(vertex_material.shape[0]):
+        if vertex_material[v] < 0 or vertex_material[v] >= n_m:
+            return 2
+    for f in range(face_material.shape[0]):
+        if face_material[f] < 0 or face_material[f] >= n_m:
+            return 3
+    if check_mesh:
+        for v in range(n_v):
+            for c in range(3):
+                if not np.isfinite(positions[v, c]):
+                    return 4
+        for v in range(n_v):
+            for c in range(3):
+                if not np.isfinite(normals[v, c]):
+                    return 5
+    for c in range(3):
+        if not np.isfinite(eye[c]):
+            return 6
+    for m in range(n_m):
+        if not materials[m, MAT_SHININESS] >= 0.0:
+            return 7
+    return 0
 
 
 def unit_copy(normals):

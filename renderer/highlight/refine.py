@@ -213,6 +213,12 @@ def _cluster_cones(cones, out):
 def _checked_tables(tables, positions, faces, source_faces=None):
     """The tables as int32 arrays, checked against positions and faces (source_faces: the faces
     argument as given; the face check is skipped where the tables were built from it)."""
+    built_from_these = source_faces is not None and getattr(tables, "faces", None) is source_faces
+    if built_from_these and isinstance(tables, RefineTables):
+        # refine_tables made them: int32 and contiguous already.
+        arrays = tuple(tables)
+        if arrays[0].shape == (len(positions),) and arrays[3].shape == (len(faces), 3):
+            return arrays
     try:
         (position_id, edge_p0, edge_p1, face_edge, edge_face_start,
          edge_face) = (np.ascontiguousarray(x, np.int32) for x in tables)
@@ -223,7 +229,6 @@ def _checked_tables(tables, positions, faces, source_faces=None):
             or face_edge.shape != (len(faces), 3) or edge_face_start.shape != (n_e + 1,)
             or edge_face.shape != (3 * len(faces),)):
         raise ValueError("tables do not belong to these positions and faces")
-    built_from_these = source_faces is not None and getattr(tables, "faces", None) is source_faces
     if not built_from_these and _tables_mismatch(faces, position_id, edge_p0, edge_p1,
                                                  face_edge, edge_face_start, edge_face):
         raise ValueError("tables do not belong to these faces (not refine_tables(positions, "
@@ -337,27 +342,39 @@ def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face
             state[f] = MODEL_QUIET
 
 
+@njit
+def _first_arrays(n_faces, n_lights):
+    """The first pass's outputs: request (F,) bool, model (F, model_width) (rows written only
+    for the faces the bound leaves: untouched pages cost nothing) and state (F,) int8."""
+    return (np.zeros(n_faces, np.bool_), np.empty((n_faces, model_width(n_lights))),
+            np.zeros(n_faces, np.int8))
+
+
 @njit_parallel
 def _first_requests(cones, order, clusters, positions, unit_normals, faces, face_material,
-                    light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                    out, model, state):
-    """_first_range over every input face, in parallel chunks (one call per chunk: passing the
-    arrays per face would count references on every call)."""
+                    light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q):
+    """(request, model, state, requests made): _first_range over every input face, in
+    parallel chunks (one call per chunk: passing the arrays per face would count references
+    on every call)."""
     n = faces.shape[0]
+    out, model, state = _first_arrays(n, light_kind.shape[0])
     for c in prange((n + REQUEST_CHUNK - 1) // REQUEST_CHUNK):
         start = c * REQUEST_CHUNK
         _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
                      positions, unit_normals, faces, face_material, light_kind, light_vector,
                      shininess, two_sided, scale, cos_thr, eye, q, out, model, state)
+    return out, model, state, np.count_nonzero(out)
 
 
 @njit
 def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_material,
-                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
-                  model, state):
+                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q):
+    """_first_requests on this thread."""
+    out, model, state = _first_arrays(faces.shape[0], light_kind.shape[0])
     _first_range(0, faces.shape[0], cones, order, clusters, positions, unit_normals, faces,
                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
                  eye, q, out, model, state)
+    return out, model, state, np.count_nonzero(out)
 
 
 @njit_no_nrt
@@ -404,16 +421,15 @@ def _dist2(vp, a, b):
 
 
 @njit
-def _refine(positions, unit_normals, vertex_material, faces, face_material, position_id,
+def _refine(positions, normals, unit_normals, vertex_material, faces, face_material, position_id,
             edge_p0, edge_p1, face_edge, edge_face_start, edge_face, first_request,
             first_model, first_state, light_kind, light_vector, shininess, two_sided, scale,
             cos_thr, eye, q, max_depth, budget):
     """The whole multi-pass refinement (module docstring), level 1 decided by first_request.
     Only the faces it touches become records (a working set: requested faces, and the faces
     beside an edge some record splits), with their own vertex copies; the other input faces
-    pass through. Returns the new vertices (positions, unnormalised Phong normals, material),
-    the leaf faces in global vertex ids grouped by input face, their class and depth,
-    depth_reached and whether the budget stopped it."""
+    pass through. Returns _leaves' outputs, the decisions after level 1 and those inherited.
+    normals: the input's, returned with the new vertices'."""
     n_v0 = positions.shape[0]
     n_f0 = faces.shape[0]
     n_e0 = edge_p0.shape[0]
@@ -679,9 +695,9 @@ def _refine(positions, unit_normals, vertex_material, faces, face_material, posi
         hi = n_f
         depth_reached = level
 
-    return _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_new, fv,
-                   froot, fcls, fdep, dead, in_set, n_f, depth_reached, capped) + (decided,
-                                                                                  inherited)
+    return _leaves(positions, normals, vertex_material, faces, unit_normals, vp, vn, vm, vkey,
+                   vglob, vfall, n_v, n_new, fv, froot, fcls, fdep, dead, in_set, n_f,
+                   depth_reached, capped) + (decided, inherited)
 
 
 @njit_inline
@@ -736,12 +752,14 @@ def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, pos
 
 
 @njit
-def _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_new, fv, froot,
-            fcls, fdep, dead, in_set, n_f, depth_reached, capped):
-    """refine's outputs: new vertices numbered n_v0 + creation order; the leaves grouped by
-    input face in order (an input face no record touched as itself; a counting sort keeps
-    creation order within)."""
+def _leaves(positions, normals, vertex_material, faces, unit_normals, vp, vn, vm, vkey, vglob,
+            vfall, n_v, n_new, fv, froot, fcls, fdep, dead, in_set, n_f, depth_reached, capped):
+    """refine's outputs: the vertices (the input's, then the new ones in creation order:
+    positions, normals, material), the leaves grouped by input face in order (an input face no
+    record touched as itself; a counting sort keeps creation order within), their parent,
+    class and depth, the input faces per first-level class (5,), depth_reached and capped."""
     n_f0 = faces.shape[0]
+    n_v0 = positions.shape[0]
     start = np.zeros(n_f0 + 1, np.int64)
     for f in range(n_f0):
         if not in_set[f]:
@@ -775,18 +793,27 @@ def _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_ne
         out_parent[o] = froot[f]
         out_class[o] = fcls[f]
         out_depth[o] = fdep[f]
-    # The new vertices; shading normals unit(nt), and where nt cancels (antiparallel ends)
-    # the lower endpoint's.
-    new_p = np.empty((n_new, 3))
-    new_m = np.empty(n_new, np.int32)
-    new_n = np.empty((n_new, 3))
+    face_class = np.zeros(n_f0, np.int8)
+    for o in range(n_out):
+        face_class[out_parent[o]] = out_class[o]
+    class_counts = np.zeros(5, np.int64)
+    for f in range(n_f0):
+        class_counts[face_class[f]] += 1
+    # The vertices: the input's, then the new ones; shading normals unit(nt), and where nt
+    # cancels (antiparallel ends) the lower endpoint's.
+    all_p = np.empty((n_v0 + n_new, 3))
+    all_m = np.empty(n_v0 + n_new, np.int32)
+    all_n = np.empty((n_v0 + n_new, 3))
+    all_p[:n_v0] = positions
+    all_n[:n_v0] = normals
+    all_m[:n_v0] = vertex_material
     for w in range(n_v):
         if vglob[w] >= 0:
             continue
-        i = vkey[w] - n_v0
-        new_m[i] = vm[w]
+        i = vkey[w]
+        all_m[i] = vm[w]
         for c in range(3):
-            new_p[i, c] = vp[w, c]
+            all_p[i, c] = vp[w, c]
         x, y, z = unit3(vn[w, 0], vn[w, 1], vn[w, 2])
         if x == 0.0 and y == 0.0 and z == 0.0:
             u = vfall[w]
@@ -794,13 +821,13 @@ def _leaves(faces, unit_normals, n_v0, vp, vn, vm, vkey, vglob, vfall, n_v, n_ne
                 x, y, z = (unit_normals[vglob[u], 0], unit_normals[vglob[u], 1],
                            unit_normals[vglob[u], 2])
             else:
-                j = vkey[u] - n_v0
-                x, y, z = new_n[j, 0], new_n[j, 1], new_n[j, 2]
-        new_n[i, 0] = x
-        new_n[i, 1] = y
-        new_n[i, 2] = z
-    return (new_p, new_n, new_m, out_faces, out_parent, out_class, out_depth, depth_reached,
-            capped)
+                j = vkey[u]
+                x, y, z = all_n[j, 0], all_n[j, 1], all_n[j, 2]
+        all_n[i, 0] = x
+        all_n[i, 1] = y
+        all_n[i, 2] = z
+    return (all_p, all_n, all_m, out_faces, out_parent, out_class, out_depth, class_counts,
+            n_new, depth_reached, capped)
 
 
 @njit
@@ -945,17 +972,13 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     n_f0 = faces.shape[0]
     budget = budget_triangles(n_f0)
     kind, vector, shininess, two_sided, scale, cos_thr = lighting_arrays(materials, lights, q)
-    first_request = np.zeros(n_f0, np.bool_)
-    # Rows are written only for the faces the bound leaves (np.empty: untouched pages cost
-    # nothing).
-    first_model = np.empty((n_f0, model_width(len(kind))))
-    first_state = np.zeros(n_f0, np.int8)  # MODEL_NONE
+    requested = 0
     if max_depth > 0 and len(kind):
         decide = _first_requests if n_f0 >= PARALLEL_MIN_FACES else _first_serial
-        decide(cones, order, clusters, positions, unit, faces, face_material, kind, vector,
-               shininess, two_sided, scale, cos_thr, eye, q, first_request, first_model,
-               first_state)
-    if not first_request.any():
+        first_request, first_model, first_state, requested = decide(
+            cones, order, clusters, positions, unit, faces, face_material, kind, vector,
+            shininess, two_sided, scale, cos_thr, eye, q)
+    if not requested:
         # Nothing to refine: the input as it is.
         stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,
                      vertices_added=0, triangles_out=n_f0, split_capped=False,
@@ -963,18 +986,13 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
         return SplitResult(positions, normals, vertex_material, faces,
                            np.arange(n_f0, dtype=np.int32), np.zeros(n_f0, np.int8),
                            np.zeros(n_f0, np.int8), stats)
-    (new_p, new_n, new_m, out_faces, parent, cls, depth, depth_reached, capped, decided,
-     inherited) = _refine(
-        positions, unit, vertex_material, faces, face_material, *arrays, first_request,
-        first_model, first_state, kind, vector, shininess, two_sided, scale, cos_thr, eye, q,
-        np.int64(max_depth), np.int64(budget))
-    first = np.zeros(n_f0, np.int8)
-    first[parent] = cls
-    counts = np.bincount(first, minlength=5)
+    (all_p, all_n, all_m, out_faces, parent, cls, depth, counts, n_new, depth_reached, capped,
+     decided, inherited) = _refine(
+        positions, normals, unit, vertex_material, faces, face_material, *arrays,
+        first_request, first_model, first_state, kind, vector, shininess, two_sided, scale,
+        cos_thr, eye, q, np.int64(max_depth), np.int64(budget))
     stats = dict(split_2=int(counts[2]), split_3=int(counts[3]), split_4=int(counts[4]),
-                 interior=0, depth_reached=int(depth_reached), vertices_added=len(new_p),
+                 interior=0, depth_reached=int(depth_reached), vertices_added=int(n_new),
                  triangles_out=len(out_faces), split_capped=bool(capped), split_budget=budget,
                  split_decisions=int(decided), split_inherited=int(inherited))
-    return SplitResult(np.concatenate([positions, new_p]), np.concatenate([normals, new_n]),
-                       np.concatenate([vertex_material, new_m]), out_faces, parent, cls, depth,
-                       stats)
+    return SplitResult(all_p, all_n, all_m, out_faces, parent, cls, depth, stats)

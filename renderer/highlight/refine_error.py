@@ -72,8 +72,13 @@ def lighting_arrays(materials, lights, q):
     scale <= q (the error is at most scale), -inf where n < 1e-6. (Jitted: numpy's per-call
     overhead on these few-element tables was ~50 us a frame; tests/naive_refine has the numpy
     twin.)"""
-    materials = np.ascontiguousarray(materials, np.float64)
-    lights = np.ascontiguousarray(lights, np.float64)
+    return _lighting_tables(np.ascontiguousarray(materials, np.float64),
+                            np.ascontiguousarray(lights, np.float64), float(q))
+
+
+@njit
+def _lighting_tables(materials, lights, q):
+    """lighting_arrays' tables."""
     n_m, n_l = materials.shape[0], lights.shape[0]
     kind = np.empty(n_l, np.int32)
     vector = np.empty((n_l, 3))
@@ -81,14 +86,6 @@ def lighting_arrays(materials, lights, q):
     two_sided = np.empty(n_m, np.bool_)
     scale = np.empty((n_m, n_l))
     cos_thr = np.empty((n_m, n_l))
-    _lighting_tables(materials, lights, float(q), kind, vector, shininess, two_sided, scale,
-                     cos_thr)
-    return kind, vector, shininess, two_sided, scale, cos_thr
-
-
-@njit
-def _lighting_tables(materials, lights, q, kind, vector, shininess, two_sided, scale, cos_thr):
-    """lighting_arrays' tables, written into the given arrays."""
     for j in range(lights.shape[0]):
         kind[j] = np.int32(lights[j, LIGHT_KIND])
         for c in range(3):
@@ -109,6 +106,7 @@ def _lighting_tables(materials, lights, q, kind, vector, shininess, two_sided, s
                 cos_thr[m, j] = -np.inf
             else:
                 cos_thr[m, j] = (q / s) ** (1.0 / n) * (1.0 - 1e-9)
+    return kind, vector, shininess, two_sided, scale, cos_thr
 
 
 @njit_inline
