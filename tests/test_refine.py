@@ -46,7 +46,11 @@ def random_face(rng, kind):
     scale = 10.0 ** rng.uniform(-3, 3)
     p = rng.normal(size=(3, 3)) * scale
     base = unit(rng.normal(size=3))
-    spread = {"flat": 0.0, "near_flat": 1e-4, "generic": 0.3, "wide": 1.5}.get(kind, 0.3)
+    if kind == "plane":
+        # Flat-shaded: every normal the plane's (either side), to 6-decimal rounding at most.
+        base = unit(np.cross(p[1] - p[0], p[2] - p[0])) * rng.choice([-1.0, 1.0])
+    spread = {"flat": 0.0, "plane": 1e-7 * rng.uniform(), "near_flat": 1e-4, "generic": 0.3,
+              "wide": 1.5}.get(kind, 0.3)
     nt = unit(base + spread * rng.normal(size=(3, 3)))
     if kind == "antiparallel":
         nt[1] = unit(-nt[0] + 1e-3 * rng.normal(size=3))
@@ -64,7 +68,7 @@ def random_face(rng, kind):
     return p, nt, lights_of([light]), eye
 
 
-FACE_KINDS = ["generic", "flat", "near_flat", "wide", "antiparallel", "light_on_vertex",
+FACE_KINDS = ["generic", "flat", "plane", "near_flat", "wide", "antiparallel", "light_on_vertex",
               "eye_on_vertex", "grazing"]
 
 

@@ -51,6 +51,10 @@ SETTLED_MOVE = 0.02
 # An edge whose Phong normals are this close to parallel (sin^2 of their angle) has its peak
 # set by H varying along it: a 1D search instead of the closed form.
 FLAT_EDGE = 1e-6
+# A face whose three Phong normals are this close to its plane's normal (sin^2 of the largest
+# angle: 1e-6 rad, the rounding of normals written with 6 decimals) is flat-shaded: its mirror
+# point is its peak, with no search (a search cost some 50 H evaluations per face).
+PLANE_NORMALS = 1e-12
 GN_ITERATIONS = 5
 FD_STEP = 1e-6
 # _edge_search starts from the best of t = i / EDGE_SEARCH_STEPS: a point light close to a
@@ -211,6 +215,23 @@ def _mirror_peak(P, T, E, S, sg):
 
 
 @njit
+def _plane_normals(P, T):
+    """Whether all three Phong normals are parallel (either way) to the face's plane normal
+    within PLANE_NORMALS (a degenerate face counts as such: it has no interior)."""
+    ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
+    vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
+    nx, ny, nz = unit3(uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+    for k in range(3):
+        tx, ty, tz = unit3(T[3 * k], T[3 * k + 1], T[3 * k + 2])
+        cx = ty * nz - tz * ny
+        cy = tz * nx - tx * nz
+        cz = tx * ny - ty * nx
+        if not (cx * cx + cy * cy + cz * cz < PLANE_NORMALS):
+            return False
+    return True
+
+
+@njit
 def _mismatch(P, T, E, S, sg, u, v):
     """unit(N(b)) - sg H(p(b)): zero at the highlight's peak."""
     px, py, pz, nx, ny, nz = _point(P, T, u, v)
@@ -342,6 +363,10 @@ def _interior_peak(P, T, E, S, sg):
             # Where the shading normal is not the plane's, the mirror point is only a start:
             # keep whichever of it and Gauss-Newton's point has the larger N.H.
             u, v = _mirror_peak(P, T, E, S, sg)
+            if _plane_normals(P, T):
+                # N is the plane's all over the face: N.H is largest where H is N, the mirror
+                # point; where that lies outside, on the edges (searched there).
+                return u, v
             gu, gv = _gauss_newton_peak(P, T, E, S, sg)
             if u < 0.0 or (gu >= 0.0 and _cos_nh(P, T, E, S, sg, gu, gv)
                            > _cos_nh(P, T, E, S, sg, u, v)):
