@@ -1,5 +1,6 @@
 """The Numba presets every kernel uses: one fastmath set, on-disk caching."""
 import contextlib
+import uuid
 
 import numba
 from numba.core.caching import FunctionCache
@@ -41,14 +42,29 @@ _FAST_LOAD = all(hasattr(FunctionCache, name)
                  for name in ("_load_overload", "_guard_against_spurious_io_errors"))
 
 
-def _preset(**options):
-    """A decorator: numba.njit with PRESET and options, loading from the cache as above."""
+# A compiled function passed to a kernel as an argument is part of the kernel's signature (each
+# dispatcher is a type of its own), and so of the key its machine code is cached under. Numba
+# pickles a dispatcher in that key by a random per-process id, so a new process never found the
+# entry; an id fixed by the function's module and name is the same in every process, and
+# unpickling it gives back the module's own dispatcher. (Dispatcher._set_uuid: numba 0.53 to
+# 0.68 at least; without it such kernels still work, compiled in each process.)
+_STABLE_ID = hasattr(numba.core.dispatcher.Dispatcher, "_set_uuid")
+
+
+def _preset(argument=False, **options):
+    """A decorator: numba.njit with PRESET and options, loading from the cache as above;
+    argument: the function is passed to kernels as an argument (module-level functions only)."""
     decorate = numba.njit(**PRESET, **options)
 
     def jit(func):
         dispatcher = decorate(func)
         if _FAST_LOAD and type(getattr(dispatcher, "_cache", None)) is FunctionCache:
             dispatcher._cache.__class__ = _LoadingCache
+        if argument and _STABLE_ID:
+            name = f"{func.__module__}.{func.__qualname__}"
+            if "<locals>" in name:
+                raise TypeError(f"{name}: only a module-level function can be passed to kernels")
+            dispatcher._set_uuid(str(uuid.uuid5(uuid.NAMESPACE_URL, "gouraud-kernel:" + name)))
         return dispatcher
 
     return jit
@@ -61,6 +77,9 @@ njit_parallel = _preset(parallel=True)
 # on several threads those shared counters cost more than the work). Reading an array field of
 # a tuple in a hot loop is counted the same way, so callers bind such fields once, outside.
 njit_inline = _preset(inline="always")
+# For a variant's function passed to a kernel (tiles.SHADE: one compiled kernel per variant,
+# kept in the disk cache across processes).
+njit_argument = _preset(argument=True)
 
 
 @contextlib.contextmanager

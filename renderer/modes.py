@@ -43,9 +43,15 @@ class Mode(NamedTuple):
         return self.light_at == LIGHT_PIXEL or self.highlight_faces
 
     @property
+    def split_kernels(self):
+        """Whose classify/split kernels of the highlight package it runs (SPLIT_*; SPLIT_NONE:
+        none): its split's, or the adaptive classifier's that flags highlight faces."""
+        return SPLIT_ADAPTIVE if self.highlight_faces else self.split
+
+    @property
     def uses_split_kernels(self):
         """True if it runs the highlight package's classify/split kernels."""
-        return self.split != SPLIT_NONE or self.highlight_faces
+        return self.split_kernels != SPLIT_NONE
 
 
 ROWS = (

@@ -31,7 +31,7 @@ def grid_world(n):
 def warm_up(scene):
     """Compile (or load from Numba's cache) every kernel `render(scene)` will call: on a
     one-triangle scene and on a grid large enough for the parallel and dense-mesh paths, with
-    the same dtypes; and the split kernels for the modes that classify highlights. Returns the
+    the same dtypes; and the split kernels of the mode's own split method, if any. Returns the
     time it took in ms."""
     t = time.perf_counter()
     mode = MODES[scene.render.shading]
@@ -48,7 +48,7 @@ def warm_up(scene):
     if mode.uses_split_kernels:
         from .highlight import warm_up_splits
 
-        warm_up_splits()
+        warm_up_splits(mode.split_kernels)
     # Loading a closed mesh finds its parts with the loader's one kernel.
     part_labels(np.zeros(1, np.int32), np.zeros(1, np.int32), np.int64(1))
     return (time.perf_counter() - t) * 1e3

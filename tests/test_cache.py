@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from tests.conftest import SCENES
 
 
@@ -69,6 +71,45 @@ def test_warm_up_reaches_every_kernel_a_render_uses():
     # split kernels, must all be reached by the warm-up.
     result = subprocess.run([sys.executable, "-c", WARM_UP_CHECK,
                              os.path.join(SCENES, "lowpoly_sphere.toml"), "gouraud", "phong",
-                             "adaptive", "flat"], capture_output=True, text=True, timeout=900)
+                             "adaptive", "flat", "paper", "hybrid"], capture_output=True,
+                            text=True, timeout=900)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == ""
+
+
+ONE_MODE_CHECK = """
+import sys
+from numba.core import event
+from gouraud import warmup
+from gouraud.io.scene import load_scene, with_overrides
+from gouraud.kernels import tiles
+
+compiled = []
+
+
+class Listener(event.Listener):
+    def on_start(self, e):
+        compiled.append(e.data["dispatcher"])
+
+    def on_end(self, e):
+        pass
+
+
+event.register("numba:compile", Listener())
+warmup.warm_up(with_overrides(load_scene(sys.argv[1]), shading=sys.argv[2]))
+print(sorted({d.py_func.__name__ for d in compiled if d in tiles.SHADE.values()}))
+print(sorted({sig[0].dispatcher.py_func.__name__ for sig in tiles._tiles.signatures}))
+"""
+
+
+@pytest.mark.parametrize("shading, shade", [("gouraud", "shade_gouraud"), ("phong", "shade_phong")])
+def test_a_mode_compiles_only_its_own_pixel_pass(shading, shade):
+    # The tile kernel takes the pixel pass as a compile-time argument: a warm-up (and so a
+    # render) in one mode reaches, and on a cold cache compiles, that mode's pass alone.
+    result = subprocess.run([sys.executable, "-c", ONE_MODE_CHECK,
+                             os.path.join(SCENES, "lowpoly_sphere.toml"), shading],
+                            capture_output=True, text=True, timeout=900)
+    assert result.returncode == 0, result.stderr
+    compiled, reached = result.stdout.splitlines()
+    assert compiled in ("[]", f"['{shade}']")  # [] when the cache already held it
+    assert reached == f"['{shade}']"

@@ -133,11 +133,12 @@ def test_kernels_compile_once(tmp_path):
     # One machine-code version per kernel whatever the scene's effects: the mask is a run-time
     # value that picks passes (a specialisation per mask did not survive numba's disk cache).
     # Warm up (which renders a grid large enough for the parallel paths) every mode with two
-    # different masks, then each kernel must have exactly one signature.
+    # different masks, then each kernel must have exactly one signature, and the tile kernel
+    # one per pixel pass (its shade function is a compile-time argument).
     matte = quad_scene(str(tmp_path / "matte"), material="ks = 0.0")
     shiny = quad_scene(str(tmp_path / "shiny"), material="ks = 0.8")
     for path in (matte, shiny):
         for mode in ("flat", "gouraud", "phong", "hybrid"):
             warmup.warm_up(with_overrides(load_scene(path), shading=mode))
-    for kernel in (tiles._tiles, shading._shade_vertices):
-        assert len(kernel.signatures) == 1
+    assert len(shading._shade_vertices.signatures) == 1
+    assert len(tiles._tiles.signatures) == len(tiles.SHADE)

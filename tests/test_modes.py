@@ -54,6 +54,14 @@ def test_pixel_kernel_ids_are_distinct_and_shared_with_the_kernels():
     assert {m.pixel_kernel for m in ROWS} == set(ids)
 
 
+def test_each_pixel_kernel_id_has_one_shade_function_of_its_own():
+    from gouraud.kernels import tiles
+
+    # One compiled pass per id (tiles._tiles is specialised on it), none shared.
+    assert set(tiles.SHADE) == {m.pixel_kernel for m in ROWS}
+    assert len(set(tiles.SHADE.values())) == len(tiles.SHADE)
+
+
 SHINY = """
 [[lights]]
 direction = [0, 0, -1]

@@ -2,7 +2,8 @@
 
 common.py holds the conventions and what both methods share; paper.py is the paper's method as
 written and pieces.py its piece emission; refine.py is the robust method (the adaptive mode),
-refine_error.py and refine_bound.py its error estimate and bound; warmup.py compiles them all.
+refine_error.py and refine_bound.py its error estimate and bound; warmup.py compiles either
+method's kernels.
 """
 from ..geometry.edges import mesh_edges  # noqa: F401
 from ..types import SplitResult  # noqa: F401

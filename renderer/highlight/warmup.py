@@ -1,16 +1,18 @@
-"""Compile (or load from numba's cache) every split kernel before a render is timed."""
+"""Compile (or load from numba's cache) a split method's kernels before a render is timed."""
 import numpy as np
 
 from ..kernels.lighting import make_lights, make_materials
+from ..modes import SPLIT_PAPER
 from .paper import split_paper
 from .refine import refine_tables, split_refine
 
 
-def warm_up_splits():
-    """Run the paper's split and the adaptive refinement once on a small mesh that splits every
-    way (edge and interior peaks, several passes). A scene's own one-triangle warm-up does not
-    do: the rejection tests dismiss it, and the estimate kernels would compile inside the first
-    timed render."""
+def warm_up_splits(method):
+    """Run split method `method` (modes.SPLIT_PAPER: the paper's split, SPLIT_ADAPTIVE: the
+    adaptive refinement; only that one, so a mode compiles its own kernels) once on a small mesh
+    that splits every way (edge and interior peaks, several passes). A scene's own one-triangle
+    warm-up does not do: the rejection tests dismiss it, and the estimate kernels would compile
+    inside the first timed render."""
     # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
     # and seen from straight ahead: the highlight sits on the shared edges and inside.
     positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
@@ -28,5 +30,7 @@ def warm_up_splits():
     eye = np.array([0.0, 0.0, 3.0])
     args = (positions, normals, np.zeros(5, np.int32), faces, np.zeros(4, np.int32), materials,
             lights, eye)
-    split_paper(*args, 0.001)
-    split_refine(*args, 0.001, 3, tables=refine_tables(positions, faces))
+    if method == SPLIT_PAPER:
+        split_paper(*args, 0.001)
+    else:
+        split_refine(*args, 0.001, 3, tables=refine_tables(positions, faces))

@@ -10,14 +10,14 @@ import threading
 import numpy as np
 from numba import prange
 
-from ..jit import njit, njit_parallel
+from ..jit import njit, njit_argument, njit_parallel
 from .attributes import PHONG_ROWS, colour_planes, phong_planes
 from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
                        with_specular_cutoffs)
-from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, add_ambient, add_light, add_specular,
-                     barycentrics, compose_clipped, face_of_pixels, flat_colours, hybrid_base,
-                     interpolate_colours, interpolate_normals, interpolate_points, phong_inputs,
-                     plane_colours, write_pixels)
+from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambient, add_light,
+                     add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
+                     hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
+                     phong_inputs, plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
 from .stream import store_fence, stream_copy
 
@@ -111,23 +111,15 @@ CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
 # denser meshes the pixels read their face's vertices instead (the *_VERTICES kernels).
 PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 
-# How a chunk's visible pixels get their colour (render_image picks one per frame).
-PIXELS_FLAT = 0              # the face's colour
-PIXELS_GOURAUD_PLANES = 1    # per-triangle colour planes (attributes.colour_planes)
-PIXELS_GOURAUD_VERTICES = 2  # barycentrics and the face's vertex colours
-PIXELS_PHONG_PLANES = 3      # per-triangle position and normal planes, lit per pixel
-PIXELS_PHONG_VERTICES = 4    # barycentrics and the face's vertices, lit per pixel
-PIXELS_HYBRID = 5            # Gouraud, plus per-pixel specular on flagged faces
-
-
 @njit_parallel
-def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
+def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
     of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
-    touches) rasterized, its visible pixels shaded by `kernel` (PIXELS_*) and written, every
-    pixel of the frame once. One module-level kernel with the variant as a run-time int: a closure per variant
-    over compiled functions is not found in numba's disk cache by a new process.
+    touches) rasterized, its visible pixels shaded by `shade` (a mode's shade_* function,
+    SHADE) and written, every pixel of the frame once. Numba compiles this kernel once per
+    shade function it is given (each compiled function is a type of its own), so a render
+    compiles its own mode's pixel passes only (jit.njit_argument keeps that in the disk cache).
     tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
     pixels."""
     flat = out.reshape(-1)
@@ -140,56 +132,93 @@ def _tiles(kernel, terms, tris, offsets, indices, tiles_x, width, height, surfac
         n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
                          tile_covered, xy, tri)
         if n:
-            rgb = _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light,
-                               ambient, eye)
+            rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
-@njit
-def _shade_chunk(kernel, terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
-    """(3, n) float64 linear RGB of the visible pixels xy, tri (raster_chunk's list)."""
-    if kernel == PIXELS_GOURAUD_PLANES:
-        # Colour planes: no barycentrics, no vertex look-ups (attributes.py).
-        rgb = np.empty((3, n))
+# The pixel pass of each mode (Mode.pixel_kernel): (3, n) float64 linear RGB of the visible
+# pixels xy, tri (raster_chunk's list). One signature for all, as _tiles calls them; planes are
+# the attribute planes the mode reads (attributes.py), or empty: the face's vertices instead.
+
+@njit_argument
+def shade_flat(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+    """The face's colour."""
+    fms = np.empty((3, n), np.int32)
+    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+    rgb = np.empty((3, n))
+    flat_colours(n, fms, surface.face_rgb, rgb)
+    return rgb
+
+
+@njit_argument
+def shade_gouraud(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+    """Vertex colours interpolated: from the colour planes (no barycentrics, no vertex
+    look-ups), else from barycentrics and the face's vertex colours."""
+    rgb = np.empty((3, n))
+    if planes.shape[0] > 0:
         plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
         return rgb
     fms = np.empty((3, n), np.int32)
     face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    if kernel == PIXELS_FLAT:
-        rgb = np.empty((3, n))
-        flat_colours(n, fms, surface.face_rgb, rgb)
-        return rgb
-    if kernel == PIXELS_PHONG_PLANES:
-        rgb = np.zeros((3, n))
-        view = np.empty((6, n))
-        nrm = np.empty((3, n))
+    bary = _barycentrics(n, xy, tri, tris)
+    interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+    return rgb
+
+
+@njit_argument
+def shade_phong(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+    """Position and normal interpolated (from the planes, else from barycentrics and the
+    face's vertices) and lit per pixel."""
+    fms = np.empty((3, n), np.int32)
+    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+    view = np.empty((6, n))
+    nrm = np.empty((3, n))
+    if planes.shape[0] > 0:
         phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
-        _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag, rgb)
-        return rgb
-    bary = np.empty((3, n))
-    barycentrics(n, xy, tri, tris.w_plane, bary)
-    compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
-    if kernel == PIXELS_PHONG_VERTICES:
-        rgb = np.zeros((3, n))
+    else:
+        bary = _barycentrics(n, xy, tri, tris)
+        interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
+        interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
+                            nrm)
+    rgb = np.zeros((3, n))
+    if (terms & TERMS_AMBIENT) != 0:
+        add_ambient(n, fms, mat, ambient, rgb)
+    _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb)
+    return rgb
+
+
+@njit_argument
+def shade_hybrid(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+    """Gouraud, with hybrid's ambient + diffuse and a per-pixel specular term on flagged
+    faces."""
+    fms = np.empty((3, n), np.int32)
+    face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
+    bary = _barycentrics(n, xy, tri, tris)
+    rgb = np.empty((3, n))
+    interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
+    hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
+    if (terms & TERMS_SPECULAR) != 0:
         view = np.empty((6, n))
         nrm = np.empty((3, n))
         interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
         interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
                             nrm)
-        _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, surface.face_flag, rgb)
-        return rgb
-    rgb = np.empty((3, n))
-    interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
-    if kernel == PIXELS_HYBRID:
-        hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
-        if (terms & TERMS_SPECULAR) != 0:
-            view = np.empty((6, n))
-            nrm = np.empty((3, n))
-            interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
-            interpolate_normals(n, fms, bary, surface.faces, surface.normals,
-                                surface.face_normal, nrm)
-            _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag, rgb)
+        _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag, rgb)
     return rgb
+
+
+# Each mode's pixel pass, by Mode.pixel_kernel.
+SHADE = {MODE_FLAT: shade_flat, MODE_GOURAUD: shade_gouraud, MODE_PHONG: shade_phong,
+         MODE_HYBRID: shade_hybrid}
+
+
+@njit
+def _barycentrics(n, xy, tri, tris):
+    """(3, n) barycentrics of the pixels in their source face (clipped pieces composed)."""
+    bary = np.empty((3, n))
+    barycentrics(n, xy, tri, tris.w_plane, bary)
+    compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
+    return bary
 
 
 @njit
@@ -208,32 +237,19 @@ def _light_pixels(n, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb):
             add_specular(n, fms, ndh, mat, light, j, rgb)
 
 
-@njit
-def _phong_lighting(n, terms, fms, nrm, view, mat, light, ambient, face_flag, rgb):
-    """Phong's per-pixel lighting added to rgb: ambient, then every light's terms."""
-    if (terms & TERMS_AMBIENT) != 0:
-        add_ambient(n, fms, mat, ambient, rgb)
-    _light_pixels(n, terms, False, fms, nrm, view, mat, light, face_flag, rgb)
-
-
-def _pixel_kernel(mode, dense, tris, surface, mat):
-    """(PIXELS_* kernel, the attribute planes it reads (attributes.py), empty for the others)
-    for shading mode `mode` (MODE_*); dense: the mesh is dense enough for the vertex path."""
+def _pixel_pass(mode, dense, tris, surface, mat):
+    """(shade function, the attribute planes it reads (attributes.py), or empty) for shading
+    mode `mode` (MODE_*); dense: the mesh is dense enough for the vertex path."""
+    shade = SHADE[mode]
     none = np.zeros((0, 3, 3))
-    if mode == MODE_FLAT:
-        return PIXELS_FLAT, none
-    if mode == MODE_HYBRID:
-        return PIXELS_HYBRID, none
+    if dense or mode not in (MODE_GOURAUD, MODE_PHONG):
+        return shade, none
     two_sided = mat[:, MAT_TWO_SIDED] != 0.0
     if mode == MODE_GOURAUD:
-        if dense:
-            return PIXELS_GOURAUD_VERTICES, none
-        return PIXELS_GOURAUD_PLANES, colour_planes(
+        return shade, colour_planes(
             tris, surface.faces, surface.face_material, two_sided, surface.vertex_rgb,
             _planes_buffer(len(tris.face), 3))
-    if dense:
-        return PIXELS_PHONG_VERTICES, none
-    return PIXELS_PHONG_PLANES, phong_planes(
+    return shade, phong_planes(
         tris, surface.faces, surface.face_material, two_sided, surface.positions,
         surface.normals, surface.face_normal, _planes_buffer(len(tris.face), PHONG_ROWS))
 
@@ -292,8 +308,8 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     try:
         mat = with_specular_cutoffs(materials, lights)
         dense = len(tris.face) * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
-        kernel, planes = _pixel_kernel(mode, dense, tris, surface, mat)
-        _tiles(kernel, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
+        shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
+        _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
                row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad)
