@@ -6,8 +6,8 @@ Import-light on purpose (no numpy, no numba): the CLI builds its `--shading` cho
 """
 from typing import NamedTuple
 
-# Pixel-kernel ids (Mode.pixel_kernel): which pixel pass kernels/tiles.py runs. Plain ints, so a
-# kernel takes the choice as an argument and stays one cached compilation.
+# Pixel-kernel ids (Mode.pixel_kernel): which pixel pass kernels/tiles.py runs (the keys of its
+# SHADE table; the tile kernel is compiled for each id's pass on its first use only).
 MODE_FLAT = 0
 MODE_GOURAUD = 1
 MODE_PHONG = 2
