@@ -1,17 +1,22 @@
 #!/usr/bin/env python
 """Wall-clock of the whole `gouraud render` command, as a user sees it: Python start, imports,
 kernel cache, load, render, write. Issue 13 targets: warm (kernels cached) at most 0.6 s, cold
-(empty Numba cache) at most 10 s for one mode, for the full-resolution bunny at 1920x1080.
+(empty Numba cache) at most 10 s for one mode and 25 s for gouraud, adaptive and phong in one
+process, for the full-resolution bunny at 1920x1080.
 
     python benchmarks/bench_startup.py [--repeats 9] [--cold-repeats 1] [--mesh PATH]
+                                       [--cold-modes gouraud,adaptive,phong]
                                        [--baseline OTHER_GOURAUD] [--png-repeats 7]
 
 Method: each run is a fresh subprocess timed from spawn to exit. Cold runs use a new, empty
-NUMBA_CACHE_DIR each; warm runs share one cache directory that a cold run filled first (so the
-figures do not depend on, or disturb, the kernels cached next to the sources). The children run
-without PYTHONDONTWRITEBYTECODE (a user's Python caches bytecode; with it set, every run
-compiles the project's sources again). --baseline: another `gouraud` executable (e.g. an older
-checkout's venv) whose warm runs are interleaved with this one's, for a ratio from one run.
+NUMBA_CACHE_DIR each: one `gouraud render` per --cold-modes mode (and --shading's, whose last
+cold run fills the cache the warm runs share, so the figures do not depend on, or disturb, the
+kernels cached next to the sources), and one `gouraud batch --shading` of all of them, which
+renders the modes one after another in one process. The children run without
+PYTHONDONTWRITEBYTECODE (a user's Python caches bytecode; with it set, every run compiles the
+project's sources again). --baseline: another `gouraud` executable (e.g. an older checkout's
+venv) whose cold runs follow this one's, case by case, and whose warm runs are interleaved with
+this one's, for ratios from one run.
 Then a breakdown: the renderer's stage timings (--stats-json, medians over the warm runs), what
 remains for Python start-up and imports, the largest imports from `python -X importtime`, and
 the PNG encoder's time and size by zlib level on this render (the write's trade-off). Default
@@ -123,7 +128,11 @@ def png_tradeoff(mesh, width, height, shading, repeats, folder):
 @click.option("--repeats", type=click.IntRange(min=1), default=9, show_default=True,
               help="Warm runs.")
 @click.option("--cold-repeats", type=click.IntRange(min=0), default=1, show_default=True,
-              help="Cold runs (each compiles every kernel the mode uses: 15-60 s on 2 cores).")
+              help="Cold runs per case (each compiles every kernel its modes use: 15-90 s on 2 "
+                   "cores).")
+@click.option("--cold-modes", default="gouraud,adaptive,phong", show_default=True,
+              help="Modes timed cold one by one and together in one process ('': --shading's "
+                   "alone).")
 @click.option("--baseline", help="Another gouraud executable, timed warm interleaved with this one.")
 @click.option("--png-repeats", type=click.IntRange(min=0), default=7, show_default=True,
               help="Encodes per PNG case (0: skip the PNG trade-off).")
@@ -131,10 +140,12 @@ def png_tradeoff(mesh, width, height, shading, repeats, folder):
 @click.option("--readme/--no-readme", default=None,
               help="Write the figures block into benchmarks/README.md [default: yes for the "
                    "default mesh, size and mode].")
-def main(mesh, width, height, shading, repeats, cold_repeats, baseline, png_repeats, top,
-         readme):
+def main(mesh, width, height, shading, repeats, cold_repeats, cold_modes, baseline, png_repeats,
+         top, readme):
     t_run = time.perf_counter()
-    default_case = (mesh, width, height, shading) == (DEFAULT_MESH, 1920, 1080, "gouraud")
+    cold_modes = [m for m in cold_modes.split(",") if m]
+    default_case = ((mesh, width, height, shading, cold_modes)
+                    == (DEFAULT_MESH, 1920, 1080, "gouraud", ["gouraud", "adaptive", "phong"]))
     if mesh == DEFAULT_MESH and not os.path.isfile(mesh):
         from tests.mesh_generators import stand_in_path
 
@@ -166,17 +177,46 @@ def main(mesh, width, height, shading, repeats, cold_repeats, baseline, png_repe
     say(f"Command: `NUMBA_CACHE_DIR=<dir> gouraud {' '.join(args[:-4])}` "
         "(fresh process each run, spawn to exit; bytecode cached)")
 
-    # Cold: an empty cache each time; the last one leaves the cache the warm runs use.
-    cold = []
-    for i in range(max(cold_repeats, 1)):
-        shutil.rmtree(cache, ignore_errors=True)
-        seconds, _ = run(base + args, env, work)
-        if i < cold_repeats:
-            cold.append(seconds)
+    # Cold: an empty cache each time. The cases: each mode's `render`, then all the modes'
+    # `batch` (one process), with --shading's render last: its last run leaves the cache the warm
+    # runs use. Each case's baseline runs follow this one's.
+    modes = list(dict.fromkeys(m for m in cold_modes if m != shading)) + [shading]
+    cases = [(f"`render --shading {m}`", args[:args.index("--shading") + 1] + [m]
+              + args[args.index("--shading") + 2:]) for m in modes]
+    if len(cold_modes) > 1:
+        together = ",".join(dict.fromkeys(cold_modes))
+        cases.insert(len(cases) - 1, (
+            f"`batch --shading {together}` (one process)",
+            ["batch", os.path.abspath(mesh), "--width", str(width), "--height", str(height),
+             "--shading", together, "-o", os.path.join(work, "batch", "{shading}.png")]))
+    cold = {}
+    for label, case_args in cases:
+        fill = case_args is cases[-1][1]
+        for i in range(max(cold_repeats, 1) if fill else cold_repeats):
+            for who, command in [("this", base)] + ([("baseline", [baseline])] if baseline else []):
+                if who == "baseline" and i >= cold_repeats:
+                    continue
+                where = cache if who == "this" and fill else os.path.join(work, "cold-cache")
+                shutil.rmtree(where, ignore_errors=True)
+                shutil.rmtree(os.path.join(work, "batch"), ignore_errors=True)
+                seconds, _ = run(command + case_args, dict(env, NUMBA_CACHE_DIR=where), work)
+                if i < cold_repeats:
+                    cold.setdefault((label, who), []).append(seconds)
     if baseline:
         run([baseline] + args, env, work)  # fills the baseline's own cache entries
     if cold:
-        say(f"- cold (empty NUMBA_CACHE_DIR): {spread(cold)}")
+        say(f"Cold (an empty NUMBA_CACHE_DIR per run; median of {cold_repeats}, s):")
+        say("")
+        say("| cold run | s |" + (" baseline s | this / baseline |" if baseline else ""))
+        say("|---|---:|" + ("---:|---:|" if baseline else ""))
+        for label, _ in cases:
+            mine = statistics.median(cold[label, "this"])
+            row = f"| {label} | {mine:.1f} |"
+            if baseline:
+                theirs = statistics.median(cold[label, "baseline"])
+                row += f" {theirs:.1f} | {mine / theirs:.2f} |"
+            say(row)
+        say("")
 
     warm, stats, warm_base = [], [], []
     for _ in range(repeats):
@@ -245,10 +285,14 @@ def main(mesh, width, height, shading, repeats, cold_repeats, baseline, png_repe
         warm_s = statistics.median(warm)
         targets = [("warm bunny render to a 1920x1080 PNG <= 0.6 s wall", warm_s <= 0.6,
                     f"median {warm_s:.3f} s")]
-        if cold and shading == "gouraud":
-            cold_s = statistics.median(cold)
-            targets.append(("cold: the first gouraud render <= 10 s from an empty cache",
-                            cold_s <= 10.0, f"median {cold_s:.1f} s"))
+        for label, _ in cases if cold else ():
+            cold_s = statistics.median(cold[label, "this"])
+            if label == "`render --shading gouraud`":
+                targets.append(("cold: the first gouraud render <= 10 s from an empty cache",
+                                cold_s <= 10.0, f"median {cold_s:.1f} s"))
+            elif label.startswith("`batch --shading gouraud,adaptive,phong`"):
+                targets.append(("cold: gouraud, adaptive and phong in one process <= 25 s "
+                                "from an empty cache", cold_s <= 25.0, f"median {cold_s:.1f} s"))
         write_figures_block("bench_startup", ctx, targets, "\n".join(lines))
         print("wrote the bench_startup block into benchmarks/README.md")
 

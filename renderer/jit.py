@@ -46,8 +46,9 @@ _FAST_LOAD = all(hasattr(FunctionCache, name)
 # dispatcher is a type of its own), and so of the key its machine code is cached under. Numba
 # pickles a dispatcher in that key by a random per-process id, so a new process never found the
 # entry; an id fixed by the function's module and name is the same in every process, and
-# unpickling it gives back the module's own dispatcher. (Dispatcher._set_uuid: numba 0.53 to
-# 0.68 at least; without it such kernels still work, compiled in each process.)
+# unpickling it gives back the module's own dispatcher (Dispatcher._rebuild looks the id up
+# first). Dispatcher._set_uuid is private (numba 0.68 has it); without it such kernels still
+# work, compiled in each process.
 _STABLE_ID = hasattr(numba.core.dispatcher.Dispatcher, "_set_uuid")
 
 
