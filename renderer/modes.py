@@ -6,8 +6,8 @@ Import-light on purpose (no numpy, no numba): the CLI builds its `--shading` cho
 """
 from typing import NamedTuple
 
-# Pixel-kernel ids (Mode.pixel_kernel): which pixel pass kernels/tiles.py runs. Plain ints, so a
-# kernel takes the choice as an argument and stays one cached compilation.
+# Pixel-kernel ids (Mode.pixel_kernel): which pixel pass kernels/tiles.py runs (the keys of its
+# SHADE table; the tile kernel is compiled for each id's pass on its first use only).
 MODE_FLAT = 0
 MODE_GOURAUD = 1
 MODE_PHONG = 2
@@ -43,9 +43,15 @@ class Mode(NamedTuple):
         return self.light_at == LIGHT_PIXEL or self.highlight_faces
 
     @property
+    def split_kernels(self):
+        """Whose classify/split kernels of the highlight package it runs (SPLIT_*; SPLIT_NONE:
+        none): its split's, or the adaptive classifier's that flags highlight faces."""
+        return SPLIT_ADAPTIVE if self.highlight_faces else self.split
+
+    @property
     def uses_split_kernels(self):
         """True if it runs the highlight package's classify/split kernels."""
-        return self.split != SPLIT_NONE or self.highlight_faces
+        return self.split_kernels != SPLIT_NONE
 
 
 ROWS = (
