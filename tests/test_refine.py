@@ -49,8 +49,9 @@ def random_face(rng, kind):
     if kind == "plane":
         # Flat-shaded: every normal the plane's (either side), to 6-decimal rounding at most.
         base = unit(np.cross(p[1] - p[0], p[2] - p[0])) * rng.choice([-1.0, 1.0])
-    spread = {"flat": 0.0, "plane": 1e-7 * rng.uniform(), "near_flat": 1e-4, "generic": 0.3,
-              "wide": 1.5}.get(kind, 0.3)
+    # (The plane kind's draw only for it: the other kinds keep their seeds' faces.)
+    spread = (1e-7 * rng.uniform() if kind == "plane" else
+              {"flat": 0.0, "near_flat": 1e-4, "generic": 0.3, "wide": 1.5}.get(kind, 0.3))
     nt = unit(base + spread * rng.normal(size=(3, 3)))
     if kind == "antiparallel":
         nt[1] = unit(-nt[0] + 1e-3 * rng.normal(size=3))
