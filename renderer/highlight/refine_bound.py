@@ -28,7 +28,7 @@ samples see its maximum (refine_error._estimate's quick form).
 """
 import numpy as np
 
-from ..jit import njit_inline
+from ..jit import njit_inline, njit_no_nrt
 from ..kernels.lighting import LIGHT_DIRECTIONAL, unit3
 
 # Lights whose (light, side) rejection fits a bit mask; any further light is always sampled.
@@ -111,7 +111,7 @@ def face_cone(p, nt, i0, i1, i2):
     return ax, ay, az, cos_a, sin_a, cx, cy, cz, r, curve
 
 
-@njit_inline
+@njit_no_nrt
 def face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
                cos_thr, eye):
     """(mask, bound, quadratic) for face (i0, i1, i2) of material m: cone_bound of its cone."""
@@ -120,7 +120,7 @@ def face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_si
                       light_vector, shininess, two_sided, scale, cos_thr, eye)
 
 
-@njit_inline
+@njit_no_nrt
 def cone_bound(ax, ay, az, cos_a, sin_a, cx, cy, cz, r, curve, m, light_kind, light_vector,
                shininess, two_sided, scale, cos_thr, eye):
     """(mask, bound, quadratic) for a face of material m with cone (ax, ..., curve) (module

@@ -462,7 +462,7 @@ def _edge_search(P, T, E, S, sg, k):
     return t
 
 
-@njit_inline
+@njit_no_nrt
 def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
                cos_thr, eye, stop, model, work):
     """Estimated largest |Phong - Gouraud| of the specular term over face (i0, i1, i2) of
@@ -481,13 +481,15 @@ def face_error(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_si
                      two_sided, scale, eye, stop, work)
 
 
-@njit_inline
+@njit_no_nrt
 def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sided, scale,
               cos_thr, eye, q, model, row, work):
     """(over, state): whether face (i0, i1, i2)'s estimated error exceeds q, the refinement's
     decision (never where refine_bound's bound is <= q, else estimate_over), and what that
     says of its pieces (MODEL_*: QUADRATIC where model[row] now holds its quadratic model).
-    (Inlined into the caller's loop; the sampling, for the faces left, is a call.)"""
+    (A call without the runtime, not inlined at Numba's IR level: inlined, the bound and the
+    estimates were typed again at every call site, and the decision loop alone took 25 s of a
+    cold adaptive start.)"""
     mask, bound, quadratic = face_bound(p, nt, i0, i1, i2, m, light_kind, light_vector,
                                         shininess, two_sided, scale, cos_thr, eye)
     if not bound > q:
@@ -497,7 +499,7 @@ def face_over(p, nt, i0, i1, i2, m, light_kind, light_vector, shininess, two_sid
     return over, MODEL_QUADRATIC if quadratic else MODEL_NONE
 
 
-@njit_inline
+@njit_no_nrt
 def estimate_over(p, nt, i0, i1, i2, m, mask, quadratic, light_kind, light_vector, shininess,
                   two_sided, scale, eye, q, model, row, work):
     """Whether face_error's estimate exceeds q, given face_bound's mask and quadratic (then
