@@ -315,7 +315,7 @@ def overall(rows):
     for key in ("split_small", "split_large", "ratio"):
         verdicts = [r["targets"][key] for r in rows if r["targets"][key] is not None]
         out[key] = ("NOT MEASURED" if not verdicts else "PASS" if all(verdicts) else
-                    f"FAIL ({verdicts.count(False)} of {len(verdicts)})")
+                    f"FAIL ({verdicts.count(True)} of {len(verdicts)} rows met)")
     return out
 
 
