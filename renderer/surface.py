@@ -41,7 +41,7 @@ def split_surface(plan, world, arrays, eye, settings):
             face_parent=np.concatenate([chosen_index[result.face_parent], kept]),
             face_class=np.concatenate([result.face_class, np.zeros(len(kept), np.int8)]),
             face_depth=np.concatenate([result.face_depth, np.zeros(len(kept), np.int8)]))
-    # np.take: fancy indexing took 0.45 ms for 75k pieces, np.take 0.12.
+    # np.take: a few times faster than fancy indexing on a 1-D table.
     split_world = WorldMesh(result.positions, result.normals, result.faces,
                             result.vertex_material, np.take(world.face_material,
                                                             result.face_parent),

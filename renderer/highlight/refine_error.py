@@ -179,15 +179,21 @@ def _solve_peak(T, hx, hy, hz):
     return b1 / total, b2 / total, True
 
 
+@njit_inline
+def _plane_normal(P):
+    """Unit normal of face P's plane (right-handed in its vertex order; 0 if degenerate)."""
+    ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
+    vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
+    return unit3(uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+
+
 @njit
 def _mirror_peak(P, T, E, S, sg):
     """Barycentric (u, v) of a flat face's mirror point (H parallel to the plane's normal:
     the eye reflected in the plane, joined to a point light; for a directional light the
     point whose view direction mirrors L), or (-1, -1) outside the face or where the light and
     the eye are not both on the lit side."""
-    ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
-    vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
-    nx, ny, nz = unit3(uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+    nx, ny, nz = _plane_normal(P)
     if sg * (nx * (T[0] + T[3] + T[6]) + ny * (T[1] + T[4] + T[7])
              + nz * (T[2] + T[5] + T[8])) < 0.0:
         nx, ny, nz = -nx, -ny, -nz
@@ -218,9 +224,7 @@ def _mirror_peak(P, T, E, S, sg):
 def _plane_normals(P, T):
     """Whether all three Phong normals are parallel (either way) to the face's plane normal
     within PLANE_NORMALS (a degenerate face counts as such: it has no interior)."""
-    ux, uy, uz = P[3] - P[0], P[4] - P[1], P[5] - P[2]
-    vx, vy, vz = P[6] - P[0], P[7] - P[1], P[8] - P[2]
-    nx, ny, nz = unit3(uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+    nx, ny, nz = _plane_normal(P)
     for k in range(3):
         tx, ty, tz = unit3(T[3 * k], T[3 * k + 1], T[3 * k + 2])
         cx = ty * nz - tz * ny
