@@ -61,7 +61,8 @@ def _preset(argument=False, **options):
         dispatcher = decorate(func)
         if _FAST_LOAD and type(getattr(dispatcher, "_cache", None)) is FunctionCache:
             dispatcher._cache.__class__ = _LoadingCache
-        if argument and _STABLE_ID:
+        # (NUMBA_DISABLE_JIT gives back the plain function: nothing to name.)
+        if argument and _STABLE_ID and hasattr(dispatcher, "_set_uuid"):
             name = f"{func.__module__}.{func.__qualname__}"
             if "<locals>" in name:
                 raise TypeError(f"{name}: only a module-level function can be passed to kernels")
