@@ -210,6 +210,44 @@ def test_lighting_arrays_match_twin(seed, n_materials, n_lights, q):
         np.testing.assert_allclose(g, w, rtol=1e-14, atol=0)
 
 
+# The piece shapes refine._emit makes, as corners in the parent's barycentrics (b0, b1, b2):
+# a 4-split's four, a 2-split's two (edge 0 split) and a 3-split's three (edges 0 and 1 split,
+# the quadrilateral cut either way).
+V0, V1, V2 = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
+M0, M1, M2 = (0.5, 0.5, 0.0), (0.0, 0.5, 0.5), (0.5, 0.0, 0.5)
+PIECE_SHAPES = [(V0, M0, M2), (M0, V1, M1), (M2, M1, V2), (M0, M1, M2), (V0, M0, V2),
+                (M0, V1, V2), (M0, V1, M1), (V0, M0, V2), (M0, M1, V2), (V0, M0, M1),
+                (V0, M1, V2)]
+
+
+@settings(max_examples=80, deadline=None)
+@given(seeds, st.integers(1, 6), st.integers(1, 4), st.booleans())
+def test_piece_model_error_matches_twin(seed, depth, n_lights, two_sided):
+    # A modelled face's pieces are decided from its model and their corners in it, composed
+    # level by level (piece_corners): against the twin's bump, evaluated densely at the corners
+    # found by multiplying the levels' barycentric matrices.
+    rng = np.random.default_rng(seed)
+    width = re_.model_width(n_lights)
+    model = rng.normal(size=(1, width)) * 10.0 ** rng.uniform(-3, 0)
+    model[0, rng.uniform(size=width) < 0.2] = 0.0  # pairs a mask ruled out
+    shapes = [PIECE_SHAPES[i] for i in rng.integers(len(PIECE_SHAPES), size=depth)]
+    steps = np.array([[c[0][0], c[0][2], c[1][0], c[1][2], c[2][0], c[2][2]] for c in shapes])
+    corners = np.empty((depth, 6))
+    re_.nested_corners(steps, corners)
+    got = np.empty(depth)
+    re_.piece_model_errors(model, np.zeros(depth, np.int64), corners, 2 if two_sided else 1,
+                           got)
+    frame = np.eye(3)
+    for k, shape in enumerate(shapes):
+        frame = np.array(shape) @ frame  # the piece's corners in the face's barycentrics
+        np.testing.assert_array_equal(corners[k], frame[:, [0, 2]].reshape(-1))
+        at_corners = naive.quadratic_bump(model[0], frame)
+        at_mids = naive.quadratic_bump(model[0], 0.5 * (frame + np.roll(frame, -1, axis=0)))
+        piece_model = (at_mids - 0.5 * (at_corners + np.roll(at_corners, -1, axis=0))).T
+        want = naive.model_error(piece_model.reshape(-1), two_sided)
+        assert got[k] == pytest.approx(want, rel=1e-3, abs=1e-15)
+
+
 def test_small_faces_are_often_quadratic():
     # The quick path is exercised: most small faces near their highlight qualify.
     rng = np.random.default_rng(7)

@@ -31,8 +31,9 @@ from ..kernels.lighting import unit3
 from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
                            CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone,
                            may_hold)
-from .refine_error import (MODEL_NONE, MODEL_QUADRATIC, MODEL_QUIET, child_model, estimate_over,
-                           estimate_work, face_over, lighting_arrays, model_error, model_width)
+from .refine_error import (MODEL_NONE, MODEL_QUADRATIC, MODEL_QUIET, estimate_over, estimate_work,
+                           face_over, lighting_arrays, model_width, own_corners,
+                           piece_corners, piece_model_error)
 from ..geometry.edges import edge_faces, mesh_edges
 from ..types import SplitResult
 from .common import coerce_inputs, unit_copy
@@ -379,25 +380,37 @@ def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_m
 
 @njit_no_nrt
 def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                   shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fstate, work):
+                   shininess, two_sided, scale, cos_thr, eye, q, out, first_model, models, fown,
+                   fcorner, fstate, work):
     """out[lo:hi]: whether face record f requests its edges (estimated error > q): never for
-    a piece of a quiet face, from the model for a piece of a modelled one, else by face_over
-    (which says what the record's own pieces will inherit). work: estimate_work(L) floats."""
+    a piece of a quiet face, from its modelled ancestor's model for a piece of a modelled one
+    (model row fown[f]: of models where >= 0, else row -1 - fown[f] of first_model; fcorner[f]
+    its corners there), else by face_over (which says what the record's own pieces will
+    inherit; a model it makes goes to row fown[f] of models, reserved by the caller). work:
+    estimate_work(L) floats."""
     for f in range(lo, hi):
         m = face_material[froot[f]]
         if fstate[f] == MODEL_QUIET:
             out[f] = False
         elif fstate[f] == MODEL_QUADRATIC:
-            out[f] = model_error(fmodel, f, 2 if two_sided[m] else 1) > q
+            n_sides = 2 if two_sided[m] else 1
+            if fown[f] >= 0:
+                error = piece_model_error(models, fown[f], fcorner, f, n_sides)
+            else:
+                error = piece_model_error(first_model, -1 - fown[f], fcorner, f, n_sides)
+            out[f] = error > q
         else:
             out[f], fstate[f] = face_over(vp, vn, fv[f, 0], fv[f, 1], fv[f, 2], m, light_kind,
                                         light_vector, shininess, two_sided, scale, cos_thr,
-                                        eye, q, fmodel, f, work)
+                                        eye, q, models, fown[f], work)
+            if fstate[f] == MODEL_QUADRATIC:
+                own_corners(fcorner, f)
 
 
 @njit_parallel
 def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
-                       shininess, two_sided, scale, cos_thr, eye, q, out, fmodel, fstate):
+                       shininess, two_sided, scale, cos_thr, eye, q, out, first_model, models,
+                       fown, fcorner, fstate):
     """_request_range in parallel over chunks of face records."""
     n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
     for c in prange(n_chunks):
@@ -405,7 +418,7 @@ def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, lig
         work = np.empty(estimate_work(light_kind.shape[0]))
         _request_range(start, min(start + REQUEST_CHUNK, hi), fv, froot, face_material, vp, vn,
                        light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                       out, fmodel, fstate, work)
+                       out, first_model, models, fown, fcorner, fstate, work)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -460,9 +473,14 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
     fdep = np.empty(cap, np.int8)
     dead = np.empty(cap, np.bool_)
     request = np.empty(cap, np.bool_)
-    # What a record's decision says of its pieces (refine_error MODEL_*), and its model row.
+    # What a record's decision says of its pieces (refine_error MODEL_*); for a modelled one,
+    # the model row it derives from (_request_range's fown) and its corners there.
     fstate = np.empty(cap, np.int8)
-    fmodel = np.empty((cap, first_model.shape[1]))
+    fown = np.empty(cap, np.int32)
+    fcorner = np.empty((cap, 6))
+    # The models made after the first pass (the first pass's are first_model's rows).
+    models = np.empty((cap, first_model.shape[1]))
+    n_models = 0
     in_set = np.zeros(n_f0, np.bool_)
     n_f = 0
     # Geometric edges (the input's first): end ids, split state (0 whole, 1 requested,
@@ -495,8 +513,8 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                     first_split_edges += 1
                     n_touch += edge_face_start[e + 1] - edge_face_start[e]
     need = n_touch + n_req
-    fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel = _grown_faces(
-        fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, need, n_f)
+    fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner = _grown_faces(
+        fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner, need, n_f)
     vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall,
                                                           3 * need, n_v)
     for f in range(n_f0):
@@ -509,8 +527,8 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                         n_f, n_v = _add_face(g, faces, face_edge, positions, unit_normals,
                                              vertex_material, position_id, in_set, local, fv,
                                              fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
-                                             vkey, vglob, first_model, first_state,
-                                             fmodel, fstate, n_f, n_v)
+                                             vkey, vglob, first_state, fown,
+                                             fcorner, fstate, n_f, n_v)
     for f in range(n_f):
         request[f] = first_request[froot[f]]
 
@@ -533,16 +551,24 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
         else:
             # Decide: which faces of the last pass request their edges.
             decided += hi - lo
+            # A model row for each record to be estimated afresh (it may make one).
+            fresh = 0
             for f in range(lo, hi):
-                inherited += fstate[f] != MODEL_NONE
+                fresh += fstate[f] == MODEL_NONE
+            inherited += hi - lo - fresh
+            models = _grown2(models, n_models + fresh, n_models)
+            for f in range(lo, hi):
+                if fstate[f] == MODEL_NONE:
+                    fown[f] = n_models
+                    n_models += 1
             if hi - lo >= PARALLEL_MIN_FACES:
                 _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                    light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                                   request, fmodel, fstate)
+                                   request, first_model, models, fown, fcorner, fstate)
             else:
                 _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                               request, fmodel, fstate, work)
+                               request, first_model, models, fown, fcorner, fstate, work)
             # An input edge requested for the first time brings the input faces beside it.
             n_touch = 0
             for f in range(lo, hi):
@@ -555,8 +581,9 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                             if e < n_e0:
                                 n_touch += edge_face_start[e + 1] - edge_face_start[e]
             if n_touch > 0:
-                fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel = _grown_faces(
-                    fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, n_f + n_touch, n_f)
+                fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner = _grown_faces(
+                    fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner,
+                    n_f + n_touch, n_f)
                 vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(
                     vp, vn, vm, vid, vkey, vglob, vfall, n_v + 3 * n_touch, n_v)
                 for f in range(lo, hi):
@@ -571,8 +598,8 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                                             g, faces, face_edge, positions, unit_normals,
                                             vertex_material, position_id, in_set, local, fv,
                                             fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
-                                            vkey, vglob, first_model, first_state,
-                                            fmodel, fstate, n_f, n_v)
+                                            vkey, vglob, first_state, fown,
+                                            fcorner, fstate, n_f, n_v)
         if n_split_edges == 0:
             break
 
@@ -591,8 +618,9 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
         leaves += added
         vp, vn, vm, vid, vkey, vglob, vfall = _grown_vertices(vp, vn, vm, vid, vkey, vglob,
                                                               vfall, n_v + added, n_v)
-        fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel = _grown_faces(
-            fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, n_f + added + dying, n_f)
+        fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner = _grown_faces(
+            fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner,
+            n_f + added + dying, n_f)
         need_e = n_e + 2 * n_split_edges + added
         e0 = _grown1(e0, need_e, n_e)
         e1 = _grown1(e1, need_e, n_e)
@@ -686,11 +714,13 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                 dead[i] = False
                 fstate[i] = fstate[f]
                 if fstate[f] == MODEL_QUADRATIC:
-                    # The piece's model from its parent's (its corners' barycentrics there).
+                    # The piece's corners in the modelled ancestor, from its corners'
+                    # barycentrics in the parent.
                     a0, a2 = _corner(fv, mids, f, fv[i, 0])
                     b0, b2 = _corner(fv, mids, f, fv[i, 1])
                     c0, c2 = _corner(fv, mids, f, fv[i, 2])
-                    child_model(fmodel, f, i, a0, a2, b0, b2, c0, c2)
+                    fown[i] = fown[f]
+                    piece_corners(fcorner, f, i, a0, a2, b0, b2, c0, c2)
         lo = n_f_before
         hi = n_f
         depth_reached = level
@@ -720,7 +750,7 @@ def _corner(fv, mids, f, x):
 @njit_no_nrt
 def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, position_id,
               in_set, local, fv, fe, froot, fcls, fdep, dead, vp, vn, vm, vid, vkey, vglob,
-              first_model, first_state, fmodel, fstate, n_f, n_v):
+              first_state, fown, fcorner, fstate, n_f, n_v):
     """Input face g as a new whole record (room for it and its vertices made by the caller);
     returns (n_f, n_v)."""
     in_set[g] = True
@@ -746,8 +776,8 @@ def _add_face(g, faces, face_edge, positions, unit_normals, vertex_material, pos
     dead[n_f] = False
     fstate[n_f] = first_state[g]
     if first_state[g] == MODEL_QUADRATIC:
-        for c in range(fmodel.shape[1]):
-            fmodel[n_f, c] = first_model[g, c]
+        fown[n_f] = -1 - g  # its model: first_model's row g
+        own_corners(fcorner, n_f)
     return n_f + 1, n_v
 
 
@@ -838,11 +868,11 @@ def _grown_vertices(vp, vn, vm, vid, vkey, vglob, vfall, need, used):
 
 
 @njit
-def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, fstate, fmodel, need, used):
+def _grown_faces(fv, fe, froot, fcls, fdep, dead, request, fstate, fown, fcorner, need, used):
     return (_grown2(fv, need, used), _grown2(fe, need, used), _grown1(froot, need, used),
             _grown1(fcls, need, used), _grown1(fdep, need, used), _grown1(dead, need, used),
             _grown1(request, need, used), _grown1(fstate, need, used),
-            _grown2(fmodel, need, used))
+            _grown1(fown, need, used), _grown2(fcorner, need, used))
 
 
 @njit

@@ -635,8 +635,11 @@ MODEL_QUIET = 2
 # A face's quadratic model: per (light j, side) the bump's values at its edge midpoints
 # (e01, e12, e20) at columns 6 j + 3 side + (0, 1, 2); zeros for pairs the mask rules out.
 # Phong's value being nearly quadratic over such a face, the model also gives Gouraud's error
-# over any piece of it (child_model): the refinement decides a modelled face's pieces from it,
-# with no new samples, as deciding the depth a face needs in one go.
+# over any piece of it (piece_model_error, from the piece's corners in the face's barycentrics):
+# the refinement decides a modelled face's pieces from it, with no new samples, as deciding
+# the depth a face needs in one go. The pieces keep their corners, not models of their own: a
+# row is 6 floats per light, and at 8 lights the rows' memory (written afresh in every split)
+# had become a third of the refinement's time.
 
 @njit
 def model_width(n_lights):
@@ -700,16 +703,56 @@ def _model_at(e01, e12, e20, d0, d2):
 
 
 @njit_inline
-def child_model(model, parent, child, a0, a2, b0, b2, c0, c2):
-    """model[child] = the model of face parent's piece with corners at barycentrics a, b, c of
-    the parent (components 0 and 2 given; piece edges a-b, b-c, c-a)."""
-    for o in range(0, model.shape[1] - 2, 3):
-        e01 = model[parent, o]
-        e12 = model[parent, o + 1]
-        e20 = model[parent, o + 2]
-        model[child, o] = _model_at(e01, e12, e20, b0 - a0, b2 - a2)
-        model[child, o + 1] = _model_at(e01, e12, e20, c0 - b0, c2 - b2)
-        model[child, o + 2] = _model_at(e01, e12, e20, a0 - c0, a2 - c2)
+def piece_model_error(model, row, corners, piece, n_sides):
+    """model_error of the piece of model row `row`'s face whose corners a, b, c lie at
+    barycentrics corners[piece] = (a0, a2, b0, b2, c0, c2) of that face (components 0 and 2;
+    piece edges a-b, b-c, c-a): the bump's values at the piece's edge midpoints are
+    _model_at of the face's along the edges' directions."""
+    a0, a2 = corners[piece, 0], corners[piece, 1]
+    b0, b2 = corners[piece, 2], corners[piece, 3]
+    c0, c2 = corners[piece, 4], corners[piece, 5]
+    best = 0.0
+    for side in range(n_sides):
+        total = 0.0
+        for o in range(3 * side, model.shape[1] - 2, 6):
+            e01 = model[row, o]
+            e12 = model[row, o + 1]
+            e20 = model[row, o + 2]
+            if e01 == 0.0 and e12 == 0.0 and e20 == 0.0:
+                continue  # a pair the face's mask ruled out
+            total += _bump_max(_model_at(e01, e12, e20, b0 - a0, b2 - a2),
+                               _model_at(e01, e12, e20, c0 - b0, c2 - b2),
+                               _model_at(e01, e12, e20, a0 - c0, a2 - c2))
+        best = max(best, total)
+    return best
+
+
+@njit_inline
+def own_corners(corners, piece):
+    """corners[piece] = a face's own corners in its barycentrics (b0, b2): (1, 0), (0, 0),
+    (0, 1)."""
+    corners[piece, 0] = 1.0
+    corners[piece, 1] = 0.0
+    corners[piece, 2] = 0.0
+    corners[piece, 3] = 0.0
+    corners[piece, 4] = 0.0
+    corners[piece, 5] = 1.0
+
+
+@njit_inline
+def piece_corners(corners, parent, piece, a0, a2, b0, b2, c0, c2):
+    """corners[piece] = the corners of parent's piece with corners at barycentrics a, b, c of
+    the parent (components 0 and 2), in the frame of corners[parent] (the modelled face's):
+    each a mix of the parent's corners by its barycentrics (multiples of 1/2: exact)."""
+    p0, p2 = corners[parent, 0], corners[parent, 1]
+    q0, q2 = corners[parent, 2], corners[parent, 3]
+    r0, r2 = corners[parent, 4], corners[parent, 5]
+    for k in range(3):
+        w0 = a0 if k == 0 else (b0 if k == 1 else c0)
+        w2 = a2 if k == 0 else (b2 if k == 1 else c2)
+        w1 = 1.0 - w0 - w2
+        corners[piece, 2 * k] = w0 * p0 + w1 * q0 + w2 * r0
+        corners[piece, 2 * k + 1] = w0 * p2 + w1 * q2 + w2 * r2
 
 
 @njit_inline
@@ -791,3 +834,26 @@ def face_masks(p, nt, faces, face_material, light_kind, light_vector, two_sided,
         out[f] = face_bound(p, nt, faces[f, 0], faces[f, 1], faces[f, 2], face_material[f],
                             light_kind, light_vector, shininess, two_sided, scale, cos_thr,
                             eye)[0]
+
+
+@njit
+def piece_model_errors(model, rows, corners, n_sides, out):
+    """out[i] = piece_model_error of model row rows[i] for the piece with corners[i] (the
+    tests' entry point)."""
+    for i in range(rows.shape[0]):
+        out[i] = piece_model_error(model, rows[i], corners, i, n_sides)
+
+
+@njit
+def nested_corners(steps, out):
+    """out[k]: the corners, in a face's barycentrics, of the piece reached by the steps
+    0..k (step k: the piece's corners (a0, a2, b0, b2, c0, c2) in the previous piece), composed
+    by piece_corners from the face's own (the tests' entry point)."""
+    frame = np.empty((2, 6))
+    own_corners(frame, 0)
+    for k in range(steps.shape[0]):
+        piece_corners(frame, 0, 1, steps[k, 0], steps[k, 1], steps[k, 2], steps[k, 3],
+                      steps[k, 4], steps[k, 5])
+        for c in range(6):
+            frame[0, c] = frame[1, c]
+            out[k, c] = frame[1, c]
