@@ -24,6 +24,7 @@ Method (issue 12, replacing an earlier per-edge split that sampled each edge den
   each writing its own flag; everything else is serial, in face order.
 """
 import numpy as np
+import numba
 from numba import prange
 
 from ..jit import njit, njit_inline, njit_no_nrt, njit_parallel
@@ -343,6 +344,16 @@ def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face
             state[f] = MODEL_QUIET
 
 
+@njit_inline
+def _interleaved(i, block, stride):
+    """The chunk a parallel loop's iteration i (of block * stride) takes: chunks i % block *
+    stride + i // block, so the contiguous block of iterations each of stride threads gets
+    (Numba's static schedule) holds every stride-th chunk. The work lies where the highlights
+    are, and chunks follow the faces' order in space: in contiguous blocks, one thread got most
+    of it (the Stanford bunny's first pass ran 1.13 times as fast on 2 threads as on 1)."""
+    return (i % block) * stride + i // block
+
+
 @njit
 def _first_arrays(n_faces, n_lights):
     """The first pass's outputs: request (F,) bool, model (F, model_width) (rows written only
@@ -353,13 +364,19 @@ def _first_arrays(n_faces, n_lights):
 
 @njit_parallel
 def _first_requests(cones, order, clusters, positions, unit_normals, faces, face_material,
-                    light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q):
+                    light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
+                    stride):
     """(request, model, state, requests made): _first_range over every input face, in
     parallel chunks (one call per chunk: passing the arrays per face would count references
     on every call)."""
     n = faces.shape[0]
     out, model, state = _first_arrays(n, light_kind.shape[0])
-    for c in prange((n + REQUEST_CHUNK - 1) // REQUEST_CHUNK):
+    n_chunks = (n + REQUEST_CHUNK - 1) // REQUEST_CHUNK
+    block = (n_chunks + stride - 1) // stride
+    for i in prange(block * stride):
+        c = _interleaved(i, block, stride)
+        if c >= n_chunks:
+            continue
         start = c * REQUEST_CHUNK
         _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
                      positions, unit_normals, faces, face_material, light_kind, light_vector,
@@ -410,10 +427,15 @@ def _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_v
 @njit_parallel
 def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, light_vector,
                        shininess, two_sided, scale, cos_thr, eye, q, out, first_model, models,
-                       fown, fcorner, fstate):
-    """_request_range in parallel over chunks of face records."""
+                       fown, fcorner, fstate, stride):
+    """_request_range in parallel over chunks of face records (stride: the thread count,
+    for _interleaved)."""
     n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
-    for c in prange(n_chunks):
+    block = (n_chunks + stride - 1) // stride
+    for i in prange(block * stride):
+        c = _interleaved(i, block, stride)
+        if c >= n_chunks:
+            continue
         start = lo + c * REQUEST_CHUNK
         work = np.empty(estimate_work(light_kind.shape[0]))
         _request_range(start, min(start + REQUEST_CHUNK, hi), fv, froot, face_material, vp, vn,
@@ -437,7 +459,7 @@ def _dist2(vp, a, b):
 def _refine(positions, normals, unit_normals, vertex_material, faces, face_material, position_id,
             edge_p0, edge_p1, face_edge, edge_face_start, edge_face, first_request,
             first_model, first_state, light_kind, light_vector, shininess, two_sided, scale,
-            cos_thr, eye, q, max_depth, budget):
+            cos_thr, eye, q, max_depth, budget, threads):
     """The whole multi-pass refinement (module docstring), level 1 decided by first_request.
     Only the faces it touches become records (a working set: requested faces, and the faces
     beside an edge some record splits), with their own vertex copies; the other input faces
@@ -564,7 +586,8 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
             if hi - lo >= PARALLEL_MIN_FACES:
                 _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                    light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                                   request, first_model, models, fown, fcorner, fstate)
+                                   request, first_model, models, fown, fcorner, fstate,
+                                   threads)
             else:
                 _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
@@ -1003,11 +1026,17 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     budget = budget_triangles(n_f0)
     kind, vector, shininess, two_sided, scale, cos_thr = lighting_arrays(materials, lights, q)
     requested = 0
+    # The parallel loops deal their chunks out by thread count (_interleaved; any count gives
+    # the same result).
+    threads = np.int64(numba.get_num_threads())
     if max_depth > 0 and len(kind):
-        decide = _first_requests if n_f0 >= PARALLEL_MIN_FACES else _first_serial
-        first_request, first_model, first_state, requested = decide(
-            cones, order, clusters, positions, unit, faces, face_material, kind, vector,
-            shininess, two_sided, scale, cos_thr, eye, q)
+        args = (cones, order, clusters, positions, unit, faces, face_material, kind, vector,
+                shininess, two_sided, scale, cos_thr, eye, q)
+        if n_f0 >= PARALLEL_MIN_FACES:
+            first_request, first_model, first_state, requested = _first_requests(*args,
+                                                                                 threads)
+        else:
+            first_request, first_model, first_state, requested = _first_serial(*args)
     if not requested:
         # Nothing to refine: the input as it is.
         stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,
@@ -1020,7 +1049,7 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
      decided, inherited) = _refine(
         positions, normals, unit, vertex_material, faces, face_material, *arrays,
         first_request, first_model, first_state, kind, vector, shininess, two_sided, scale,
-        cos_thr, eye, q, np.int64(max_depth), np.int64(budget))
+        cos_thr, eye, q, np.int64(max_depth), np.int64(budget), threads)
     stats = dict(split_2=int(counts[2]), split_3=int(counts[3]), split_4=int(counts[4]),
                  interior=0, depth_reached=int(depth_reached), vertices_added=int(n_new),
                  triangles_out=len(out_faces), split_capped=bool(capped), split_budget=budget,
