@@ -52,8 +52,10 @@ BUDGET_FACTOR = 8
 BUDGET_MIN = 50_000
 
 # A pass decides in parallel from this many faces up (waking the threads costs ~50-80 us on
-# the 2-core machine, more than deciding a few thousand rejected faces serially).
-PARALLEL_MIN_FACES = 8192
+# the 2-core machine, more than deciding a few thousand rejected faces serially; measured with
+# the chunks interleaved, the teapot's 6,320 faces gain and a smooth 5,120-face sphere's
+# mostly rejected ones lose a little).
+PARALLEL_MIN_FACES = 4096
 REQUEST_CHUNK = 1024
 # Consecutive input faces sharing one cone for the first pass's rejection (REQUEST_CHUNK is a
 # multiple of it).
