@@ -57,6 +57,11 @@ BUDGET_MIN = 50_000
 # mostly rejected ones lose a little).
 PARALLEL_MIN_FACES = 4096
 REQUEST_CHUNK = 1024
+# A later pass decides in parallel also where this many of its faces are estimated afresh (at
+# a microsecond or two each; the others are decided from a model in tens of nanoseconds), in
+# chunks of DECISION_CHUNK face records.
+PARALLEL_MIN_FRESH = 256
+DECISION_CHUNK = 128
 # Consecutive input faces sharing one cone for the first pass's rejection (REQUEST_CHUNK is a
 # multiple of it).
 CLUSTER = 32
@@ -432,15 +437,15 @@ def _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind, lig
                        fown, fcorner, fstate, stride):
     """_request_range in parallel over chunks of face records (stride: the thread count,
     for _interleaved)."""
-    n_chunks = (hi - lo + REQUEST_CHUNK - 1) // REQUEST_CHUNK
+    n_chunks = (hi - lo + DECISION_CHUNK - 1) // DECISION_CHUNK
     block = (n_chunks + stride - 1) // stride
     for i in prange(block * stride):
         c = _interleaved(i, block, stride)
         if c >= n_chunks:
             continue
-        start = lo + c * REQUEST_CHUNK
+        start = lo + c * DECISION_CHUNK
         work = np.empty(estimate_work(light_kind.shape[0]))
-        _request_range(start, min(start + REQUEST_CHUNK, hi), fv, froot, face_material, vp, vn,
+        _request_range(start, min(start + DECISION_CHUNK, hi), fv, froot, face_material, vp, vn,
                        light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
                        out, first_model, models, fown, fcorner, fstate, work)
 
@@ -585,7 +590,7 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                 if fstate[f] == MODEL_NONE:
                     fown[f] = n_models
                     n_models += 1
-            if hi - lo >= PARALLEL_MIN_FACES:
+            if hi - lo >= PARALLEL_MIN_FACES or fresh >= PARALLEL_MIN_FRESH:
                 _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                    light_vector, shininess, two_sided, scale, cos_thr, eye, q,
                                    request, first_model, models, fown, fcorner, fstate,
