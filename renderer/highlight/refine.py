@@ -51,10 +51,8 @@ DEFAULT_REFINE_DEPTH = 6
 BUDGET_FACTOR = 8
 BUDGET_MIN = 50_000
 
-# A pass decides in parallel from this many faces up (waking the threads costs ~50-80 us on
-# the 2-core machine, more than deciding a few thousand rejected faces serially; measured with
-# the chunks interleaved, the teapot's 6,320 faces gain and a smooth 5,120-face sphere's
-# mostly rejected ones lose a little).
+# A pass decides in parallel from this many faces up (waking the threads costs more than
+# deciding a few thousand faces that are mostly rejected).
 PARALLEL_MIN_FACES = 4096
 REQUEST_CHUNK = 1024
 # A later pass decides in parallel also where this many of its faces are estimated afresh (at
@@ -357,7 +355,7 @@ def _interleaved(i, block, stride):
     stride + i // block, so the contiguous block of iterations each of stride threads gets
     (Numba's static schedule) holds every stride-th chunk. The work lies where the highlights
     are, and chunks follow the faces' order in space: in contiguous blocks, one thread got most
-    of it (the Stanford bunny's first pass ran 1.13 times as fast on 2 threads as on 1)."""
+    of it."""
     return (i % block) * stride + i // block
 
 

@@ -638,8 +638,8 @@ MODEL_QUIET = 2
 # over any piece of it (piece_model_error, from the piece's corners in the face's barycentrics):
 # the refinement decides a modelled face's pieces from it, with no new samples, as deciding
 # the depth a face needs in one go. The pieces keep their corners, not models of their own: a
-# row is 6 floats per light, and at 8 lights the rows' memory (written afresh in every split)
-# had become a third of the refinement's time.
+# row is 6 floats per light, and with many lights copying rows to every piece (memory written
+# afresh in every split) cost more than the decisions.
 
 @njit
 def model_width(n_lights):
