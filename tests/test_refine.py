@@ -416,6 +416,20 @@ def test_same_output_for_any_thread_count():
     assert one.stats == two.stats
 
 
+@pytest.mark.parametrize("n_chunks", [1, 2, 3, 7, 8, 64, 65])
+@pytest.mark.parametrize("threads", [1, 2, 3, 8])
+def test_parallel_chunks_are_dealt_out_once_each(n_chunks, threads):
+    # The parallel decisions' iterations map onto the chunks one to one, and the contiguous
+    # block of iterations each thread gets (Numba's static schedule) holds every threads-th
+    # chunk, so work bunched in space is shared out.
+    block = -(-n_chunks // threads)
+    taken = [rf._interleaved(i, block, threads) for i in range(block * threads)]
+    assert sorted(c for c in taken if c < n_chunks) == list(range(n_chunks))
+    for t in range(threads):
+        mine = [c for c in taken[t * block:(t + 1) * block] if c < n_chunks]
+        assert all(c % threads == t for c in mine)
+
+
 def test_budget_caps_a_runaway_refinement():
     # Issue 12, bug 2: q = 0 grows 4x per pass; depth 16 must stop at the budget, promptly.
     p, f = icosphere(1)  # 80 faces
