@@ -579,15 +579,14 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
             # Decide: which faces of the last pass request their edges.
             decided += hi - lo
             # A model row for each record to be estimated afresh (it may make one).
-            fresh = 0
-            for f in range(lo, hi):
-                fresh += fstate[f] == MODEL_NONE
-            inherited += hi - lo - fresh
-            models = _grown2(models, n_models + fresh, n_models)
+            used = n_models
             for f in range(lo, hi):
                 if fstate[f] == MODEL_NONE:
                     fown[f] = n_models
                     n_models += 1
+            fresh = n_models - used
+            inherited += hi - lo - fresh
+            models = _grown2(models, n_models, used)
             if hi - lo >= PARALLEL_MIN_FACES or fresh >= PARALLEL_MIN_FRESH:
                 _requests_parallel(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                    light_vector, shininess, two_sided, scale, cos_thr, eye, q,
