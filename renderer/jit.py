@@ -3,7 +3,9 @@ import contextlib
 import uuid
 
 import numba
+from numba.core import types
 from numba.core.caching import FunctionCache
+from numba.core.registry import CPUDispatcher
 from numba.core.runtime.nrt import rtsys
 
 # Numba's OpenMP threads wait actively (spin) by libgomp's default. The `gouraud` command asks
@@ -52,6 +54,18 @@ _FAST_LOAD = all(hasattr(FunctionCache, name)
 _STABLE_ID = hasattr(numba.core.dispatcher.Dispatcher, "_set_uuid")
 
 
+class _Kernel(CPUDispatcher):
+    """A dispatcher compiling one specialisation per argument type, never one per constant.
+    Numba types a call from a kernel with its arguments as the caller typed them, and a counter
+    just set to 0 is Literal[int](0) there (SSA gives each assignment its own type), so a callee
+    was compiled again for each such constant: in a cold adaptive render 29 extra
+    specialisations. Kernels here never dispatch on a value (no numba.literally)."""
+
+    def get_call_template(self, args, kws):
+        return super().get_call_template(tuple(types.unliteral(a) for a in args),
+                                         {k: types.unliteral(v) for k, v in kws.items()})
+
+
 def _preset(argument=False, **options):
     """A decorator: numba.njit with PRESET and options, loading from the cache as above;
     argument: the function is passed to kernels as an argument (module-level functions only)."""
@@ -59,6 +73,8 @@ def _preset(argument=False, **options):
 
     def jit(func):
         dispatcher = decorate(func)
+        if type(dispatcher) is CPUDispatcher:
+            dispatcher.__class__ = _Kernel
         if _FAST_LOAD and type(getattr(dispatcher, "_cache", None)) is FunctionCache:
             dispatcher._cache.__class__ = _LoadingCache
         # (NUMBA_DISABLE_JIT gives back the plain function: nothing to name.)

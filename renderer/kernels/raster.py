@@ -84,7 +84,8 @@ def _project_vertices(clip_pos, width, height, outcode, proj):
     clip volume (no clip outcode bit), NaN for the others (only clipped or culled faces use
     those). One pass: each parallel kernel also costs a second or more of cold compile."""
     for v in prange(clip_pos.shape[0]):
-        outcode[v] = vertex_outcode(clip_pos, v)
+        # (np.int64: inside prange's gufunc the index is uint64, a second specialisation)
+        outcode[v] = vertex_outcode(clip_pos, np.int64(v))
         if outcode[v] & OUT_CLIP:
             for k in range(4):
                 proj[v, k] = np.nan

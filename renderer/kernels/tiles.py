@@ -124,7 +124,8 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
     pixels."""
     flat = out.reshape(-1)
     for ty in prange((offsets.shape[0] - 1) // tiles_x):
-        background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
+        # (np.int64: inside prange's gufunc the index is uint64, a second specialisation)
+        background_band(np.int64(ty), offsets, tiles_x, width, height, row_bg, stream, flat)
     for j in prange(busy.shape[0]):
         chunk = busy[j]
         xy = np.empty((2, CHUNK_PIXELS), np.int32)
