@@ -69,7 +69,7 @@ class _Kernel(CPUDispatcher):
 def _preset(argument=False, **options):
     """A decorator: numba.njit with PRESET and options, loading from the cache as above;
     argument: the function is passed to kernels as an argument (module-level functions only)."""
-    decorate = numba.njit(**PRESET, **options)
+    decorate = numba.njit(**{**PRESET, **options})
 
     def jit(func):
         dispatcher = decorate(func)
