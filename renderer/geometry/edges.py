@@ -124,8 +124,11 @@ def _edge_table(faces, n_vertices):
         t = start[v + 1]
         if t - s > 16:
             order = np.argsort(other[s:t], kind="mergesort")
-            other[s:t] = other[s:t][order]
-            half[s:t] = half[s:t][order]
+            bucket_other = other[s:t].copy()
+            bucket_half = half[s:t].copy()
+            for i in range(t - s):  # (a loop: a slice copy compiles Numba's shape-error formatting)
+                other[s + i] = bucket_other[order[i]]
+                half[s + i] = bucket_half[order[i]]
         else:
             for i in range(s + 1, t):  # insertion sort of a small bucket
                 key = other[i]

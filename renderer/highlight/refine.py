@@ -359,6 +359,15 @@ def _interleaved(i, block, stride):
     return (i % block) * stride + i // block
 
 
+@njit_inline
+def _count_true(flags):
+    """np.count_nonzero of a bool array (which compiles for longer than this loop)."""
+    n = 0
+    for f in range(flags.shape[0]):
+        n += flags[f]
+    return n
+
+
 @njit
 def _first_arrays(n_faces, n_lights):
     """The first pass's outputs: request (F,) bool, model (F, model_width) (rows written only
@@ -386,7 +395,7 @@ def _first_requests(cones, order, clusters, positions, unit_normals, faces, face
         _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
                      positions, unit_normals, faces, face_material, light_kind, light_vector,
                      shininess, two_sided, scale, cos_thr, eye, q, out, model, state)
-    return out, model, state, np.count_nonzero(out)
+    return out, model, state, _count_true(out)
 
 
 @njit
@@ -397,7 +406,7 @@ def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_m
     _first_range(0, faces.shape[0], cones, order, clusters, positions, unit_normals, faces,
                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
                  eye, q, out, model, state)
-    return out, model, state, np.count_nonzero(out)
+    return out, model, state, _count_true(out)
 
 
 @njit_no_nrt
@@ -861,9 +870,11 @@ def _leaves(positions, normals, vertex_material, faces, unit_normals, vp, vn, vm
     all_p = np.empty((n_v0 + n_new, 3))
     all_m = np.empty(n_v0 + n_new, np.int32)
     all_n = np.empty((n_v0 + n_new, 3))
-    all_p[:n_v0] = positions
-    all_n[:n_v0] = normals
-    all_m[:n_v0] = vertex_material
+    for v in range(n_v0):  # (loops: a slice copy compiles Numba's shape-error formatting)
+        for k in range(3):
+            all_p[v, k] = positions[v, k]
+            all_n[v, k] = normals[v, k]
+        all_m[v] = vertex_material[v]
     for w in range(n_v):
         if vglob[w] >= 0:
             continue
@@ -908,7 +919,8 @@ def _grown1(a, need, used):
     if a.shape[0] >= need:
         return a
     b = np.empty(max(need, 2 * a.shape[0]), a.dtype)
-    b[:used] = a[:used]
+    for i in range(used):  # (a loop: a slice copy compiles Numba's shape-error formatting)
+        b[i] = a[i]
     return b
 
 
@@ -918,7 +930,9 @@ def _grown2(a, need, used):
     if a.shape[0] >= need:
         return a
     b = np.empty((max(need, 2 * a.shape[0]), a.shape[1]), a.dtype)
-    b[:used] = a[:used]
+    for i in range(used):
+        for k in range(a.shape[1]):
+            b[i, k] = a[i, k]
     return b
 
 
