@@ -29,11 +29,12 @@ def check_outputs(image_path, stats_path=None, *extra_images):
             raise UserError(f"{stats_path}: folder {folder} is not writable")
 
 
-def warm_up(scene):
+def warm_up(scene, shadings=None):
     """Compile or load from the cache every kernel rendering and writing `scene` will call (the
-    pipeline's and the image encoder's), so the stage timings hold none of it. Returns ms."""
+    pipeline's and the image encoder's), so the stage timings hold none of it; in each of
+    `shadings` (None: the scene's own). Returns ms."""
     t = time.perf_counter()
-    warm_up_pipeline(scene)
+    warm_up_pipeline(scene, shadings)
     warm_up_encoder()
     return (time.perf_counter() - t) * 1e3
 

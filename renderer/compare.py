@@ -157,8 +157,7 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
     for line in mesh_warnings:
         note(line)
     say("compiling or loading kernels")
-    for m in dict.fromkeys(methods + (REFERENCE,)):
-        warm_up(with_overrides(scene, shading=m))
+    warm_up(scene, shadings=methods + (REFERENCE,))
 
     say(f"rendering the {REFERENCE} reference")
     reference = render_reference(scene, world)

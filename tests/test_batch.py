@@ -200,8 +200,8 @@ def test_one_process_loads_each_mesh_once_warms_once_and_reuses_its_frame_buffer
                                          gouraud.pipeline.render)
     monkeypatch.setattr(gouraud.world, "load_mesh", lambda path: loads.append(path) or
                         real_load(path))
-    monkeypatch.setattr(gouraud.api, "warm_up", lambda scene: warms.append(
-        scene.render.shading) or real_warm(scene))
+    monkeypatch.setattr(gouraud.api, "warm_up", lambda scene, shadings=None: warms.append(
+        tuple(shadings or (scene.render.shading,))) or real_warm(scene, shadings))
 
     def render(scene, world=None, out=None, **kw):
         buffers.append(out)
@@ -217,7 +217,8 @@ def test_one_process_loads_each_mesh_once_warms_once_and_reuses_its_frame_buffer
                         ("gouraud", "adaptive"), 3, dict(width=40, height=30))
     assert summary["counts"] == {"done": 12, "skipped": 0, "failed": 0}
     assert sorted(loads) == sorted(paths)
-    assert warms == ["gouraud", "adaptive"]
+    # Once, for both shadings together (one's split kernels may compile aside meanwhile).
+    assert warms == [("gouraud", "adaptive")]
     assert len(buffers) == 12 and all(b is buffers[0] for b in buffers)
     assert buffers[0].shape == (30, 40, 3)
     # Each cached world gives the image a fresh render of that frame gives.

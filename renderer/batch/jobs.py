@@ -34,6 +34,7 @@ class Job:
     frames: int         # orbit frame count; 0: the scene's own view
     output: str         # absolute path
     digest: str         # what produced the output (journal key): scene, view, mesh files, version
+    shadings: tuple = ()  # every shading its input renders in: a worker warms them up together
 
 
 @dataclasses.dataclass(frozen=True)
@@ -213,6 +214,8 @@ def build_jobs(specs, template):
             failed.append(Failed(spec.input, str(exc), len(shadings) * max(frames, 1)))
             continue
         stem = spec.stem or os.path.splitext(os.path.basename(spec.input))[0]
+        together = tuple(dict.fromkeys(with_overrides(scene, shading=s).render.shading
+                                       for s in shadings))
         for shading in shadings:
             shaded = with_overrides(scene, shading=shading)
             for frame in range(max(frames, 1)):
@@ -229,7 +232,8 @@ def build_jobs(specs, template):
                 ident = repr((unthreaded, frame, frames, sources, os.path.splitext(out)[1],
                               __version__))
                 digest = hashlib.sha256(ident.encode()).hexdigest()[:20]
-                jobs.append(Job(len(jobs), spec.input, stem, shaded, frame, frames, out, digest))
+                jobs.append(Job(len(jobs), spec.input, stem, shaded, frame, frames, out, digest,
+                                together))
     return jobs, failed
 
 

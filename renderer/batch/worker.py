@@ -33,6 +33,7 @@ def render_frame(job):
     """(RenderResult, {stage: ms}, [warning lines]) of one Job, not written. Raises UserError for
     a bad input."""
     from ..api import set_threads, warm_up
+    from ..io.scene import with_overrides
     from ..pipeline import render
     from ..world import frame_camera
 
@@ -49,8 +50,11 @@ def render_frame(job):
     t = time.perf_counter()
     warm_key = _warm_key(scene)
     if warm_key not in state.warmed:
-        warm_up(scene)
-        state.warmed.add(warm_key)
+        # All the input's shadings at once: one's split kernels compile aside while the others'
+        # render kernels compile here (warmup.split_compiles_aside).
+        together = tuple(dict.fromkeys((scene.render.shading,) + tuple(job.shadings)))
+        warm_up(scene, shadings=together)
+        state.warmed.update(_warm_key(with_overrides(scene, shading=s)) for s in together)
     timings["warm"] = (time.perf_counter() - t) * 1e3
     size = (scene.height, scene.width)
     if size not in state.buffers:

@@ -7,12 +7,13 @@ from .paper import split_paper
 from .refine import refine_tables, split_refine
 
 
-def warm_up_splits(method):
+def warm_up_splits(method, grid=None):
     """Run split method `method` (modes.SPLIT_PAPER: the paper's split, SPLIT_ADAPTIVE: the
     adaptive refinement; only that one, so a mode compiles its own kernels) once on a small mesh
     that splits every way (edge and interior peaks, several passes). A scene's own one-triangle
     warm-up does not do: the rejection tests dismiss it, and the estimate kernels would compile
-    inside the first timed render."""
+    inside the first timed render. grid: also on this WorldMesh (with its edge table), as the
+    scene warm-up's large grid reaches the parallel variants."""
     # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
     # and seen from straight ahead: the highlight sits on the shared edges and inside.
     positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
@@ -34,3 +35,11 @@ def warm_up_splits(method):
         split_paper(*args, 0.001)
     else:
         split_refine(*args, 0.001, 3, tables=refine_tables(positions, faces))
+    if grid is not None:
+        args = (grid.positions, grid.normals, grid.vertex_material, grid.faces,
+                grid.face_material, materials, lights, eye)
+        if method == SPLIT_PAPER:
+            split_paper(*args, 0.001)
+        else:
+            split_refine(*args, 0.001, 3, tables=refine_tables(grid.positions, grid.faces,
+                                                               grid.normals))

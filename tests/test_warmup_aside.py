@@ -1,0 +1,118 @@
+"""Split kernels compiled aside: on a cold cache a child process compiles a split mode's split
+kernels into Numba's disk cache while the parent compiles the render kernels (warmup.py)."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from gouraud import warmup
+from gouraud.modes import MODES, SPLIT_ADAPTIVE, SPLIT_PAPER
+
+
+def test_each_split_mode_has_its_split_free_twin():
+    assert warmup._split_free(MODES["adaptive"]) == "gouraud"
+    assert warmup._split_free(MODES["paper"]) == "gouraud"
+    assert warmup._split_free(MODES["phong"]) == "phong"
+    assert warmup._split_free(MODES["gouraud"]) == "gouraud"
+    # hybrid flags its faces with the split's classifier: nothing renders as it does without.
+    assert warmup._split_free(MODES["hybrid"]) is None
+
+
+_POPEN = subprocess.Popen
+
+
+class _Recorder:
+    """Records the children's command lines; starts a child that does nothing instead."""
+
+    def __init__(self):
+        self.argv = []
+
+    def __call__(self, argv, **kwargs):
+        self.argv.append(argv)
+        return _POPEN([sys.executable, "-c", "pass"])
+
+
+@pytest.fixture
+def recorder(monkeypatch):
+    recorder = _Recorder()
+    monkeypatch.setattr(warmup.subprocess, "Popen", recorder)
+    return recorder
+
+
+def test_a_child_per_core_but_one_takes_the_uncached_split_methods(monkeypatch, recorder):
+    monkeypatch.setattr(warmup, "_split_kernels_cached", lambda method: False)
+    monkeypatch.setattr(warmup, "_cores", lambda: 2)
+    modes = [MODES[m] for m in ("gouraud", "paper", "adaptive", "hybrid", "phong")]
+    warmup._wait(warmup.split_compiles_aside(modes))
+    # One child on two cores, for both methods (hybrid's classifier is adaptive's kernels).
+    assert [argv[1:] for argv in recorder.argv] == [
+        ["-m", "gouraud.warmup", "--splits", f"{SPLIT_PAPER},{SPLIT_ADAPTIVE}"]]
+    recorder.argv.clear()
+    monkeypatch.setattr(warmup, "_cores", lambda: 8)
+    warmup._wait(warmup.split_compiles_aside(modes))
+    assert sorted(argv[-1] for argv in recorder.argv) == [SPLIT_ADAPTIVE, SPLIT_PAPER]
+
+
+def test_no_child_on_one_core_for_cached_kernels_or_modes_without_a_split(monkeypatch,
+                                                                           recorder):
+    monkeypatch.setattr(warmup, "_cores", lambda: 1)
+    monkeypatch.setattr(warmup, "_split_kernels_cached", lambda method: False)
+    assert warmup.split_compiles_aside([MODES["adaptive"]]) == []
+    monkeypatch.setattr(warmup, "_cores", lambda: 2)
+    assert warmup.split_compiles_aside([MODES["gouraud"], MODES["phong"]]) == []
+    monkeypatch.setattr(warmup, "_split_kernels_cached", lambda method: True)
+    assert warmup.split_compiles_aside([MODES["adaptive"]]) == []
+    assert recorder.argv == []
+
+
+def test_the_cache_probe_sees_a_warmed_split():
+    from gouraud.highlight import warm_up_splits
+
+    warm_up_splits(SPLIT_ADAPTIVE)  # (compiled or loaded: either way in the disk cache now)
+    assert warmup._split_kernels_cached(SPLIT_ADAPTIVE)
+
+
+CHECK_LOADED = """
+import sys
+from numba.core import event
+from gouraud.highlight import warm_up_splits
+compiled = []
+class Listener(event.Listener):
+    def on_start(self, e):
+        compiled.append(e.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, e):
+        pass
+event.register("numba:compile", Listener())
+warm_up_splits(sys.argv[1])
+print(sorted(set(compiled)))
+"""
+
+
+def test_the_child_fills_the_cache_a_new_process_loads(tmp_path):
+    # The paper's split: the smaller of the two to compile from an empty cache.
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    child = subprocess.run([sys.executable, "-m", "gouraud.warmup", "--splits", SPLIT_PAPER],
+                           env=env, capture_output=True, text=True, timeout=900)
+    assert child.returncode == 0, child.stderr
+    check = subprocess.run([sys.executable, "-c", CHECK_LOADED, SPLIT_PAPER], env=env,
+                           capture_output=True, text=True, timeout=900)
+    assert check.returncode == 0, check.stderr
+    assert check.stdout.strip() == "[]"
+
+
+def test_the_child_refuses_an_unknown_method():
+    child = subprocess.run([sys.executable, "-m", "gouraud.warmup", "--splits", "phong"],
+                           capture_output=True, text=True, timeout=300)
+    assert child.returncode != 0
+    assert "unknown split method 'phong'" in child.stderr
+
+
+def test_the_cache_probe_sees_an_empty_cache(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty"))
+    probe = subprocess.run([sys.executable, "-c", "from gouraud import warmup; "
+                            "print(warmup._split_kernels_cached('adaptive'), "
+                            "warmup._split_kernels_cached('paper'))"],
+                           env=env, capture_output=True, text=True, timeout=300)
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.split() == ["False", "False"]
