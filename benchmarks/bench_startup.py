@@ -1,8 +1,8 @@
 #!/usr/bin/env python
 """Wall-clock of the whole `gouraud render` command, as a user sees it: Python start, imports,
 kernel cache, load, render, write. Issue 13 targets: warm (kernels cached) at most 0.6 s, cold
-(empty Numba cache) at most 10 s for one mode and 25 s for gouraud, adaptive and phong in one
-process, for the full-resolution bunny at 1920x1080.
+(empty Numba cache) at most 10 s for the first render in any one mode and 25 s for gouraud,
+adaptive and phong in one process, for the full-resolution bunny at 1920x1080.
 
     python benchmarks/bench_startup.py [--repeats 9] [--cold-repeats 1] [--mesh PATH]
                                        [--cold-modes gouraud,adaptive,phong]
@@ -12,7 +12,9 @@ Method: each run is a fresh subprocess timed from spawn to exit. Cold runs use a
 NUMBA_CACHE_DIR each: one `gouraud render` per --cold-modes mode (and --shading's, whose last
 cold run fills the cache the warm runs share, so the figures do not depend on, or disturb, the
 kernels cached next to the sources), and one `gouraud batch --shading` of all of them, which
-renders the modes one after another in one process. The children run without
+renders the modes one after another in one process; and, with the default modes, the README's
+first command (`gouraud compare scenes/floor_lamp.toml`: four modes, no target). The children run
+without
 PYTHONDONTWRITEBYTECODE (a user's Python caches bytecode; with it set, every run compiles the
 project's sources again). --baseline: another `gouraud` executable (e.g. an older checkout's
 venv) whose cold runs follow this one's, case by case, and whose warm runs are interleaved with
@@ -189,6 +191,11 @@ def main(mesh, width, height, shading, repeats, cold_repeats, cold_modes, baseli
             f"`batch --shading {together}` (one process)",
             ["batch", os.path.abspath(mesh), "--width", str(width), "--height", str(height),
              "--shading", together, "-o", os.path.join(work, "batch", "{shading}.png")]))
+    if cold_modes == ["gouraud", "adaptive", "phong"]:
+        cases.insert(len(cases) - 1, (
+            "`compare scenes/floor_lamp.toml` (the README's first command: four modes)",
+            ["compare", os.path.join(PROJECT, "scenes", "floor_lamp.toml"), "--out-dir",
+             os.path.join(work, "first_look")]))
     cold = {}
     for label, case_args in cases:
         fill = case_args is cases[-1][1]
@@ -287,8 +294,9 @@ def main(mesh, width, height, shading, repeats, cold_repeats, cold_modes, baseli
                     f"median {warm_s:.3f} s")]
         for label, _ in cases if cold else ():
             cold_s = statistics.median(cold[label, "this"])
-            if label == "`render --shading gouraud`":
-                targets.append(("cold: the first gouraud render <= 10 s from an empty cache",
+            if label.startswith("`render --shading "):
+                mode = label[len("`render --shading "):-1]
+                targets.append((f"cold: the first {mode} render <= 10 s from an empty cache",
                                 cold_s <= 10.0, f"median {cold_s:.1f} s"))
             elif label.startswith("`batch --shading gouraud,adaptive,phong`"):
                 targets.append(("cold: gouraud, adaptive and phong in one process <= 25 s "
