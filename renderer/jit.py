@@ -58,7 +58,7 @@ class _Kernel(CPUDispatcher):
     """A dispatcher compiling one specialisation per argument type, never one per constant.
     Numba types a call from a kernel with its arguments as the caller typed them, and a counter
     just set to 0 is Literal[int](0) there (SSA gives each assignment its own type), so a callee
-    was compiled again for each such constant: in a cold adaptive render 29 extra
+    was compiled again for each such constant: in a cold adaptive render 19 extra
     specialisations. Kernels here never dispatch on a value (no numba.literally)."""
 
     def get_call_template(self, args, kws):
@@ -67,8 +67,9 @@ class _Kernel(CPUDispatcher):
 
 
 def _preset(argument=False, **options):
-    """A decorator: numba.njit with PRESET and options, loading from the cache as above;
-    argument: the function is passed to kernels as an argument (module-level functions only)."""
+    """A decorator: numba.njit with PRESET and options (which override PRESET's), a _Kernel
+    loading from the cache as above; argument: the function is passed to kernels as an argument
+    (module-level functions only)."""
     decorate = numba.njit(**{**PRESET, **options})
 
     def jit(func):
