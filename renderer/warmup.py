@@ -53,8 +53,10 @@ def warm_up(scene, shadings=None):
             for name in dict.fromkeys(_split_free(m) for m in modes):
                 if name is not None:
                     _warm_up_mode(with_overrides(scene, shading=name))
-    finally:
-        _wait(children)
+    except BaseException:  # an interrupt, or a failure here: nobody waits for the children
+        _end(children)
+        raise
+    _wait(children)
     for shading in shadings:
         _warm_up_mode(with_overrides(scene, shading=shading))
     return (time.perf_counter() - t) * 1e3
@@ -143,9 +145,14 @@ def _wait(children):
         for child in children:
             child.wait()
     except BaseException:
-        for child in children:
-            child.kill()
+        _end(children)
         raise
+
+
+def _end(children):
+    for child in children:
+        child.kill()
+        child.wait()
 
 
 def _main(argv):

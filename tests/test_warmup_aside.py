@@ -66,6 +66,27 @@ def test_no_child_on_one_core_for_cached_kernels_or_modes_without_a_split(monkey
     assert recorder.argv == []
 
 
+def test_an_interrupt_meanwhile_ends_the_children_at_once(monkeypatch):
+    import time
+
+    from gouraud.io.scene import load_scene
+
+    child = _POPEN([sys.executable, "-c", "import time; time.sleep(120)"])
+    monkeypatch.setattr(warmup, "split_compiles_aside", lambda modes: [child])
+
+    def interrupted(scene):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(warmup, "_warm_up_mode", interrupted)
+    scene = load_scene(os.path.join(os.path.dirname(__file__), "..", "scenes",
+                                    "lowpoly_sphere.toml"))
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        warmup.warm_up(scene, shadings=["adaptive"])
+    assert time.monotonic() - start < 30
+    assert child.poll() is not None  # ended, not left compiling
+
+
 def test_the_cache_probe_sees_a_warmed_split():
     from gouraud.highlight import warm_up_splits
 
