@@ -28,6 +28,11 @@ Method of measurement
 - The memory floor, in the same rounds: numpy fill of a reused float32 array of the frame's
   bytes (one thread), and np.empty + fill (the fill plus the first-touch faults); and to_8bit
   (io/image.py, the command line's next step) on the rendered frame.
+- The first frame of a fresh process (--fresh-repeats): what one `gouraud render` pays. Each
+  run is a new Python process that warms the kernels up (on small frames), then renders one
+  empty frame into a new buffer on 2 threads, with numpy's huge-page advice on (the default) or
+  off; the two alternate, run by run. In a loop (above) a new frame reuses memory the process
+  touched before; a fresh process's frame is memory it never touched.
 - Every kernel compiled first (gouraud.warmup); one untimed render per configuration; then
   `repeats` rounds, every configuration once per round in the same order (threads set per
   call), garbage collector off. Medians and quartiles reported. Numba's threads wait passively
@@ -193,6 +198,65 @@ def _find(rows, width, height, threads, frame):
     return None
 
 
+FRESH_FRAME = """
+import json, os, resource, sys
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+sys.path[:0] = [sys.argv[5], sys.argv[6]]
+import numba
+from bench_frame import empty_scene, set_hugepage_advice, tiny_world
+from gouraud.pipeline import render
+from gouraud.warmup import warm_up
+width, height, huge, threads = (int(v) for v in sys.argv[1:5])
+warm_up(empty_scene(64, 64, (0.0, 0.0, 0.0)))
+numba.set_num_threads(threads)
+render(empty_scene(64, 64, (0.0, 0.0, 0.0)), world=tiny_world())
+set_hugepage_advice(bool(huge))
+faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+result = render(empty_scene(width, height, (0.0, 0.0, 0.0)), world=tiny_world())
+faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
+print(json.dumps(dict(stage_ms={k: result.stats["timings_ms"][k]
+                                for k in ("prepare", "raster", "shade")}, faults=faults)))
+"""
+
+
+def fresh_first_frames(sizes, repeats, threads=2):
+    """[row per (size, pages)]: the first frame of a fresh process (FRESH_FRAME), huge-page
+    advice on and off alternating, `repeats` processes each."""
+    import subprocess
+
+    runs = {}
+    for _ in range(repeats):
+        for width, height in sizes:
+            for huge in (True, False):
+                proc = subprocess.run(
+                    [sys.executable, "-c", FRESH_FRAME, str(width), str(height), str(int(huge)),
+                     str(threads), PROJECT, HERE], capture_output=True, text=True, timeout=600)
+                if proc.returncode != 0:
+                    raise SystemExit(f"fresh-process frame failed: {proc.stderr.strip()[-500:]}")
+                runs.setdefault((width, height, huge), []).append(json.loads(
+                    proc.stdout.strip().splitlines()[-1]))
+    rows = []
+    for (width, height, huge), done in runs.items():
+        rows.append(dict(width=width, height=height, threads=threads,
+                         pages="huge (numpy's default)" if huge else "4 KiB",
+                         work_ms=spread([sum(r["stage_ms"].values()) for r in done]),
+                         shade_ms=spread([r["stage_ms"]["shade"] for r in done]),
+                         minor_faults=float(np.median([r["faults"] for r in done])),
+                         runs=len(done)))
+    return rows
+
+
+def fresh_table(rows):
+    lines = ["| size | threads | pages | p + r + s (q1-q3) | shade | minor faults | runs |",
+             "|---|---:|---|---:|---:|---:|---:|"]
+    for r in rows:
+        w = r["work_ms"]
+        lines.append(f"| {r['width']}x{r['height']} | {r['threads']} | {r['pages']} | "
+                     f"**{w['median']:.2f}** ({w['q1']:.2f}-{w['q3']:.2f}) | "
+                     f"{r['shade_ms']['median']:.2f} | {r['minor_faults']:.0f} | {r['runs']} |")
+    return "\n".join(lines)
+
+
 def targets(result):
     """[(description, met or None, detail)] for readme_block."""
     rows, out = result["renders"], []
@@ -229,6 +293,7 @@ def targets(result):
 
 def table(result):
     floors = {(f["width"], f["height"]): f for f in result["floors"]}
+    fresh = result.get("fresh") or []
     lines = ["| size | threads | frame | prepare | raster | shade | p + r + s (q1-q3) | wall | "
              "minor faults | to_8bit |",
              "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
@@ -244,6 +309,9 @@ def table(result):
     for (w, h), f in floors.items():
         lines.append(f"| {w}x{h} | {f['frame_mb']:.1f} | {f['fill_ms']['median']:.2f} ms | "
                      f"{f['new_fill_ms']['median']:.2f} ms |")
+    if fresh:
+        lines += ["", "The first frame of a fresh process, as one `gouraud render` (medians of "
+                  f"{fresh[0]['runs']} processes per row, alternating):", "", fresh_table(fresh)]
     return "\n".join(lines)
 
 
@@ -278,12 +346,14 @@ def parse_size(text):
 @click.option("--threads", "threads", multiple=True, type=click.IntRange(min=1),
               help="Thread count (repeatable; default 1 and 2).")
 @click.option("--repeats", type=click.IntRange(min=1), default=15, show_default=True)
+@click.option("--fresh-repeats", type=click.IntRange(min=0), default=5, show_default=True,
+              help="Fresh processes per size and page kind for the first-frame rows (0: none).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=DEFAULT_OUT,
               show_default=True, help="Folder for frame.json and frame.md.")
 @click.option("--readme/--no-readme", default=None,
               help="Write the figures block into benchmarks/README.md (default: yes for the "
                    "default sizes, threads and --out).")
-def main(sizes, threads, repeats, out_dir, readme):
+def main(sizes, threads, repeats, fresh_repeats, out_dir, readme):
     """Time an empty frame against issue 13's fixed-cost targets."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     import numba
@@ -297,6 +367,7 @@ def main(sizes, threads, repeats, out_dir, readme):
         result = measure(chosen, counts, repeats, progress=True)
     finally:
         numba.set_num_threads(before)
+    result["fresh"] = fresh_first_frames(chosen, fresh_repeats) if fresh_repeats else []
     ctx["duration_s"] = time.perf_counter() - t0
     ctx["load_average_after"] = load_average()
     result.update(context=ctx, settings=dict(repeats=repeats, sizes=chosen, threads=counts))

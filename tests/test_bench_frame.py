@@ -12,8 +12,8 @@ def test_bench_frame_records_every_configuration(tmp_path):
     bench = _load("bench_frame")
     before = numba.get_num_threads()
     result = CliRunner().invoke(bench.main, ["--size", "70x40", "--size", "33x65", "--threads",
-                                             "1", "--threads", "2", "--repeats", "2", "--out",
-                                             str(tmp_path)])
+                                             "1", "--threads", "2", "--repeats", "2",
+                                             "--fresh-repeats", "1", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert numba.get_num_threads() == before
     data = json.loads((tmp_path / "frame.json").read_text())
@@ -28,8 +28,14 @@ def test_bench_frame_records_every_configuration(tmp_path):
     assert data["context"]["commit"] is None or len(data["context"]["commit"]) == 40
     # Sizes other than the targets' are reported as not measured, never as met or missed.
     assert all(met is None for _, met, _ in bench.targets(data))
+    # The first frame of a fresh process: each size with huge-page advice on and off.
+    assert sorted((r["width"], r["height"], r["pages"], r["runs"]) for r in data["fresh"]) == [
+        (w, h, pages, 1) for w, h in ((33, 65), (70, 40))
+        for pages in ("4 KiB", "huge (numpy's default)")]
+    assert all(r["work_ms"]["median"] > 0 for r in data["fresh"])
     md = (tmp_path / "frame.md").read_text()
     assert "| 70x40 | 1 | reused |" in md and "np.empty + fill" in md
+    assert "| 70x40 | 2 | 4 KiB |" in md
 
 
 def test_bench_frame_rejects_a_bad_size(tmp_path):
