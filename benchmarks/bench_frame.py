@@ -17,8 +17,9 @@ Method of measurement
   gouraud.pipeline.render(scene, world=preloaded world); times are the renderer's own stage
   timings (stats["timings_ms"]) and the wall time around render().
 - Frames: "reused" (out=a frame buffer rendered into before, as a GL framebuffer is); "new"
-  (out=None: the renderer allocates, as the command line does, so the render faults the
-  frame's pages in); "new, 4 KiB pages" (the same with numpy's transparent-huge-page advice
+  (out=None: the renderer allocates, as a library call of render() does, so the render faults
+  the frame's pages in; `gouraud render` instead has a thread touch its frame while it loads
+  the mesh and the kernels, api.touched_frame); "new, 4 KiB pages" (the same with numpy's transparent-huge-page advice
   off, for the cost of the faults themselves). Minor page faults during each render come from
   getrusage. The 4 KiB-page renders run in rounds of their own after the others: interleaved,
   they fragmented memory and slowed the huge-page faults of the other new frames. A new frame

@@ -170,12 +170,13 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         extra_outputs = api.output_paths(scene, output, flags)
         api.check_outputs(output, stats_json, *extra_outputs.values())
         api.set_threads(scene.render.threads)
+        frame = api.touched_frame(scene.width, scene.height)
 
         # Say so when kernels compile rather than load from the cache (their first use).
         with api.on_first_compile(_say(_compile_notice([scene.render.shading],
                                                        scene.render.outputs))):
             compile_ms = api.warm_up(scene)
-            result = api.render(scene)
+            result = api.render(scene, out=frame())
         if explain:
             click.echo(api.explain(result), err=True)
         with api.all_or_nothing():  # a failed write changes none of the outputs

@@ -39,6 +39,41 @@ def warm_up(scene, shadings=None):
     return (time.perf_counter() - t) * 1e3
 
 
+def touched_frame(width, height):
+    """A callable giving a new (height, width, 3) float32 frame buffer whose pages a thread of
+    its own touches meanwhile, so a single render's first touch of its frame (memory the
+    process never used: on the project's VM 70 ms for a 3840x2160 frame with 4 KiB pages, 40
+    to 290 ms with huge pages) overlaps loading the mesh and the kernels instead of lengthening
+    the render. The callable waits for the thread; it gives None (the render then allocates
+    its own frame, and checks that it fits) for a frame over an eighth of the available
+    memory, or if touching failed."""
+    import threading
+
+    from .memory import available_bytes
+
+    available = available_bytes()
+    if available is None or width * height * 12 > available // 8:
+        return lambda: None
+    box = {}
+
+    def touch():
+        try:
+            frame = np.empty((height, width, 3), np.float32)
+            frame.fill(0.0)  # (numpy lets go of the GIL for a fill this large)
+            box["frame"] = frame
+        except MemoryError:
+            pass
+
+    thread = threading.Thread(target=touch, name="gouraud-frame", daemon=True)
+    thread.start()
+
+    def frame():
+        thread.join()
+        return box.get("frame")
+
+    return frame
+
+
 def set_threads(threads):
     """Use `threads` worker threads (None: all the cores Numba sees). Returns the count used."""
     import numba
