@@ -59,9 +59,11 @@ def estimate_bytes(width, height, triangles, vertices):
             + vertices * BYTES_PER_VERTEX)
 
 
-def check_fits(width, height, triangles, vertices, source, available=None):
-    """Raise UserError with the figures when the render would not fit in available memory."""
-    need = estimate_bytes(width, height, triangles, vertices)
+def check_fits(width, height, triangles, vertices, source, available=None, held=0):
+    """Raise UserError with the figures when the render would not fit in available memory.
+    held: bytes of the estimate already allocated (a frame buffer the caller passed in), which
+    the available memory no longer counts."""
+    need = estimate_bytes(width, height, triangles, vertices) - held
     have = available_bytes() if available is None else available
     if have is not None and need > have:
         raise UserError(f"{source}: a {width}x{height} render of {triangles} triangles needs "

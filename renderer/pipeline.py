@@ -62,7 +62,8 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
     with one_thread_if(max(len(world.faces), len(world.positions)) <= SETUP_CHUNK):
         with _stage(timings, "prepare"):
             lighting = light_surface(plan, world, arrays, eye, settings)
-            check_fits(width, height, len(world.faces), len(world.positions), scene.source)
+            check_fits(width, height, len(world.faces), len(world.positions), scene.source,
+                       held=0 if out is None else out.nbytes)
             clip_pos = clip_positions(camera, width / height, world.positions)
         with _stage(timings, "raster"):
             tris = setup_triangles(clip_pos, world.faces, width, height, plan.cull_backfaces)

@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from gouraud_cli.main import main
 from gouraud.errors import UserError
-from gouraud.memory import check_fits
+from gouraud.memory import check_fits, estimate_bytes
 from tests import mesh_generators as gen
 from tests.conftest import any_mesh
 from tests.real_meshes import mesh_path
@@ -140,6 +140,12 @@ def test_memory_estimate_refuses_with_the_figure():
     with pytest.raises(UserError, match=r"needs about 16\.0 GiB, but only 1\.0 GiB"):
         check_fits(16384, 16384, 0, 0, "scene.toml", available=2**30)
     check_fits(64, 64, 100, 100, "scene.toml", available=2**30)  # fits: no error
+    # A frame buffer already allocated (passed in as out) is not counted twice.
+    need = estimate_bytes(4096, 4096, 0, 0)
+    frame = 4096 * 4096 * 12
+    with pytest.raises(UserError):
+        check_fits(4096, 4096, 0, 0, "scene.toml", available=need - frame)
+    check_fits(4096, 4096, 0, 0, "scene.toml", available=need - frame, held=frame)
 
 
 def test_failed_write_keeps_the_old_image(tmp_path, monkeypatch):
