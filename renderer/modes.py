@@ -70,6 +70,19 @@ ROWS = (
 )
 
 MODES = {m.name: m for m in ROWS}
+
+
+def split_free(mode):
+    """The name of the mode that renders as `mode` does without its split kernels: itself if it
+    has none, its twin for a split mode (adaptive, paper: gouraud), None if there is none
+    (hybrid flags faces with the split's classifier)."""
+    if not mode.uses_split_kernels:
+        return mode.name
+    for row in ROWS:
+        if (not row.uses_split_kernels and row.light_at == mode.light_at
+                and row.pixel_kernel == mode.pixel_kernel and not row.highlight_faces):
+            return row.name
+    return None
 SHADING_MODES = tuple(MODES)
 DEFAULT_MODE = "gouraud"
 REFERENCE = next(m.name for m in ROWS if m.reference)

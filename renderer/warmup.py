@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from .geometry.mesh import part_labels
-from .modes import MODES, ROWS, SPLIT_ADAPTIVE, SPLIT_NONE
+from .modes import MODES, ROWS, SPLIT_ADAPTIVE, SPLIT_NONE, split_free
 from .pipeline import render
 from .types import Camera, WorldMesh
 from .world import with_edge_table
@@ -50,7 +50,7 @@ def warm_up(scene, shadings=None):
         if children:
             # Meanwhile, the render kernels: those of the modes without a split, and of each
             # split mode's twin without it (adaptive renders as gouraud does after its split).
-            for name in dict.fromkeys(_split_free(m) for m in modes):
+            for name in dict.fromkeys(split_free(m) for m in modes):
                 if name is not None:
                     _warm_up_mode(with_overrides(scene, shading=name))
     except BaseException:  # an interrupt, or a failure here: nobody waits for the children
@@ -82,19 +82,6 @@ def _warm_up_mode(scene):
     part_labels(np.zeros(1, np.int32), np.zeros(1, np.int32), np.int64(1))
 
 
-def _split_free(mode):
-    """The name of the mode that renders as `mode` does without its split kernels: itself
-    if it has none, its twin for a split mode (adaptive, paper: gouraud), None if there is none
-    (hybrid flags faces with the split's classifier)."""
-    if not mode.uses_split_kernels:
-        return mode.name
-    for row in ROWS:
-        if (not row.uses_split_kernels and row.light_at == mode.light_at
-                and row.pixel_kernel == mode.pixel_kernel and not row.highlight_faces):
-            return row.name
-    return None
-
-
 def _cores():
     try:
         return len(os.sched_getaffinity(0))
@@ -106,9 +93,9 @@ def _split_kernels_cached(method):
     """Whether Numba's disk cache holds the split method's last kernel for the current source
     (an index entry; a changed source makes Numba's index empty). True where it cannot tell,
     so nothing is compiled aside then."""
-    from .highlight import paper, refine
+    from .highlight import pieces, refine
 
-    kernel = refine._refine if method == SPLIT_ADAPTIVE else paper.fill_pieces
+    kernel = refine._refine if method == SPLIT_ADAPTIVE else pieces.fill_pieces
     index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
     if not hasattr(index, "_load_index"):
         return True
@@ -160,13 +147,13 @@ def _main(argv):
 
     if len(argv) != 2 or argv[0] != "--splits":
         raise SystemExit("usage: python -m gouraud.warmup --splits METHOD[,METHOD]")
-    grid = None
-    for method in argv[1].split(","):
+    methods = argv[1].split(",")
+    for method in methods:
         if method not in {m.split_kernels for m in ROWS} - {SPLIT_NONE}:
             raise SystemExit(f"--splits: unknown split method {method!r}")
-        if grid is None:
-            grid = grid_world(WARM_UP_GRID)
-        warm_up_splits(method, grid=with_edge_table(grid))
+    grid = grid_world(WARM_UP_GRID)
+    for method in methods:
+        warm_up_splits(method, grid=grid)
 
 
 if __name__ == "__main__":

@@ -7,16 +7,16 @@ import sys
 import pytest
 
 from gouraud import warmup
-from gouraud.modes import MODES, SPLIT_ADAPTIVE, SPLIT_PAPER
+from gouraud.modes import MODES, SPLIT_ADAPTIVE, SPLIT_PAPER, split_free
 
 
 def test_each_split_mode_has_its_split_free_twin():
-    assert warmup._split_free(MODES["adaptive"]) == "gouraud"
-    assert warmup._split_free(MODES["paper"]) == "gouraud"
-    assert warmup._split_free(MODES["phong"]) == "phong"
-    assert warmup._split_free(MODES["gouraud"]) == "gouraud"
+    assert split_free(MODES["adaptive"]) == "gouraud"
+    assert split_free(MODES["paper"]) == "gouraud"
+    assert split_free(MODES["phong"]) == "phong"
+    assert split_free(MODES["gouraud"]) == "gouraud"
     # hybrid flags its faces with the split's classifier: nothing renders as it does without.
-    assert warmup._split_free(MODES["hybrid"]) is None
+    assert split_free(MODES["hybrid"]) is None
 
 
 _POPEN = subprocess.Popen

@@ -12,8 +12,8 @@ def warm_up_splits(method, grid=None):
     adaptive refinement; only that one, so a mode compiles its own kernels) once on a small mesh
     that splits every way (edge and interior peaks, several passes). A scene's own one-triangle
     warm-up does not do: the rejection tests dismiss it, and the estimate kernels would compile
-    inside the first timed render. grid: also on this WorldMesh (with its edge table), as the
-    scene warm-up's large grid reaches the parallel variants."""
+    inside the first timed render. grid: also on this WorldMesh, as the scene warm-up's large
+    grid reaches the parallel variants."""
     # A fan of four triangles around a centre whose normals tilt outwards by 50 degrees, lit
     # and seen from straight ahead: the highlight sits on the shared edges and inside.
     positions = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0],
@@ -29,17 +29,13 @@ def warm_up_splits(method, grid=None):
                                radiance=(1.0, 1.0, 1.0)),
                           dict(kind="point", vector=(0.2, 0.1, 3.0), radiance=(1.0, 1.0, 1.0))])
     eye = np.array([0.0, 0.0, 3.0])
-    args = (positions, normals, np.zeros(5, np.int32), faces, np.zeros(4, np.int32), materials,
-            lights, eye)
-    if method == SPLIT_PAPER:
-        split_paper(*args, 0.001)
-    else:
-        split_refine(*args, 0.001, 3, tables=refine_tables(positions, faces))
-    if grid is not None:
-        args = (grid.positions, grid.normals, grid.vertex_material, grid.faces,
-                grid.face_material, materials, lights, eye)
+    meshes = [(positions, normals, np.zeros(5, np.int32), faces, np.zeros(4, np.int32), None)]
+    if grid is not None:  # its edge table with the normals, as with_edge_table builds it
+        meshes.append((grid.positions, grid.normals, grid.vertex_material, grid.faces,
+                       grid.face_material, grid.normals))
+    for p, n, vertex_material, f, face_material, table_normals in meshes:
+        args = (p, n, vertex_material, f, face_material, materials, lights, eye)
         if method == SPLIT_PAPER:
             split_paper(*args, 0.001)
         else:
-            split_refine(*args, 0.001, 3, tables=refine_tables(grid.positions, grid.faces,
-                                                               grid.normals))
+            split_refine(*args, 0.001, 3, tables=refine_tables(p, f, table_normals))
