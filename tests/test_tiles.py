@@ -137,12 +137,14 @@ def test_phong_equals_numpy_lighting_at_interpolated_points(rng, eye, two_sided,
     assert ref.max() > 0.5  # highlights are in view, so the specular path was exercised
 
 
-def test_same_image_for_one_and_two_threads(rng):
+@pytest.mark.parametrize("shading", ["flat", "gouraud", "phong", "hybrid"])
+def test_same_image_for_one_and_two_threads(rng, shading):
+    # Each thread shades its chunks in buffers of its own (tiles.PixelScratch).
     world = _blob(rng)
     images = []
     for threads in (1, 2):
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        images.append(render(_scene((0.3, 0.2, 1.05), True, "phong"), world=world).image)
+        images.append(render(_scene((0.3, 0.2, 1.05), True, shading), world=world).image)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     np.testing.assert_array_equal(images[0], images[1])
 
@@ -320,3 +322,67 @@ def test_planes_buffer_is_per_thread():
     worker.join()
     assert not np.shares_memory(mine, theirs[0])
     assert np.shares_memory(mine, tiles._planes_buffer(5, 7))  # the same thread's is reused
+
+
+@pytest.mark.parametrize("shading", ["flat", "gouraud", "phong", "hybrid"])
+@pytest.mark.parametrize("pixel_path", ["planes", "vertices"], indirect=True)
+def test_kept_pixel_scratch_leaves_no_trace(rng, shading, pixel_path):
+    # The tile pass's buffers are kept across renders (tiles.pixel_scratch): filled with NaN
+    # and huge indices first, they must give the image that fresh buffers give, so no pass
+    # reads a value it did not write in this chunk.
+    from gouraud.kernels import tiles
+
+    world = _blob(rng)
+    scene = _scene((0.5, 0.8, 3.0), True, shading)
+    fresh = render(scene, world=world).image
+    floats, ints = tiles.pixel_scratch()
+    for block in floats:
+        block.fill(np.nan)
+    for block in ints:
+        block.fill(2 ** 30)
+    np.testing.assert_array_equal(render(scene, world=world).image, fresh)
+
+
+def test_pixel_scratch_is_per_thread_and_kept():
+    import threading
+
+    from gouraud.kernels import tiles
+
+    floats, ints = tiles.pixel_scratch()
+    assert len(floats) == len(ints) == numba.config.NUMBA_NUM_THREADS
+    assert all(f.size == tiles.SCRATCH_FLOATS and i.size == tiles.SCRATCH_INTS
+               for f, i in zip(floats, ints))
+    # Each Numba thread's blocks are allocations of their own (not views of one shared block,
+    # whose one reference count every thread would update).
+    blocks = list(floats) + list(ints)
+    assert all(b.base is None for b in blocks)
+    assert not any(np.shares_memory(a, b) for k, a in enumerate(blocks) for b in blocks[k + 1:])
+    again = tiles.pixel_scratch()
+    assert all(a is b for a, b in zip(again[0] + again[1], floats + ints))
+    theirs = []
+    worker = threading.Thread(target=lambda: theirs.append(tiles.pixel_scratch()))
+    worker.start()
+    worker.join()
+    assert not any(np.shares_memory(a, b) for a in theirs[0][0] + theirs[0][1]
+                   for b in blocks)
+
+
+def test_scratch_views_partition_the_blocks():
+    # Every buffer of a thread's PixelScratch is a disjoint, C-contiguous view of its blocks,
+    # and together they cover each block exactly.
+    from gouraud.kernels import tiles
+
+    floats = np.zeros(tiles.SCRATCH_FLOATS)
+    ints = np.zeros(tiles.SCRATCH_INTS, np.int32)
+    views = tiles.scratch_views(floats, ints)
+    for block in (floats, ints):
+        mine = [v for v in views if v.dtype == block.dtype]
+        assert all(v.flags.c_contiguous and np.shares_memory(v, block) for v in mine)
+        assert sum(v.size for v in mine) == block.size
+        for v in mine:
+            v += 1
+        assert (block == 1).all()  # each element in exactly one view
+    n = tiles.SCRATCH_ROW
+    assert n >= tiles.CHUNK_PIXELS
+    assert views.xy.shape == (2, n) and views.points.shape == (6, n)
+    assert views.zbuf.shape == views.tbuf.shape == (raster.TILE ** 2,)

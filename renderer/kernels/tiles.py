@@ -6,7 +6,9 @@ visibility buffer is written or read back unless an output asks for it (raster.r
 hidden fragments are never shaded (deferred shading per tile).
 """
 import threading
+from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import prange
 
@@ -65,13 +67,12 @@ def background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat):
 
 @njit
 def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
-                 tile_covered, xy, tri):
-    """Rasterize the chunk's non-empty tiles one by one into a tile z-buffer and list the
-    visible pixels: xy (2, >= n) and raster triangle tri (n). Returns n. Writes the background
-    (its first 3 values, float32) at these tiles' pixels where nothing is drawn, while listing
-    (so each pixel is written once; empty tiles are background_band's)."""
-    zbuf = np.empty(TILE * TILE)
-    tbuf = np.empty(TILE * TILE, np.int32)
+                 tile_covered, zbuf, tbuf, xy, tri):
+    """Rasterize the chunk's non-empty tiles one by one into a tile z-buffer (zbuf float64,
+    tbuf int32, TILE * TILE each) and list the visible pixels: xy (2, >= n) and raster
+    triangle tri (n). Returns n. Writes the background (its first 3 values, float32) at these
+    tiles' pixels where nothing is drawn, while listing (so each pixel is written once; empty
+    tiles are background_band's)."""
     bg0, bg1, bg2 = background[0], background[1], background[2]
     n = 0
     first = chunk * TILES_PER_CALL
@@ -106,6 +107,47 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
 
 
 CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
+
+
+class PixelScratch(NamedTuple):
+    """One thread's working buffers for the tile pass (views of its two blocks, scratch_views),
+    rows of N = SCRATCH_ROW >= CHUNK_PIXELS."""
+    zbuf: np.ndarray     # (TILE * TILE,) float64: the tile's depths
+    tbuf: np.ndarray     # (TILE * TILE,) int32: the tile's raster triangles
+    xy: np.ndarray       # (2, N) int32: the listed pixels
+    tri: np.ndarray      # (N,) int32: their raster triangles
+    fms: np.ndarray      # (3, N) int32: face, material, side (pixels.face_of_pixels)
+    rgb: np.ndarray      # (3, N) float64: the pixels' colours
+    bary: np.ndarray     # (3, N) float64: barycentrics
+    points: np.ndarray   # (6, N) float64: position and V (pixels.interpolate_points)
+    nrm: np.ndarray      # (3, N) float64: unit normals
+    ndh: np.ndarray      # (N,) float64: one light's N.H (pixels.add_light)
+
+
+# A row of a thread's buffers: CHUNK_PIXELS plus 3 cache lines. At exactly CHUNK_PIXELS a
+# float64 row is 64 KiB, so the rows a pixel pass reads and writes together (rgb, normal and
+# position components) all map to the same L1 cache sets and evict each other (phong ran
+# 8-14% slower than in separately allocated arrays).
+SCRATCH_ROW = CHUNK_PIXELS + 24
+# A thread's two blocks: float64 zbuf, rgb, bary, points, nrm, ndh; int32 tbuf, xy, tri, fms.
+SCRATCH_FLOATS = TILE * TILE + 16 * SCRATCH_ROW
+SCRATCH_INTS = TILE * TILE + 6 * SCRATCH_ROW
+
+
+@njit
+def scratch_views(floats, ints):
+    """A thread's PixelScratch: views of its blocks (SCRATCH_FLOATS float64, SCRATCH_INTS
+    int32), rows SCRATCH_ROW long."""
+    n = SCRATCH_ROW
+    z = TILE * TILE
+    return PixelScratch(floats[:z], ints[:z], ints[z:z + 2 * n].reshape((2, n)),
+                        ints[z + 2 * n:z + 3 * n], ints[z + 3 * n:z + 6 * n].reshape((3, n)),
+                        floats[z:z + 3 * n].reshape((3, n)),
+                        floats[z + 3 * n:z + 6 * n].reshape((3, n)),
+                        floats[z + 6 * n:z + 12 * n].reshape((6, n)),
+                        floats[z + 12 * n:z + 15 * n].reshape((3, n)), floats[z + 15 * n:z + 16 * n])
+
+
 # Attribute planes pay off when a triangle covers this many pixels of the frame on average
 # (building them costs about as much per triangle as vertex look-ups cost per 5 pixels); for
 # denser meshes the pixels read their face's vertices instead (the *_VERTICES kernels).
@@ -113,11 +155,13 @@ PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 
 @njit_parallel
 def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-           light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad):
+           light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
+           ints):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
     of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
     touches) rasterized, its visible pixels shaded by `shade` (a mode's shade_* function,
-    SHADE) and written, every pixel of the frame once. Numba compiles this kernel once per
+    SHADE) and written, every pixel of the frame once, in the thread's own buffers
+    (scratch_views of its blocks; floats and ints: a block per thread, pixel_scratch). Numba compiles this kernel once per
     shade function it is given (each compiled function is a type of its own), so a render
     compiles its own mode's pixel passes only (jit.njit_argument keeps that in the disk cache).
     tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
@@ -128,83 +172,90 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
         background_band(np.int64(ty), offsets, tiles_x, width, height, row_bg, stream, flat)
     for j in prange(busy.shape[0]):
         chunk = busy[j]
-        xy = np.empty((2, CHUNK_PIXELS), np.int32)
-        tri = np.empty(CHUNK_PIXELS, np.int32)
+        thread = numba.get_thread_id()
+        mine = scratch_views(floats[thread], ints[thread])
+        xy = mine.xy
+        tri = mine.tri
         n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
-                         tile_covered, xy, tri)
+                         tile_covered, mine.zbuf, mine.tbuf, xy, tri)
         if n:
-            rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye)
+            rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye,
+                        mine)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
 
 
-# The pixel pass of each mode (Mode.pixel_kernel): (3, n) float64 linear RGB of the visible
-# pixels xy, tri (raster_chunk's list). One signature for all, as _tiles calls them; planes are
-# the attribute planes the mode reads (attributes.py), or empty: the face's vertices instead.
+# The pixel pass of each mode (Mode.pixel_kernel): (3, >= n) float64 linear RGB of the visible
+# pixels xy, tri (raster_chunk's list), in this thread's buffers (scratch: PixelScratch). One signature for
+# all, as _tiles calls them; planes are the attribute planes the mode reads (attributes.py), or
+# empty: the face's vertices instead.
 
 @njit_argument
-def shade_flat(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+def shade_flat(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye, scratch):
     """The face's colour."""
-    fms = np.empty((3, n), np.int32)
+    fms = scratch.fms
     face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    rgb = np.empty((3, n))
+    rgb = scratch.rgb
     flat_colours(n, fms, surface.face_rgb, rgb)
     return rgb
 
 
 @njit_argument
-def shade_gouraud(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+def shade_gouraud(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye, scratch):
     """Vertex colours interpolated: from the colour planes (no barycentrics, no vertex
     look-ups), else from barycentrics and the face's vertex colours."""
-    rgb = np.empty((3, n))
+    rgb = scratch.rgb
     if planes.shape[0] > 0:
         plane_colours(n, xy, tri, tris.w_plane, planes, rgb)
         return rgb
-    fms = np.empty((3, n), np.int32)
+    fms = scratch.fms
     face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    bary = _barycentrics(n, xy, tri, tris)
+    bary = _barycentrics(n, xy, tri, tris, scratch.bary)
     interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
     return rgb
 
 
 @njit_argument
-def shade_phong(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+def shade_phong(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye, scratch):
     """Position and normal interpolated (from the planes, else from barycentrics and the
     face's vertices) and lit per pixel."""
-    fms = np.empty((3, n), np.int32)
+    fms = scratch.fms
     face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    view = np.empty((6, n))
-    nrm = np.empty((3, n))
+    view = scratch.points
+    nrm = scratch.nrm
     if planes.shape[0] > 0:
         phong_inputs(n, xy, tri, tris.w_plane, planes, eye, view, nrm)
     else:
-        bary = _barycentrics(n, xy, tri, tris)
+        bary = _barycentrics(n, xy, tri, tris, scratch.bary)
         interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
         interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
                             nrm)
-    rgb = np.zeros((3, n))
+    rgb = scratch.rgb
+    _zero_colours(n, rgb)
     if (terms & TERMS_AMBIENT) != 0:
         add_ambient(n, fms, mat, ambient, rgb)
-    _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb)
+    _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb,
+                  scratch.ndh)
     return rgb
 
 
 @njit_argument
-def shade_hybrid(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye):
+def shade_hybrid(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye, scratch):
     """Gouraud, with hybrid's ambient + diffuse and a per-pixel specular term on flagged
     faces."""
-    fms = np.empty((3, n), np.int32)
+    fms = scratch.fms
     face_of_pixels(n, tri, tris.face, tris.flags, surface.face_material, mat, fms)
-    bary = _barycentrics(n, xy, tri, tris)
-    rgb = np.empty((3, n))
+    bary = _barycentrics(n, xy, tri, tris, scratch.bary)
+    rgb = scratch.rgb
     interpolate_colours(n, fms, bary, surface.faces, surface.vertex_rgb, rgb)
     hybrid_base(n, fms, bary, surface.faces, surface.face_flag, surface.base_rgb, rgb)
     if (terms & TERMS_SPECULAR) != 0:
-        view = np.empty((6, n))
-        nrm = np.empty((3, n))
+        view = scratch.points
+        nrm = scratch.nrm
         interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
         interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
                             nrm)
-        _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag, rgb)
+        _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag, rgb,
+                      scratch.ndh)
     return rgb
 
 
@@ -214,23 +265,30 @@ SHADE = {MODE_FLAT: shade_flat, MODE_GOURAUD: shade_gouraud, MODE_PHONG: shade_p
 
 
 @njit
-def _barycentrics(n, xy, tri, tris):
-    """(3, n) barycentrics of the pixels in their source face (clipped pieces composed)."""
-    bary = np.empty((3, n))
+def _zero_colours(n, rgb):
+    for c in range(3):
+        for k in range(n):
+            rgb[c, k] = 0.0
+
+
+@njit
+def _barycentrics(n, xy, tri, tris, bary):
+    """bary (3, >= n): barycentrics of the pixels in their source face (clipped pieces
+    composed); returns bary."""
     barycentrics(n, xy, tri, tris.w_plane, bary)
     compose_clipped(n, tri, tris.clip_ref, tris.clip_bary, bary)
     return bary
 
 
 @njit
-def _light_pixels(n, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb):
+def _light_pixels(n, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb, ndh):
     """Per-pixel lighting of rgb: every light's diffuse (Phong) and specular terms, as the
-    TERMS_* mask says; hybrid: the specular term only, on flagged faces only."""
+    TERMS_* mask says; hybrid: the specular term only, on flagged faces only. ndh: (>= n)
+    float64 scratch."""
     with_diffuse = (terms & TERMS_DIFFUSE) != 0 and not hybrid
     with_specular = (terms & TERMS_SPECULAR) != 0
     if not (with_diffuse or with_specular):
         return
-    ndh = np.empty(n)
     for j in range(light.shape[0]):
         add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, face_flag,
                   hybrid, rgb, ndh)
@@ -262,6 +320,29 @@ def _pixel_pass(mode, dense, tris, surface, mat):
 # is done with it before it returns.
 PLANES_KEEP_BYTES = 256 << 20
 _scratch = threading.local()
+
+
+# The tile pass's buffers, kept across renders. Allocated per chunk instead (about 1 MB a chunk
+# for phong), they made glibc's malloc map and return their pages over and over once it trimmed
+# its heap: a process whose allocation history left malloc's default thresholds in place took
+# some 56,000 page faults per 3840x2160 phong frame, at less than half the speed of the same
+# frame in a process that had happened to free a large array before. One pair of blocks per
+# thread, each its own allocation: views of one shared block would share its reference count,
+# which every call passing a buffer updates atomically, and two threads updating one count
+# cost the second thread most of its speed-up.
+
+
+def pixel_scratch():
+    """(floats, ints): a float64 block of SCRATCH_FLOATS and an int32 block of SCRATCH_INTS
+    for each thread Numba may start (numba.config.NUMBA_NUM_THREADS: a team never has more),
+    kept for this (Python) thread's renders, which are done with them before they return."""
+    scratch = getattr(_scratch, "pixels", None)
+    threads = numba.config.NUMBA_NUM_THREADS
+    if scratch is None or len(scratch[0]) != threads:
+        scratch = _scratch.pixels = (tuple(np.empty(SCRATCH_FLOATS) for _ in range(threads)),
+                                     tuple(np.empty(SCRATCH_INTS, np.int32)
+                                           for _ in range(threads)))
+    return scratch
 
 
 def _planes_buffer(n, rows):
@@ -313,7 +394,7 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad)
+               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad, *pixel_scratch())
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
