@@ -11,8 +11,8 @@ Conventions matched (README "Conventions", renderer/shading.py `blinn_phong`):
   (camera.clip_from_view @ camera.view_from_world, as pipeline.render builds it), so GL's
   clipping, perspective divide and viewport (x = (ndc_x + 1) / 2 * W) land vertices where ours
   do. GL's window row 0 is the bottom: the image is flipped on read-back so row 0 is the top.
-- Visibility: depth test GL_LESS (ours: less-than, on a tie the earlier triangle wins, which is
-  GL's draw order too), cleared to 1; a depth24 attachment (ours compares float NDC z, so
+- Visibility: depth test GL_LESS (ours: less-than, on a tie a front face wins over a back
+  face, then the earlier triangle, which is GL's draw order), cleared to 1; a depth24 attachment (ours compares float NDC z, so
   near-coplanar ties may resolve differently). No face culling unless asked (bench_peer
   --cull). Front = counter-clockwise in NDC, GL's default glFrontFace(GL_CCW) in window space,
   which has the same handedness.

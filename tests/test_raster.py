@@ -258,3 +258,122 @@ def test_triangle_arrays_share_one_block_without_overlap():
         a[...] = i + 1
     for i, a in enumerate(arrays):
         assert (a == i + 1).all()  # no later array wrote over it
+
+
+def _z_buffer_twin(tris, width, height):
+    """(face, depth) of the depth test done by brute force: every raster triangle's coverage
+    on its own, its float64 depth from its plane at each pixel, and at each pixel the least
+    depth wins, a tie going to a front-facing triangle over a back-facing one, then to the
+    earlier triangle (raster.raster_tile)."""
+    py, px = np.mgrid[0:height, 0:width].astype(np.float64)
+    best = np.full((height, width), np.inf)
+    key = np.full((height, width, 2), np.iinfo(np.int64).max)
+    face = np.full((height, width), -1, np.int32)
+    for t, alone in enumerate(pieces(tris)):
+        mine = raster.rasterize(alone, width, height).face >= 0
+        zc, zx, zy = tris.z_plane[t]
+        depth = (zc + zy * py) + zx * px
+        back = int((tris.flags[t] & raster.FLAG_FRONT) == 0)
+        wins = mine & ((depth < best) | ((depth == best) & ((back < key[..., 0])
+                                                           | ((back == key[..., 0])
+                                                              & (t < key[..., 1])))))
+        best[wins] = depth[wins]
+        key[wins] = (back, t)
+        face[wins] = tris.face[t]
+    return face, best
+
+
+def _facing_soup(rng, n, width, height):
+    """Clip coordinates of n triangles over the frame, a random half wound back to front, at
+    random depths; some cover whole tiles, some are exact copies of others (ties of equal
+    depth; a copy with its corners reversed would not tie exactly: its plane rounds apart)."""
+    clip = []
+    for _ in range(n):
+        if rng.random() < 0.3:
+            corners = np.array([[-width, -height], [3 * width, -height], [-width, 3 * height]],
+                               np.float64)  # covers every tile
+        else:
+            corners = rng.uniform(-8, max(width, height) + 8, (3, 2))
+        if rng.random() < 0.5:
+            corners = corners[::-1]
+        z = rng.uniform(-0.9, 0.9, 3) if rng.random() < 0.7 else np.full(3, rng.uniform(-0.9, 0.9))
+        clip.append(np.column_stack([corners[:, 0] / width * 2 - 1, 1 - corners[:, 1] / height * 2,
+                                     z, np.ones(3)]))
+        if rng.random() < 0.2:  # the same triangle again
+            clip.append(clip[-1])
+    return np.array(clip)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.integers(2, 12))
+def test_tile_depth_test_matches_brute_force_z_buffer(seed, n):
+    # Back faces are drawn after front faces and skipped whole when their depth bound lies at
+    # or beyond a fully covered tile's deepest depth: the result must be that of a plain depth
+    # test of every triangle at every pixel.
+    rng = np.random.default_rng(seed)
+    width, height = 80, 70  # tiles of 32: full, partial and frame-edge tiles
+    tris = soup_setup(_facing_soup(rng, n, width, height), width, height)
+    vis = raster.rasterize(tris, width, height)
+    face, depth = _z_buffer_twin(tris, width, height)
+    np.testing.assert_array_equal(vis.face, face)
+    # The twin rounds the plane unfused; the kernel may fuse its multiply-adds.
+    np.testing.assert_allclose(vis.depth, depth.astype(np.float32), rtol=1e-6, atol=1e-7)
+
+
+def test_hidden_back_faces_are_skipped_without_changing_the_image():
+    # A front face covering the frame, with back faces behind it (skipped: their bound is
+    # beyond its depth) and one back face in front of it (drawn: it is nearer).
+    width = height = 64
+    cover = [(-64.0, -64.0), (192.0, -64.0), (-64.0, 192.0)]
+    small = [(10.0, 10.0), (40.0, 12.0), (12.0, 40.0)]
+    clip = np.concatenate([
+        clip_from_px([small], width, height, 0.8),         # back face, behind
+        clip_from_px([cover[::-1]], width, height, 0.2),   # front face
+        clip_from_px([small], width, height, -0.5),        # back face, in front
+    ])
+    tris = soup_setup(clip, width, height)
+    assert list((tris.flags & raster.FLAG_FRONT) != 0) == [False, True, False]
+    vis = raster.rasterize(tris, width, height)
+    face, _ = _z_buffer_twin(tris, width, height)
+    np.testing.assert_array_equal(vis.face, face)
+    assert (vis.face == 2).any() and (vis.face == 1).any() and not (vis.face == 0).any()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-2.0, 2.0), st.floats(-1e-2, 1e-2), st.floats(-1e-2, 1e-2),
+       st.integers(0, 4000), st.integers(0, 31), st.integers(0, 4000), st.integers(0, 31))
+def test_depth_floor_bounds_every_pixel_depth(zc, zx, zy, px0, w, py0, h):
+    # The bound must lie at or below the depth the rasterizer computes at every pixel of the
+    # box (z_row = zc + zy * py, z = z_row + zx * px, fused as the kernel may fuse them), and
+    # close to the true least value.
+    z_plane = np.array([[zc, zx, zy]])
+    tris = soup_setup(clip_from_px([[(0.0, 0.0), (4.0, 0.0), (0.0, 4.0)]], 8, 8), 8, 8)
+    tris = tris._replace(z_plane=z_plane)
+    px1, py1 = px0 + w, py0 + h
+    floor = raster._depth_floor(tris, 0, px0, py0, px1, py1)
+    px = np.arange(px0, px1 + 1, dtype=np.float64)
+    py = np.arange(py0, py1 + 1, dtype=np.float64)
+    z_row = zc + zy * py
+    z = z_row[:, None] + zx * px[None, :]
+    assert floor <= z.min() - abs(z.min()) * 1e-15
+    size = abs(zc) + abs(zx) * px1 + abs(zy) * py1
+    assert floor >= z.min() - 1e-13 * size - 1e-300
+
+
+def test_front_face_wins_a_tie_with_a_back_face():
+    # At depth 0 every plane is exactly 0, so the two overlapping triangles tie at every pixel
+    # both cover: the front face wins whichever comes first.
+    width = height = 40
+    a = [(2.0, 2.0), (36.0, 4.0), (4.0, 36.0)]   # back-facing as given (see flags below)
+    b = [(30.0, 30.0), (6.0, 8.0), (34.0, 6.0)]
+    for order in ((a, b[::-1]), (b[::-1], a)):
+        tris = soup_setup(np.concatenate([clip_from_px([t], width, height, 0.0) for t in order]),
+                          width, height)
+        front = (tris.flags & raster.FLAG_FRONT) != 0
+        assert front.sum() == 1
+        vis = raster.rasterize(tris, width, height)
+        both = np.ones((height, width), bool)
+        for t, alone in enumerate(pieces(tris)):
+            both &= raster.rasterize(alone, width, height).face >= 0
+        assert both.any()
+        assert (vis.face[both] == int(np.flatnonzero(front)[0])).all()

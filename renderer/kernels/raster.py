@@ -1,8 +1,10 @@
 """Triangle setup, binning and span rasterization with exact fixed-point edge functions.
 
 Pineda (1988) edge functions on fixed-point vertex positions (SUBPIXEL_BITS fractional bits,
-as GPUs snap), the Direct3D/OpenGL top-left fill rule and a z-buffer (less-than: on equal depth
-the earlier triangle wins). Setup works on the indexed mesh: every vertex is projected once,
+as GPUs snap), the Direct3D/OpenGL top-left fill rule and a z-buffer (less-than: a tile draws
+its front-facing triangles before its back-facing ones, each in triangle order, so on equal
+depth a front face wins over a back face, and the earlier triangle over a later one of the same
+facing; raster_tile). Setup works on the indexed mesh: every vertex is projected once,
 faces wholly inside the guard band (nearly all) become raster triangles without copying their
 corners through a clip stage, and only faces crossing the near/far plane or the guard band are
 clipped (clip.py). Triangles are binned to TILE x TILE screen tiles in order; tiles.py
@@ -492,6 +494,63 @@ def raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf):
 
 
 @njit_inline
+def _depth_floor(tris, t, px0, py0, px1, py1):
+    """A lower bound on every depth raster_triangle computes for triangle t in the pixel box:
+    depth is affine in the pixel indices, so its least value over the box is at a corner; the
+    margin (1e-14 of the terms' size, some 50 times their rounding) covers how the rasterizer
+    and this sum round."""
+    zc, zx, zy = tris.z_plane[t, 0], tris.z_plane[t, 1], tris.z_plane[t, 2]
+    ax0, ax1, ay0, ay1 = zx * px0, zx * px1, zy * py0, zy * py1
+    size = abs(zc) + max(abs(ax0), abs(ax1)) + max(abs(ay0), abs(ay1))
+    return zc + min(ax0, ax1) + min(ay0, ay1) - 1e-14 * size
+
+
+@njit_inline
+def _deepest(zbuf, columns, rows):
+    """The largest depth in the tile's buffer over its pixels in the frame (+inf if any pixel
+    is still uncovered)."""
+    deepest = -np.inf
+    for r in range(rows):
+        for c in range(columns):
+            deepest = max(deepest, zbuf[r * TILE + c])
+    return deepest
+
+
+@njit_inline
+def raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf):
+    """Depth-test the tile's binned triangles into its buffers (raster_triangle): the
+    front-facing ones first, then the back-facing ones, each in triangle order. A back face
+    whose depth bound (_depth_floor) lies at or beyond the deepest depth of a fully covered
+    tile fails the depth test at every pixel, so it is skipped whole: the hidden far side of a
+    closed mesh costs a bound per triangle instead of its spans. (Only the order of front and
+    back faces decides which wins a tie of equal depth, now the front one.)"""
+    first, last = offsets[tile], offsets[tile + 1]
+    backs = 0
+    for k in range(first, last):
+        t = indices[k]
+        if (tris.flags[t] & FLAG_FRONT) != 0:
+            raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf)
+        else:
+            backs += 1
+    if backs == 0:
+        return
+    # Depths only decrease from here on, so the bound stays valid while back faces are drawn.
+    deepest = _deepest(zbuf, tx1 - tx0 + 1, ty1 - ty0 + 1)
+    for k in range(first, last):
+        t = indices[k]
+        if (tris.flags[t] & FLAG_FRONT) != 0:
+            continue
+        if deepest < np.inf:
+            px0 = max(tris.bbox[t, 0], tx0)
+            px1 = min(tris.bbox[t, 2], tx1)
+            py0 = max(tris.bbox[t, 1], ty0)
+            py1 = min(tris.bbox[t, 3], ty1)
+            if px0 > px1 or py0 > py1 or _depth_floor(tris, t, px0, py0, px1, py1) >= deepest:
+                continue
+        raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf)
+
+
+@njit_inline
 def perspective_bary(tris, t, px, py):
     """Perspective-correct barycentrics (of the raster triangle's corners) at pixel (px, py)."""
     wp = tris.w_plane
@@ -529,8 +588,7 @@ def _visibility_tile(tile, tris, offsets, indices, tiles_x, width, height, face_
     ty1 = min(ty0 + TILE, height) - 1
     zbuf = np.full(TILE * TILE, np.inf)
     tbuf = np.full(TILE * TILE, -1, np.int32)
-    for k in range(offsets[tile], offsets[tile + 1]):
-        raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
+    raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
     for py in range(ty0, ty1 + 1):
         for px in range(tx0, tx1 + 1):
             i = (py - ty0) * TILE + (px - tx0)

@@ -20,7 +20,7 @@ from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambie
                      add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
                      hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
                      phong_inputs, plane_colours, write_pixels)
-from .raster import TILE, bin_triangles, raster_triangle, set_tile_chunks
+from .raster import TILE, bin_triangles, raster_tile, set_tile_chunks
 from .stream import store_fence, stream_copy
 
 # Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
@@ -86,8 +86,7 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
         for i in range(TILE * TILE):
             zbuf[i] = np.inf
             tbuf[i] = -1
-        for k in range(offsets[tile], offsets[tile + 1]):
-            raster_triangle(tris, indices[k], tx0, ty0, tx1, ty1, zbuf, tbuf)
+        raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
         start = n
         for py in range(ty0, ty1 + 1):
             row = (py - ty0) * TILE - tx0
