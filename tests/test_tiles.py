@@ -386,3 +386,22 @@ def test_scratch_views_partition_the_blocks():
     assert n >= tiles.CHUNK_PIXELS
     assert views.xy.shape == (2, n) and views.points.shape == (6, n)
     assert views.zbuf.shape == views.tbuf.shape == (raster.TILE ** 2,)
+
+
+@pytest.mark.parametrize("size", [(160, 120), (97, 61)])
+def test_direct_plane_shading_equals_the_pixel_list_path(rng, monkeypatch, size):
+    # Gouraud from planes shades each tile straight into the frame (tiles.shade_chunk_planes);
+    # it must give the listed pixels' shade_gouraud + write_pixels image bit for bit, covered
+    # pixel counts included (partial tiles at the frame's edge, background, two-sided faces).
+    from gouraud.kernels import tiles
+
+    monkeypatch.setattr(tiles, "PIXELS_PER_TRIANGLE_FOR_PLANES", 0)
+    world = _blob(rng)
+    scene = replace(_scene((0.5, 0.8, 3.0), True, "gouraud"), width=size[0], height=size[1],
+                    background=(0.1, 0.2, 0.3))
+    direct = render(scene, world=world)
+    monkeypatch.setattr(tiles, "DIRECT_PLANES", False)
+    listed = render(scene, world=world)
+    np.testing.assert_array_equal(direct.image, listed.image)
+    assert direct.stats["pixels_covered"] == listed.stats["pixels_covered"]
+    assert (direct.image == np.float32([0.1, 0.2, 0.3])).all(axis=2).any()

@@ -236,16 +236,22 @@ def _over_w(w_plane, t, x, y):
     return 1.0 / _plane_at(w_plane, t, 2, x, y)
 
 
+@njit_inline
+def plane_colour(w_plane, planes, t, x, y):
+    """(r, g, b) of raster triangle t at pixel (x, y) from its colour planes
+    (attributes.colour_planes)."""
+    inv = _over_w(w_plane, t, x, y)
+    return (_plane_at(planes, t, 0, x, y) * inv, _plane_at(planes, t, 1, x, y) * inv,
+            _plane_at(planes, t, 2, x, y) * inv)
+
+
 @njit
 def plane_colours(n, xy, tri, w_plane, planes, rgb):
-    """rgb (3, >= n): colours from the triangles' colour planes (attributes.colour_planes)."""
+    """rgb (3, >= n): colours from the triangles' colour planes (plane_colour)."""
     for k in range(n):
-        t = tri[k]
-        x = np.float64(xy[0, k])
-        y = np.float64(xy[1, k])
-        inv = _over_w(w_plane, t, x, y)
-        for c in range(3):
-            rgb[c, k] = _plane_at(planes, t, c, x, y) * inv
+        rgb[0, k], rgb[1, k], rgb[2, k] = plane_colour(w_plane, planes, tri[k],
+                                                       np.float64(xy[0, k]),
+                                                       np.float64(xy[1, k]))
 
 
 @njit

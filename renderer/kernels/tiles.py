@@ -19,7 +19,7 @@ from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECUL
 from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambient, add_light,
                      add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
                      hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
-                     phong_inputs, plane_colours, write_pixels)
+                     phong_inputs, plane_colour, plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_tile, set_tile_chunks
 from .stream import store_fence, stream_copy
 
@@ -71,9 +71,8 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
     """Rasterize the chunk's non-empty tiles one by one into a tile z-buffer (zbuf float64,
     tbuf int32, TILE * TILE each) and list the visible pixels: xy (2, >= n) and raster
     triangle tri (n). Returns n. Writes the background (its first 3 values, float32) at these
-    tiles' pixels where nothing is drawn, while listing (so each pixel is written once; empty
-    tiles are background_band's)."""
-    bg0, bg1, bg2 = background[0], background[1], background[2]
+    tiles' pixels where nothing is drawn (so each pixel is written once; empty tiles are
+    background_band's)."""
     n = 0
     first = chunk * TILES_PER_CALL
     for tile in range(first, min(first + TILES_PER_CALL, offsets.shape[0] - 1)):
@@ -87,22 +86,100 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
             zbuf[i] = np.inf
             tbuf[i] = -1
         raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
-        start = n
-        for py in range(ty0, ty1 + 1):
-            row = (py - ty0) * TILE - tx0
-            for px in range(tx0, tx1 + 1):
-                t = tbuf[row + px]
-                if t >= 0:
-                    xy[0, n] = px
-                    xy[1, n] = py
-                    tri[n] = t
-                    n += 1
-                else:
-                    out[py, px, 0] = bg0
-                    out[py, px, 1] = bg1
-                    out[py, px, 2] = bg2
-        tile_covered[tile] = n - start
+        covered = _list_visible(tbuf, tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1, n, xy, tri)
+        if covered < (tx1 - tx0 + 1) * (ty1 - ty0 + 1):
+            _tile_background(tbuf, tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1, background, out)
+        tile_covered[tile] = covered
+        n += covered
     return n
+
+
+@njit
+def shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width, height, background, out,
+                       tile_covered, zbuf, tbuf, planes):
+    """Gouraud from colour planes (attributes.colour_planes), tile by tile from the tile's
+    buffers straight into the frame: raster_chunk, shade_gouraud's plane path and write_pixels
+    in one, with no pixel list, colour buffer or scattered store. The same values, bit for
+    bit. Returns the chunk's count of non-finite pixels."""
+    bad = 0
+    first = chunk * TILES_PER_CALL
+    for tile in range(first, min(first + TILES_PER_CALL, offsets.shape[0] - 1)):
+        if offsets[tile] == offsets[tile + 1]:
+            continue
+        tx0 = (tile % tiles_x) * TILE
+        ty0 = (tile // tiles_x) * TILE
+        tx1 = min(tx0 + TILE, width) - 1
+        ty1 = min(ty0 + TILE, height) - 1
+        for i in range(TILE * TILE):
+            zbuf[i] = np.inf
+            tbuf[i] = -1
+        raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
+        covered, tile_bad = _shade_tile_planes(tbuf, tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1,
+                                               tris.w_plane, planes, background, out)
+        tile_covered[tile] = covered
+        bad += tile_bad
+    return bad
+
+
+@njit
+def _shade_tile_planes(tbuf, tx0, ty0, columns, rows, w_plane, planes, background, out):
+    """(covered, non-finite) pixels of one tile: each drawn pixel's colour from its triangle's
+    colour planes (pixels.plane_colours' arithmetic) stored in the frame, the background
+    elsewhere."""
+    bg0, bg1, bg2 = background[0], background[1], background[2]
+    covered = 0
+    bad = 0
+    for r in range(rows):
+        py = ty0 + r
+        y = np.float64(py)
+        for i in range(columns):
+            px = tx0 + i
+            t = tbuf[r * TILE + i]
+            if t < 0:
+                out[py, px, 0] = bg0
+                out[py, px, 1] = bg1
+                out[py, px, 2] = bg2
+                continue
+            x = np.float64(px)
+            red, green, blue = plane_colour(w_plane, planes, t, x, y)
+            covered += 1
+            if not (abs(red) + abs(green) + abs(blue) < np.inf):
+                bad += 1
+            out[py, px, 0] = red
+            out[py, px, 1] = green
+            out[py, px, 2] = blue
+    return covered, bad
+
+
+@njit
+def _list_visible(tbuf, tx0, ty0, columns, rows, n, xy, tri):
+    """Append the tile's drawn pixels (tbuf >= 0), row by row, to xy and tri from index n;
+    returns how many. Branch-free: every pixel is written at the next free index, which only
+    a drawn one then takes (so partly covered tiles cost no mispredictions), through unsigned
+    indices (no negative-index wraparound code)."""
+    k = np.uint64(n)
+    for r in range(rows):
+        py = np.int32(ty0 + r)
+        base = np.uint64(r * TILE)
+        for i in range(columns):
+            t = tbuf[base + np.uint64(i)]
+            xy[0, k] = np.int32(tx0 + i)
+            xy[1, k] = py
+            tri[k] = t
+            k += np.uint64(1) if t >= 0 else np.uint64(0)
+    return np.int64(k) - n
+
+
+@njit
+def _tile_background(tbuf, tx0, ty0, columns, rows, background, out):
+    """The background (float32, its first 3 values) at the tile's pixels nothing covers."""
+    bg0, bg1, bg2 = background[0], background[1], background[2]
+    for r in range(rows):
+        for i in range(columns):
+            if tbuf[r * TILE + i] < 0:
+                out[ty0 + r, tx0 + i, 0] = bg0
+                out[ty0 + r, tx0 + i, 1] = bg1
+                out[ty0 + r, tx0 + i, 2] = bg2
 
 
 CHUNK_PIXELS = TILES_PER_CALL * TILE * TILE
@@ -155,7 +232,7 @@ PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 @njit_parallel
 def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
-           ints):
+           ints, direct):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
     of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
     touches) rasterized, its visible pixels shaded by `shade` (a mode's shade_* function,
@@ -173,6 +250,11 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
         chunk = busy[j]
         thread = numba.get_thread_id()
         mine = scratch_views(floats[thread], ints[thread])
+        if direct:
+            chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
+                                                  height, row_bg, out, tile_covered, mine.zbuf,
+                                                  mine.tbuf, planes)
+            continue
         xy = mine.xy
         tri = mine.tri
         n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
@@ -318,6 +400,9 @@ def _pixel_pass(mode, dense, tris, surface, mat):
 # (renders on several threads must not share one), kept up to PLANES_KEEP_BYTES; render_image
 # is done with it before it returns.
 PLANES_KEEP_BYTES = 256 << 20
+# Gouraud from planes needs no pixel list: shade_chunk_planes (0.74-0.86x the time of the
+# list, shade and write passes on the bench_peer sphere; a switch for the tests' comparison).
+DIRECT_PLANES = True
 _scratch = threading.local()
 
 
@@ -390,10 +475,12 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         mat = with_specular_cutoffs(materials, lights)
         dense = len(tris.face) * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
         shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
+        direct = DIRECT_PLANES and mode == MODE_GOURAUD and planes.shape[0] > 0
         _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
                planes, mat, np.ascontiguousarray(lights, np.float64),
                np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad, *pixel_scratch())
+               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad, *pixel_scratch(),
+               direct)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
