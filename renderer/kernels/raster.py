@@ -23,7 +23,7 @@ import numpy as np
 from numba import prange
 
 from .clip import MAX_POLY, OUT_CLIP, clip_polygon, outcode as vertex_outcode
-from ..jit import njit, njit_inline, njit_parallel
+from ..jit import njit, njit_inline, njit_no_nrt, njit_parallel
 
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS
@@ -516,7 +516,7 @@ def _deepest(zbuf, columns, rows):
     return deepest
 
 
-@njit_inline
+@njit_no_nrt
 def raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf):
     """Depth-test the tile's binned triangles into its buffers (raster_triangle): the
     front-facing ones first, then the back-facing ones, each in triangle order. A back face
@@ -525,29 +525,35 @@ def raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf):
     closed mesh costs a bound per triangle instead of its spans. (Only the order of front and
     back faces decides which wins a tie of equal depth, now the front one.)"""
     first, last = offsets[tile], offsets[tile + 1]
-    backs = 0
-    for k in range(first, last):
-        t = indices[k]
-        if (tris.flags[t] & FLAG_FRONT) != 0:
-            raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf)
-        else:
-            backs += 1
-    if backs == 0:
-        return
-    # Depths only decrease from here on, so the bound stays valid while back faces are drawn.
-    deepest = _deepest(zbuf, tx1 - tx0 + 1, ty1 - ty0 + 1)
-    for k in range(first, last):
-        t = indices[k]
-        if (tris.flags[t] & FLAG_FRONT) != 0:
-            continue
-        if deepest < np.inf:
-            px0 = max(tris.bbox[t, 0], tx0)
-            px1 = min(tris.bbox[t, 2], tx1)
-            py0 = max(tris.bbox[t, 1], ty0)
-            py1 = min(tris.bbox[t, 3], ty1)
-            if px0 > px1 or py0 > py1 or _depth_floor(tris, t, px0, py0, px1, py1) >= deepest:
+    deepest = np.inf
+    # Pass 0 the front faces, pass 1 the back faces: one call site of the inlined
+    # raster_triangle (two copies doubled this kernel's compile time).
+    for back_pass in range(2):
+        backs = 0
+        for k in range(first, last):
+            t = indices[k]
+            front = (tris.flags[t] & FLAG_FRONT) != 0
+            if back_pass == 0 and not front:
+                backs += 1
                 continue
-        raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf)
+            if back_pass == 1:
+                if front:
+                    continue
+                if deepest < np.inf:
+                    px0 = max(tris.bbox[t, 0], tx0)
+                    px1 = min(tris.bbox[t, 2], tx1)
+                    py0 = max(tris.bbox[t, 1], ty0)
+                    py1 = min(tris.bbox[t, 3], ty1)
+                    if (px0 > px1 or py0 > py1
+                            or _depth_floor(tris, t, px0, py0, px1, py1) >= deepest):
+                        continue
+            raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf)
+        if back_pass == 0:
+            if backs == 0:
+                return
+            # Depths only decrease from here on, so the bound stays valid while back faces
+            # are drawn.
+            deepest = _deepest(zbuf, tx1 - tx0 + 1, ty1 - ty0 + 1)
 
 
 @njit_inline

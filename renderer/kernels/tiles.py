@@ -12,7 +12,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from ..jit import njit, njit_argument, njit_parallel
+from ..jit import njit, njit_argument, njit_no_nrt, njit_parallel
 from .attributes import PHONG_ROWS, colour_planes, phong_planes
 from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
                        with_specular_cutoffs)
@@ -121,7 +121,7 @@ def shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width, height, ba
     return bad
 
 
-@njit
+@njit_no_nrt
 def _shade_tile_planes(tbuf, tx0, ty0, columns, rows, w_plane, planes, background, out):
     """(covered, non-finite) pixels of one tile: each drawn pixel's colour from its triangle's
     colour planes (pixels.plane_colours' arithmetic) stored in the frame, the background
@@ -151,7 +151,7 @@ def _shade_tile_planes(tbuf, tx0, ty0, columns, rows, w_plane, planes, backgroun
     return covered, bad
 
 
-@njit
+@njit_no_nrt
 def _list_visible(tbuf, tx0, ty0, columns, rows, n, xy, tri):
     """Append the tile's drawn pixels (tbuf >= 0), row by row, to xy and tri from index n;
     returns how many. Branch-free: every pixel is written at the next free index, which only
@@ -170,7 +170,7 @@ def _list_visible(tbuf, tx0, ty0, columns, rows, n, xy, tri):
     return np.int64(k) - n
 
 
-@njit
+@njit_no_nrt
 def _tile_background(tbuf, tx0, ty0, columns, rows, background, out):
     """The background (float32, its first 3 values) at the tile's pixels nothing covers."""
     bg0, bg1, bg2 = background[0], background[1], background[2]
@@ -232,16 +232,15 @@ PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 @njit_parallel
 def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
-           ints, direct):
+           ints):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
     of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
-    touches) rasterized, its visible pixels shaded by `shade` (a mode's shade_* function,
-    SHADE) and written, every pixel of the frame once, in the thread's own buffers
-    (scratch_views of its blocks; floats and ints: a block per thread, pixel_scratch). Numba compiles this kernel once per
-    shade function it is given (each compiled function is a type of its own), so a render
-    compiles its own mode's pixel passes only (jit.njit_argument keeps that in the disk cache).
-    tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
-    pixels."""
+    touches) rasterized, its visible pixels listed, shaded by `shade` (a mode's shade_*
+    function, SHADE) and written, every pixel of the frame once, in the thread's own buffers
+    (scratch_views of its blocks; floats and ints: a block per thread, pixel_scratch). Numba compiles this kernel once per shade function it is given (each
+    compiled function is a type of its own), so a render compiles its own mode's pixel passes
+    only (jit.njit_argument keeps that in the disk cache). tile_covered (tiles,), chunk_bad
+    (chunks,) int64, zero on entry: covered and non-finite pixels."""
     flat = out.reshape(-1)
     for ty in prange((offsets.shape[0] - 1) // tiles_x):
         # (np.int64: inside prange's gufunc the index is uint64, a second specialisation)
@@ -250,11 +249,6 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
         chunk = busy[j]
         thread = numba.get_thread_id()
         mine = scratch_views(floats[thread], ints[thread])
-        if direct:
-            chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
-                                                  height, row_bg, out, tile_covered, mine.zbuf,
-                                                  mine.tbuf, planes)
-            continue
         xy = mine.xy
         tri = mine.tri
         n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
@@ -263,6 +257,24 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
             rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye,
                         mine)
             chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+
+
+@njit_parallel
+def _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg, stream,
+                         busy, out, tile_covered, chunk_bad, floats, ints):
+    """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list. (Both
+    loops in one kernel, as in _tiles: a kernel of its own for the background cost a frame
+    another wake-up of the threads.)"""
+    flat = out.reshape(-1)
+    for ty in prange((offsets.shape[0] - 1) // tiles_x):
+        background_band(np.int64(ty), offsets, tiles_x, width, height, row_bg, stream, flat)
+    for j in prange(busy.shape[0]):
+        chunk = busy[j]
+        thread = numba.get_thread_id()
+        mine = scratch_views(floats[thread], ints[thread])
+        chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
+                                              height, row_bg, out, tile_covered, mine.zbuf,
+                                              mine.tbuf, planes)
 
 
 # The pixel pass of each mode (Mode.pixel_kernel): (3, >= n) float64 linear RGB of the visible
@@ -475,12 +487,17 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         mat = with_specular_cutoffs(materials, lights)
         dense = len(tris.face) * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
         shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
-        direct = DIRECT_PLANES and mode == MODE_GOURAUD and planes.shape[0] > 0
-        _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
-               planes, mat, np.ascontiguousarray(lights, np.float64),
-               np.ascontiguousarray(ambient, np.float64), np.ascontiguousarray(eye, np.float64),
-               row_bg, out.nbytes >= STREAM_BYTES, busy, out, covered, bad, *pixel_scratch(),
-               direct)
+        stream = out.nbytes >= STREAM_BYTES
+        floats, ints = pixel_scratch()
+        if DIRECT_PLANES and mode == MODE_GOURAUD and planes.shape[0] > 0:
+            _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg,
+                                 stream, busy, out, covered, bad, floats, ints)
+        else:
+            _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
+                   planes, mat, np.ascontiguousarray(lights, np.float64),
+                   np.ascontiguousarray(ambient, np.float64),
+                   np.ascontiguousarray(eye, np.float64), row_bg, stream, busy, out, covered,
+                   bad, floats, ints)
     finally:
         set_tile_chunks(previous)
     return out, int(covered.sum()), int(bad.sum())
