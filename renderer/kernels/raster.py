@@ -517,17 +517,26 @@ def _deepest(zbuf, columns, rows):
 
 
 @njit_no_nrt
-def raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf):
-    """Depth-test the tile's binned triangles into its buffers (raster_triangle): the
-    front-facing ones first, then the back-facing ones, each in triangle order. A back face
-    whose depth bound (_depth_floor) lies at or beyond the deepest depth of a fully covered
-    tile fails the depth test at every pixel, so it is skipped whole: the hidden far side of a
-    closed mesh costs a bound per triangle instead of its spans. (Only the order of front and
-    back faces decides which wins a tie of equal depth, now the front one.)"""
+def raster_tile(tris, offsets, indices, tile, tiles_x, width, height, zbuf, tbuf):
+    """Depth-test tile `tile`'s binned triangles into its buffers (zbuf float64 depth, tbuf
+    int32 raster triangle, TILE * TILE each, cleared here; raster_triangle): the front-facing
+    ones first, then the back-facing ones, each in triangle order. A back face whose depth
+    bound (_depth_floor) lies at or beyond the deepest depth of a fully covered tile fails the
+    depth test at every pixel, so it is skipped whole: the hidden far side of a closed mesh
+    costs a bound per triangle instead of its spans. The order also decides ties of equal
+    depth: a front face wins over a back face. Returns the tile's first pixel and size in the
+    frame (x0, y0, columns, rows)."""
+    tx0 = (tile % tiles_x) * TILE
+    ty0 = (tile // tiles_x) * TILE
+    tx1 = min(tx0 + TILE, width) - 1
+    ty1 = min(ty0 + TILE, height) - 1
+    for i in range(TILE * TILE):
+        zbuf[i] = np.inf
+        tbuf[i] = -1
     first, last = offsets[tile], offsets[tile + 1]
     deepest = np.inf
     # Pass 0 the front faces, pass 1 the back faces: one call site of the inlined
-    # raster_triangle (two copies doubled this kernel's compile time).
+    # raster_triangle (a second copy added about 40% to this kernel's compile time).
     for back_pass in range(2):
         backs = 0
         for k in range(first, last):
@@ -550,10 +559,11 @@ def raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf):
             raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf)
         if back_pass == 0:
             if backs == 0:
-                return
+                break
             # Depths only decrease from here on, so the bound stays valid while back faces
             # are drawn.
             deepest = _deepest(zbuf, tx1 - tx0 + 1, ty1 - ty0 + 1)
+    return tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1
 
 
 @njit_inline
@@ -588,15 +598,12 @@ def source_bary(tris, t, px, py):
 @njit
 def _visibility_tile(tile, tris, offsets, indices, tiles_x, width, height, face_out, b1_out,
                      b2_out, depth_out):
-    tx0 = (tile % tiles_x) * TILE
-    ty0 = (tile // tiles_x) * TILE
-    tx1 = min(tx0 + TILE, width) - 1
-    ty1 = min(ty0 + TILE, height) - 1
-    zbuf = np.full(TILE * TILE, np.inf)
-    tbuf = np.full(TILE * TILE, -1, np.int32)
-    raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
-    for py in range(ty0, ty1 + 1):
-        for px in range(tx0, tx1 + 1):
+    zbuf = np.empty(TILE * TILE)
+    tbuf = np.empty(TILE * TILE, np.int32)
+    tx0, ty0, columns, rows = raster_tile(tris, offsets, indices, tile, tiles_x, width, height,
+                                          zbuf, tbuf)
+    for py in range(ty0, ty0 + rows):
+        for px in range(tx0, tx0 + columns):
             i = (py - ty0) * TILE + (px - tx0)
             t = tbuf[i]
             if t < 0:

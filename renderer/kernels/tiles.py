@@ -23,8 +23,8 @@ from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambie
 from .raster import TILE, bin_triangles, raster_tile, set_tile_chunks
 from .stream import store_fence, stream_copy
 
-# Tiles per call of the chunk function (a row of tiles' worth: the buffers are allocated and
-# the arrays passed once per call), and chunks handed to a thread at a time.
+# Tiles per call of the chunk function (the arrays are passed once per call), and chunks handed
+# to a thread at a time.
 TILES_PER_CALL = 8
 CHUNKS_PER_THREAD_GRAB = 1
 # Frames of at least this many bytes get their background with streaming stores (stream.py):
@@ -78,17 +78,11 @@ def raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, backgrou
     for tile in range(first, min(first + TILES_PER_CALL, offsets.shape[0] - 1)):
         if offsets[tile] == offsets[tile + 1]:
             continue
-        tx0 = (tile % tiles_x) * TILE
-        ty0 = (tile // tiles_x) * TILE
-        tx1 = min(tx0 + TILE, width) - 1
-        ty1 = min(ty0 + TILE, height) - 1
-        for i in range(TILE * TILE):
-            zbuf[i] = np.inf
-            tbuf[i] = -1
-        raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
-        covered = _list_visible(tbuf, tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1, n, xy, tri)
-        if covered < (tx1 - tx0 + 1) * (ty1 - ty0 + 1):
-            _tile_background(tbuf, tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1, background, out)
+        tx0, ty0, columns, rows = raster_tile(tris, offsets, indices, tile, tiles_x, width,
+                                              height, zbuf, tbuf)
+        covered = _list_visible(tbuf, tx0, ty0, columns, rows, n, xy, tri)
+        if covered < columns * rows:
+            _tile_background(tbuf, tx0, ty0, columns, rows, background, out)
         tile_covered[tile] = covered
         n += covered
     return n
@@ -106,16 +100,10 @@ def shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width, height, ba
     for tile in range(first, min(first + TILES_PER_CALL, offsets.shape[0] - 1)):
         if offsets[tile] == offsets[tile + 1]:
             continue
-        tx0 = (tile % tiles_x) * TILE
-        ty0 = (tile // tiles_x) * TILE
-        tx1 = min(tx0 + TILE, width) - 1
-        ty1 = min(ty0 + TILE, height) - 1
-        for i in range(TILE * TILE):
-            zbuf[i] = np.inf
-            tbuf[i] = -1
-        raster_tile(tris, offsets, indices, tile, tx0, ty0, tx1, ty1, zbuf, tbuf)
-        covered, tile_bad = _shade_tile_planes(tbuf, tx0, ty0, tx1 - tx0 + 1, ty1 - ty0 + 1,
-                                               tris.w_plane, planes, background, out)
+        tx0, ty0, columns, rows = raster_tile(tris, offsets, indices, tile, tiles_x, width,
+                                              height, zbuf, tbuf)
+        covered, tile_bad = _shade_tile_planes(tbuf, tx0, ty0, columns, rows, tris.w_plane,
+                                               planes, background, out)
         tile_covered[tile] = covered
         bad += tile_bad
     return bad
@@ -124,7 +112,7 @@ def shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width, height, ba
 @njit_no_nrt
 def _shade_tile_planes(tbuf, tx0, ty0, columns, rows, w_plane, planes, background, out):
     """(covered, non-finite) pixels of one tile: each drawn pixel's colour from its triangle's
-    colour planes (pixels.plane_colours' arithmetic) stored in the frame, the background
+    colour planes (pixels.plane_colour) stored in the frame, the background
     elsewhere."""
     bg0, bg1, bg2 = background[0], background[1], background[2]
     covered = 0
@@ -202,8 +190,7 @@ class PixelScratch(NamedTuple):
 
 # A row of a thread's buffers: CHUNK_PIXELS plus 3 cache lines. At exactly CHUNK_PIXELS a
 # float64 row is 64 KiB, so the rows a pixel pass reads and writes together (rgb, normal and
-# position components) all map to the same L1 cache sets and evict each other (phong ran
-# 8-14% slower than in separately allocated arrays).
+# position components) all map to the same L1 cache sets and evict each other.
 SCRATCH_ROW = CHUNK_PIXELS + 24
 # A thread's two blocks: float64 zbuf, rgb, bary, points, nrm, ndh; int32 tbuf, xy, tri, fms.
 SCRATCH_FLOATS = TILE * TILE + 16 * SCRATCH_ROW
@@ -262,9 +249,8 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
 @njit_parallel
 def _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg, stream,
                          busy, out, tile_covered, chunk_bad, floats, ints):
-    """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list. (Both
-    loops in one kernel, as in _tiles: a kernel of its own for the background cost a frame
-    another wake-up of the threads.)"""
+    """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list. Both
+    loops in one kernel, as in _tiles, so a frame wakes the threads once."""
     flat = out.reshape(-1)
     for ty in prange((offsets.shape[0] - 1) // tiles_x):
         background_band(np.int64(ty), offsets, tiles_x, width, height, row_bg, stream, flat)
@@ -278,8 +264,8 @@ def _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes,
 
 
 # The pixel pass of each mode (Mode.pixel_kernel): (3, >= n) float64 linear RGB of the visible
-# pixels xy, tri (raster_chunk's list), in this thread's buffers (scratch: PixelScratch). One signature for
-# all, as _tiles calls them; planes are the attribute planes the mode reads (attributes.py), or
+# pixels xy, tri (raster_chunk's list), in this thread's buffers (scratch: PixelScratch). One
+# signature for all, as _tiles calls them; planes are the attribute planes the mode reads (attributes.py), or
 # empty: the face's vertices instead.
 
 @njit_argument
@@ -412,17 +398,16 @@ def _pixel_pass(mode, dense, tris, surface, mat):
 # (renders on several threads must not share one), kept up to PLANES_KEEP_BYTES; render_image
 # is done with it before it returns.
 PLANES_KEEP_BYTES = 256 << 20
-# Gouraud from planes needs no pixel list: shade_chunk_planes (0.74-0.86x the time of the
-# list, shade and write passes on the bench_peer sphere; a switch for the tests' comparison).
+# Gouraud from planes needs no pixel list (shade_chunk_planes); off only for the tests'
+# comparison with the list, shade and write passes.
 DIRECT_PLANES = True
 _scratch = threading.local()
 
 
-# The tile pass's buffers, kept across renders. Allocated per chunk instead (about 1 MB a chunk
-# for phong), they made glibc's malloc map and return their pages over and over once it trimmed
-# its heap: a process whose allocation history left malloc's default thresholds in place took
-# some 56,000 page faults per 3840x2160 phong frame, at less than half the speed of the same
-# frame in a process that had happened to free a large array before. One pair of blocks per
+# The tile pass's buffers, kept across renders. Allocated per chunk instead, they made glibc's
+# malloc map and return their pages over and over once it trimmed its heap, so whether a frame
+# paid a page fault per buffer page and chunk depended on the process's allocation history
+# (figures in the commit that brought these buffers). One pair of blocks per
 # thread, each its own allocation: views of one shared block would share its reference count,
 # which every call passing a buffer updates atomically, and two threads updating one count
 # cost the second thread most of its speed-up.
