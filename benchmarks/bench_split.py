@@ -265,9 +265,19 @@ def summarise(name, origin, runs):
                adaptive_over_gouraud=work["adaptive"] / work["gouraud"],
                phong_over_adaptive=work["phong"] / work["adaptive"],
                samples_work_ms={m: [work_ms(s) for s in runs[m]] for m in MODES},
-               samples_split_ms=[s["timings_ms"].get("split", 0.0) for s in a])
+               samples_split_ms=[s["timings_ms"].get("split", 0.0) for s in a],
+               split_phases_ms=median_phases(a))
     row["targets"] = judge(row)
     return row
+
+
+def median_phases(runs):
+    """{phase: median ms} of the split's own profile (stats split_phases_ms), None for a phase
+    some run could not time."""
+    phases = [r.get("split_phases_ms") or {} for r in runs]
+    names = list(phases[0]) if phases else []
+    return {n: (None if any(p.get(n) is None for p in phases) else
+                float(statistics.median(p[n] for p in phases))) for n in names}
 
 
 def judge(row):
@@ -309,6 +319,29 @@ def table(rows):
     return "\n".join(lines)
 
 
+def phase_table(rows):
+    """Where the split's time goes: its own per-phase profile (README "Stats JSON"
+    split_phases_ms), medians; first_pass, working_set and output grow with the input mesh, the
+    decisions and pieces with the refinement's work."""
+    names = [n for n in (rows[0].get("split_phases_ms") or {})] if rows else []
+    if not names:
+        return ""
+    lines = ["| mesh | triangles | triangles_out | " + " | ".join(names) + " | sum |",
+             "|---|---:|---:|" + "---:|" * (len(names) + 1)]
+    for r in rows:
+        ph = r.get("split_phases_ms") or {}
+        cells = ["-" if ph.get(n) is None else f"{ph[n]:.2f}" for n in names]
+        total = sum(v for v in ph.values() if v is not None)
+        lines.append(f"| {r['mesh']} | {r['triangles']:,} | {r['triangles_out'] or 0:,} | "
+                     + " | ".join(cells) + f" | {total:.2f} |")
+    return "\n".join(lines)
+
+
+PHASES_NOTE = ("Where the split's time goes (ms, medians of the same runs; the split's own "
+               "profile, stats `split_phases_ms`; the split stage above also holds the "
+               "renderer's wrapping of the result):")
+
+
 def overall(rows):
     """{target: 'PASS' / 'FAIL' / 'NOT MEASURED'} over the rows it applies to."""
     out = {}
@@ -326,7 +359,7 @@ def markdown(ctx, rows, settings):
         f"{settings['width']}x{settings['height']}, {settings['threads']} threads, one "
         f"directional light, auto-framed; medians of {settings['repeats']} interleaved runs; "
         "times in ms from the renderer's stage timings; ratios of split + prepare + raster + "
-        "shade.", "", table(rows), "",
+        "shade.", "", table(rows), "", PHASES_NOTE, "", phase_table(rows), "",
         f"Targets: split <= {SMALL_SPLIT_MS} ms under {SMALL_MESH:,} triangles: "
         f"{o['split_small']}; split <= {LARGE_SPLIT_NS:g} ns per triangle over {LARGE_MESH:,}: "
         f"{o['split_large']}; adaptive / gouraud <= {ADAPTIVE_OVER_GOURAUD}: {o['ratio']}.", ""])
@@ -348,7 +381,8 @@ def readme_block(result, name):
          met["ratio"], o["ratio"])]
     s = result["settings"]
     body = (f"{s['width']}x{s['height']}, {s['threads']} threads, one directional light, "
-            f"auto-framed; medians of {s['repeats']} interleaved runs.\n\n" + table(rows))
+            f"auto-framed; medians of {s['repeats']} interleaved runs.\n\n" + table(rows)
+            + "\n\n" + PHASES_NOTE + "\n\n" + phase_table(rows))
     write_figures_block(name, result["context"], targets, body)
 
 

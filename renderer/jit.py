@@ -3,10 +3,12 @@ import contextlib
 import uuid
 
 import numba
+from llvmlite import ir
 from numba.core import types
 from numba.core.caching import FunctionCache
 from numba.core.registry import CPUDispatcher
 from numba.core.runtime.nrt import rtsys
+from numba.extending import intrinsic
 
 # Numba's OpenMP threads wait actively (spin) by libgomp's default. The `gouraud` command asks
 # for passive waiting (cli/main.py: OMP_WAIT_POLICY); the library sets no process-wide setting.
@@ -107,6 +109,18 @@ njit_inline = _preset(inline="always")
 # For a variant's function passed to a kernel (tiles.SHADE: one compiled kernel per variant,
 # kept in the disk cache across processes).
 njit_argument = _preset(argument=True)
+
+
+@intrinsic
+def cycles(typingctx):
+    """The CPU's cycle counter (LLVM's readcyclecounter: the time-stamp counter on x86-64; 0
+    where the target has none), for a kernel's own per-phase profile: reading it costs some
+    tens of cycles, where a call back to Python's clock from a kernel is not possible."""
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.IntType(64), [])
+        return builder.call(builder.module.declare_intrinsic("llvm.readcyclecounter",
+                                                             fnty=fnty), [])
+    return types.int64(), codegen
 
 
 @contextlib.contextmanager

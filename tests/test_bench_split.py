@@ -87,12 +87,19 @@ def test_split_rows(split_bench, split_run):
 def test_split_markdown(split_run):
     _, data, md, output = split_run
     lines = [line for line in md.splitlines() if line.startswith("| icosphere_")]
-    assert len(lines) == 3
+    assert len(lines) == 6   # the targets' table, then the split's phases
     for line, row in zip(lines, data["rows"]):
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[0] == row["mesh"] and cells[1] == f"{row['triangles']:,}"
         assert cells[7].split()[0] == ("PASS" if row["targets"]["split_small"] else "FAIL")
         assert cells[8].split()[0] == ("PASS" if row["targets"]["ratio"] else "FAIL")
+    for line, row in zip(lines[3:], data["rows"]):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        phases = row["split_phases_ms"]
+        assert cells[0] == row["mesh"] and len(cells) == 3 + len(phases) + 1
+        assert [float(c) for c in cells[3:-1]] == [round(v, 2) for v in phases.values()]
+        # Each phase is a part of its run's split stage.
+        assert all(0.0 <= v <= max(row["samples_split_ms"]) for v in phases.values())
     assert md in output   # the table is printed too
 
 

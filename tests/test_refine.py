@@ -493,6 +493,50 @@ def test_no_specular_or_depth_zero_never_splits():
     for mats, depth in ((material(100.0, ks=0.0), 4), (material(100.0), 0)):
         r = rf.split_refine(*args, mats, lights, eye, 0.0, depth)
         assert len(r.faces) == len(f) and r.stats["depth_reached"] == 0
+        phases = r.stats["split_phases_ms"]
+        assert list(phases) == ["first_pass", *rf.PHASES, "glue"]
+        assert all(phases[name] == 0.0 for name in rf.PHASES)
+
+
+def test_split_phases_account_for_the_split_time():
+    import platform
+    import time
+
+    p, f = icosphere(2)
+    lights = lights_of([("directional", (-0.3, -0.4, -1.0))])
+    args = (p, p, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32), material(200.0),
+            lights, np.array([0.0, 0.0, 4.0]), 0.002, 4)
+    rf.split_refine(*args)  # (compiled before timing)
+    t = time.perf_counter()
+    r = rf.split_refine(*args)
+    wall_ms = (time.perf_counter() - t) * 1e3
+    assert r.stats["depth_reached"] >= 2 and r.stats["split_decisions"] > 0
+    phases = r.stats["split_phases_ms"]
+    assert list(phases) == ["first_pass", *rf.PHASES, "glue"]
+    if platform.machine().lower() not in ("x86_64", "amd64", "aarch64", "arm64"):
+        pytest.skip(f"{platform.machine()}: no cycle counter known to LLVM here")
+    assert all(isinstance(v, float) and v > 0.0 for v in phases.values()), phases
+    # Parts of one call's wall time: together at most the call.
+    assert sum(phases.values()) <= wall_ms * (1 + 1e-9), (phases, wall_ms)
+
+
+def test_cycle_counter_counts_up():
+    import platform
+
+    from gouraud.jit import cycles
+
+    @numba.njit
+    def two_reads(n):
+        a = cycles()
+        x = 0.0
+        for i in range(n):
+            x += np.sqrt(i)
+        return a, cycles(), x
+
+    if platform.machine().lower() not in ("x86_64", "amd64", "aarch64", "arm64"):
+        pytest.skip(f"{platform.machine()}: no cycle counter known to LLVM here")
+    a, b, _ = two_reads(100_000)
+    assert 0 < a < b
 
 
 # ---------------------------------------------------------------------------------------------

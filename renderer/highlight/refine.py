@@ -23,11 +23,13 @@ Method (issue 12, replacing an earlier per-edge split that sampled each edge den
 - Deterministic for any thread count: the per-face decisions run in parallel on large passes,
   each writing its own flag; everything else is serial, in face order.
 """
+import time
+
 import numpy as np
 import numba
 from numba import prange
 
-from ..jit import njit, njit_inline, njit_no_nrt, njit_parallel
+from ..jit import cycles, njit, njit_inline, njit_no_nrt, njit_parallel
 from ..kernels.lighting import unit3
 from .refine_bound import (CONE_AXIS, CONE_CENTRE, CONE_COLUMNS, CONE_COS, CONE_CURVE,
                            CONE_RADIUS, CONE_SIN, MASK_LIGHTS, cone_bound, face_cone,
@@ -60,6 +62,14 @@ REQUEST_CHUNK = 1024
 # chunks of DECISION_CHUNK face records.
 PARALLEL_MIN_FRESH = 256
 DECISION_CHUNK = 128
+# The refinement's phases, as split_refine reports them (stats["split_phases_ms"], with the
+# first pass and the Python-side glue): _refine counts cycles per phase into ticks[PHASE_*].
+PHASE_WORKING_SET = 0   # the working set: setup, level 1's records, input faces brought in later
+PHASE_DECISIONS = 1     # the decisions after the first pass (estimates, or a model's answer)
+PHASE_PIECES = 2        # counting, growing the arrays, splitting edges, making the pieces
+PHASE_OUTPUT = 3        # the output arrays (_leaves)
+PHASES = ("working_set", "decisions", "pieces", "output")
+
 # Consecutive input faces sharing one cone for the first pass's rejection (REQUEST_CHUNK is a
 # multiple of it).
 CLUSTER = 32
@@ -473,12 +483,14 @@ def _dist2(vp, a, b):
 def _refine(positions, normals, unit_normals, vertex_material, faces, face_material, position_id,
             edge_p0, edge_p1, face_edge, edge_face_start, edge_face, first_request,
             first_model, first_state, light_kind, light_vector, shininess, two_sided, scale,
-            cos_thr, eye, q, max_depth, budget, threads):
+            cos_thr, eye, q, max_depth, budget, threads, ticks):
     """The whole multi-pass refinement (module docstring), level 1 decided by first_request.
+    ticks (len(PHASES),) int64: cycles spent per phase are added to it.
     Only the faces it touches become records (a working set: requested faces, and the faces
     beside an edge some record splits), with their own vertex copies; the other input faces
     pass through. Returns _leaves' outputs, the decisions after level 1 and those inherited.
     normals: the input's, returned with the new vertices'."""
+    clock = cycles()
     n_v0 = positions.shape[0]
     n_f0 = faces.shape[0]
     n_e0 = edge_p0.shape[0]
@@ -585,6 +597,7 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
         if level == 1:
             n_split_edges = first_split_edges
         else:
+            clock = _tick(ticks, PHASE_PIECES, clock)
             # Decide: which faces of the last pass request their edges.
             decided += hi - lo
             # A model row for each record to be estimated afresh (it may make one).
@@ -605,6 +618,7 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                 _request_range(lo, hi, fv, froot, face_material, vp, vn, light_kind,
                                light_vector, shininess, two_sided, scale, cos_thr, eye, q,
                                request, first_model, models, fown, fcorner, fstate, work)
+            clock = _tick(ticks, PHASE_DECISIONS, clock)
             # An input edge requested for the first time brings the input faces beside it.
             n_touch = 0
             for f in range(lo, hi):
@@ -636,6 +650,7 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
                                             fe, froot, fcls, fdep, dead, vp, vn, vm, vid,
                                             vkey, vglob, first_state, fown,
                                             fcorner, fstate, n_f, n_v)
+        clock = _tick(ticks, PHASE_WORKING_SET, clock)
         if n_split_edges == 0:
             break
 
@@ -761,9 +776,20 @@ def _refine(positions, normals, unit_normals, vertex_material, faces, face_mater
         hi = n_f
         depth_reached = level
 
-    return _leaves(positions, normals, vertex_material, faces, unit_normals, vp, vn, vm, vkey,
-                   vglob, vfall, n_v, n_new, fv, froot, fcls, fdep, dead, in_set, n_f,
-                   depth_reached, capped) + (decided, inherited)
+    clock = _tick(ticks, PHASE_PIECES, clock)
+    out = _leaves(positions, normals, vertex_material, faces, unit_normals, vp, vn, vm, vkey,
+                  vglob, vfall, n_v, n_new, fv, froot, fcls, fdep, dead, in_set, n_f,
+                  depth_reached, capped)
+    _tick(ticks, PHASE_OUTPUT, clock)
+    return out + (decided, inherited)
+
+
+@njit_inline
+def _tick(ticks, phase, since):
+    """Add the cycles from `since` to ticks[phase]; returns the counter now."""
+    now = cycles()
+    ticks[phase] += now - since
+    return now
 
 
 @njit_inline
@@ -1016,6 +1042,7 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     holds). stats adds split_capped and split_budget (cap_warning words
     a capped run), split_decisions (face decisions after the first pass) and split_inherited
     (those a parent's model or quiet bound settled, with no sampling)."""
+    t_start = time.perf_counter()
     source_faces, source_normals = faces, normals
     same_mesh = (tables is not None and getattr(tables, "faces", None) is faces
                  and getattr(tables, "normals", None) is normals
@@ -1047,6 +1074,7 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     # The parallel loops deal their chunks out by thread count (_interleaved; any count gives
     # the same result).
     threads = np.int64(numba.get_num_threads())
+    t_first = t_refined = time.perf_counter()
     if max_depth > 0 and len(kind):
         args = (cones, order, clusters, positions, unit, faces, face_material, kind, vector,
                 shininess, two_sided, scale, cos_thr, eye, q)
@@ -1055,11 +1083,14 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
                                                                                  threads)
         else:
             first_request, first_model, first_state, requested = _first_serial(*args)
+        t_refined = time.perf_counter()
+    ticks = np.zeros(len(PHASES), np.int64)
     if not requested:
         # Nothing to refine: the input as it is.
         stats = dict(split_2=0, split_3=0, split_4=0, interior=0, depth_reached=0,
                      vertices_added=0, triangles_out=n_f0, split_capped=False,
-                     split_budget=budget, split_decisions=0, split_inherited=0)
+                     split_budget=budget, split_decisions=0, split_inherited=0,
+                     split_phases_ms=_phases_ms(t_start, t_first, t_refined, t_refined, ticks))
         return SplitResult(positions, normals, vertex_material, faces,
                            np.arange(n_f0, dtype=np.int32), np.zeros(n_f0, np.int8),
                            np.zeros(n_f0, np.int8), stats)
@@ -1067,9 +1098,26 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
      decided, inherited) = _refine(
         positions, normals, unit, vertex_material, faces, face_material, *arrays,
         first_request, first_model, first_state, kind, vector, shininess, two_sided, scale,
-        cos_thr, eye, q, np.int64(max_depth), np.int64(budget), threads)
+        cos_thr, eye, q, np.int64(max_depth), np.int64(budget), threads, ticks)
+    t_end = time.perf_counter()
     stats = dict(split_2=int(counts[2]), split_3=int(counts[3]), split_4=int(counts[4]),
                  interior=0, depth_reached=int(depth_reached), vertices_added=int(n_new),
                  triangles_out=len(out_faces), split_capped=bool(capped), split_budget=budget,
                  split_decisions=int(decided), split_inherited=int(inherited))
+    stats["split_phases_ms"] = _phases_ms(t_start, t_first, t_refined, t_end, ticks)
     return SplitResult(all_p, all_n, all_m, out_faces, parent, cls, depth, stats)
+
+
+def _phases_ms(t_start, t_first, t_refined, t_end, ticks):
+    """{phase: ms} of one split (README "Stats JSON"): first_pass (the first pass's bounds and
+    estimates over every input face), PHASES (the refinement's cycles per phase, scaled to its
+    wall time; None where the CPU has no cycle counter) and glue (the checks and conversions
+    around the kernels)."""
+    refine_ms = (t_end - t_refined) * 1e3
+    total = int(ticks.sum())
+    out = {"first_pass": (t_refined - t_first) * 1e3}
+    for i, name in enumerate(PHASES):
+        out[name] = (refine_ms * int(ticks[i]) / total if total > 0 else
+                     (0.0 if refine_ms == 0.0 else None))
+    out["glue"] = (t_first - t_start) * 1e3
+    return out
