@@ -79,3 +79,12 @@ def soup_setup(clip_xyzw, width, height, cull_backfaces=False):
     clip_xyzw = np.ascontiguousarray(clip_xyzw, np.float64)
     faces = np.arange(3 * len(clip_xyzw), dtype=np.int32).reshape(-1, 3)
     return setup_triangles(clip_xyzw.reshape(-1, 4), faces, width, height, cull_backfaces)
+
+
+def split_counts(stats):
+    """A split's stats without its timings (split_phases_ms, whose names are kept): what may
+    not depend on the thread count or the run."""
+    out = {k: v for k, v in stats.items() if k != "split_phases_ms"}
+    if "split_phases_ms" in stats:
+        out["split_phases"] = list(stats["split_phases_ms"])
+    return out

@@ -12,6 +12,7 @@ from gouraud.kernels.lighting import (LIGHT_KIND, LIGHT_POINT, LIGHT_VECTOR, MAT
                                       make_lights, make_materials, unit3_rows)
 from tests import naive_highlight as naive
 from tests import naive_mesh
+from tests.render_helpers import split_counts
 from tests.tolerances import (FLOAT64_ATOL, HL_ADAPTIVE_MAX_ERROR, HL_AREA_ATOL, HL_AREA_RTOL,
                               HL_BARYCENTRIC_ATOL, HL_CORNER_GAP, HL_DECISION_BAND,
                               HL_DECISION_BAND_ABS, HL_DEGENERATE_AREA, HL_EDGE_SAMPLES,
@@ -331,7 +332,7 @@ def test_same_output_for_any_thread_count():
         for name in ("positions", "normals", "vertex_material", "faces", "face_parent",
                      "face_class", "face_depth"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), name
-        assert a.stats == b.stats
+        assert split_counts(a.stats) == split_counts(b.stats)
 
 
 @settings(max_examples=30, deadline=None)
@@ -619,7 +620,7 @@ def assert_identical(got, want):
         a, b = getattr(got, name), getattr(want, name)
         assert a.dtype == b.dtype and a.shape == b.shape, name
         assert np.array_equal(a, b), name
-    assert got.stats == want.stats
+    assert split_counts(got.stats) == split_counts(want.stats)
 
 
 def highlight_scene(rng, n_materials=2):

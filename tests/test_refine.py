@@ -13,6 +13,7 @@ from gouraud.types import (Camera, Light, Material, RenderSettings, Scene, Scene
                            WorldMesh)
 from tests import naive_refine as naive
 from tests.naive_highlight import icosphere, unit
+from tests.render_helpers import split_counts
 from tests.tolerances import (RF_ESTIMATE_ATOL, RF_ESTIMATE_RATIO, RF_FLOOR_PEAK,
                               RF_FLOOR_TRIANGLES, RF_MAX_ERROR_IN_Q, RF_TRIANGLE_FACTOR,
                               RF_TINY_INPUT_TRIANGLES)
@@ -413,7 +414,7 @@ def test_same_output_for_any_thread_count():
         numba.set_num_threads(before)
     for a, b in zip(one[:-1], two[:-1]):
         assert np.array_equal(a, b)
-    assert one.stats == two.stats
+    assert split_counts(one.stats) == split_counts(two.stats)
 
 
 @pytest.mark.parametrize("n_chunks", [1, 2, 3, 7, 8, 64, 65])
