@@ -206,14 +206,14 @@ def icosphere(subdivisions, radius=1.0):
 
 
 def input_problem(positions, normals, vertex_material, faces, face_material, materials, eye,
-                  check_mesh):
+                  check_mesh, check_materials):
     """Twin of highlight.common.input_problem: the first code of INPUT_PROBLEMS broken, or 0
     (the numpy reductions that kernel replaced)."""
     n_v, n_m = len(positions), len(materials)
     if check_mesh and faces.size and (faces.min() < 0 or faces.max() >= n_v):
         return 1
     for code, idx in ((2, vertex_material), (3, face_material)):
-        if idx.size and (idx.min() < 0 or idx.max() >= n_m):
+        if check_materials and idx.size and (idx.min() < 0 or idx.max() >= n_m):
             return code
     if check_mesh and not np.isfinite(positions).all():
         return 4

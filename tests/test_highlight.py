@@ -546,11 +546,11 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.booleans(),
+@given(st.integers(0, 2**31 - 1), st.booleans(), st.booleans(),
        st.lists(st.sampled_from(["face", "vertex_material", "face_material", "position",
                                  "normal", "eye", "shininess_nan", "shininess_negative"]),
                 max_size=3))
-def test_input_problem_matches_twin(seed, check_mesh, faults):
+def test_input_problem_matches_twin(seed, check_mesh, check_materials, faults):
     rng = np.random.default_rng(seed)
     n_v, n_f, n_m = int(rng.integers(0, 6)), int(rng.integers(0, 6)), int(rng.integers(1, 4))
     positions = rng.normal(size=(n_v, 3))
@@ -578,7 +578,7 @@ def test_input_problem_matches_twin(seed, check_mesh, faults):
         elif fault == "shininess_negative":
             materials[rng.integers(n_m), MAT_SHININESS] = -1.0
     args = (positions, normals, vertex_material, faces, face_material, materials, eye,
-            check_mesh)
+            check_mesh, check_materials)
     assert common.input_problem(*args) == naive.input_problem(*args)
 
 

@@ -463,6 +463,30 @@ def test_tables_skip_checks_only_for_the_arrays_they_checked():
         rf.split_refine(bad, n, np.zeros(len(p), np.int32), f, *rest, tables=tables)
 
 
+def test_tables_skip_material_checks_only_for_the_arrays_and_counts_they_checked():
+    p, n, f = sphere_mesh(1, False)
+    vertex_material = np.zeros(len(p), np.int32)
+    face_material = np.ones(len(f), np.int32)   # the second of two materials
+    two = np.concatenate([material(200.0), material(50.0)])
+    rest = (lights_of([("directional", (-0.3, -0.2, -1.0))]), np.array([0.0, 0.0, 4.0]), 0.01, 3)
+    tables = rf.refine_tables(p, f, n)
+    first = rf.split_refine(p, n, vertex_material, f, face_material, two, *rest, tables=tables)
+    assert tables.materials_checked == (vertex_material, face_material, 2)
+    again = rf.split_refine(p, n, vertex_material, f, face_material, two, *rest, tables=tables)
+    for x, y in zip(first[:-1], again[:-1]):
+        assert np.array_equal(x, y)
+    # The same arrays against fewer materials are checked again: index 1 is out of range.
+    with pytest.raises(ValueError, match="face_material indexes a material out of range"):
+        rf.split_refine(p, n, vertex_material, f, face_material, material(200.0), *rest,
+                        tables=tables)
+    # Another array, even of equal shape, is checked again.
+    bad = face_material.copy()
+    bad[3] = 2
+    with pytest.raises(ValueError, match="face_material indexes a material out of range"):
+        rf.split_refine(p, n, vertex_material, f, bad, two, *rest, tables=tables)
+    assert tables.materials_checked[1] is face_material
+
+
 def test_tables_given_or_not_and_mismatch():
     p, n, f = sphere_mesh(1, True)
     args = (p, n, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32), material(200.0),

@@ -61,9 +61,11 @@ def dist2(positions, i, j):
 
 
 def coerce_inputs(positions, normals, vertex_material, faces, face_material, materials, lights,
-                  eye, q, mesh_checked=False):
+                  eye, q, mesh_checked=False, known_materials=0):
     """Validate and coerce the inputs to the one dtype/layout every kernel sees. mesh_checked:
-    these positions, normals and faces passed before (the O(V + F) checks are skipped)."""
+    these positions, normals and faces passed before (the O(V + F) checks are skipped);
+    known_materials: these vertex_material and face_material passed the index check against
+    that many materials before (0: never), so with at least as many now it is skipped."""
     positions = np.ascontiguousarray(positions, np.float64).reshape(-1, 3)
     normals = np.ascontiguousarray(normals, np.float64).reshape(-1, 3)
     vertex_material = np.ascontiguousarray(vertex_material, np.int32).reshape(-1)
@@ -77,8 +79,9 @@ def coerce_inputs(positions, normals, vertex_material, faces, face_material, mat
         raise ValueError("positions, normals and vertex_material must have one row per vertex")
     if face_material.shape[0] != n_f:
         raise ValueError("face_material must have one entry per face")
+    check_materials = not (known_materials > 0 and materials.shape[0] >= known_materials)
     problem = input_problem(positions, normals, vertex_material, faces, face_material,
-                            materials, eye, not mesh_checked)
+                            materials, eye, not mesh_checked, check_materials)
     if problem:
         raise ValueError(INPUT_PROBLEMS[problem])
     q = float(q)
@@ -99,9 +102,10 @@ INPUT_PROBLEMS = {1: "faces index a vertex out of range",
 # fifth of a small mesh's split (each call some microseconds on caches a frame has just swept).
 @njit
 def input_problem(positions, normals, vertex_material, faces, face_material, materials, eye,
-                  check_mesh):
+                  check_mesh, check_materials):
     """The first INPUT_PROBLEMS code the inputs break, or 0. check_mesh: also the O(V + F)
-    checks of the faces' vertex indices and of finite positions and normals."""
+    checks of the faces' vertex indices and of finite positions and normals; check_materials:
+    the O(V + F) checks of the material indices."""
     n_v = positions.shape[0]
     n_m = materials.shape[0]
     if check_mesh:
@@ -109,10 +113,10 @@ def input_problem(positions, normals, vertex_material, faces, face_material, mat
             for k in range(3):
                 if faces[f, k] < 0 or faces[f, k] >= n_v:
                     return 1
-    for v in range(vertex_material.shape[0]):
+    for v in range(vertex_material.shape[0] if check_materials else 0):
         if vertex_material[v] < 0 or vertex_material[v] >= n_m:
             return 2
-    for f in range(face_material.shape[0]):
+    for f in range(face_material.shape[0] if check_materials else 0):
         if face_material[f] < 0 or face_material[f] >= n_m:
             return 3
     if check_mesh:

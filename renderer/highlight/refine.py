@@ -104,8 +104,11 @@ class RefineTables(tuple):
         self.positions = positions
         self.faces = faces
         # Set by the first split_refine that validated these very arrays (positions, normals,
-        # faces), so later frames skip the O(V + F) checks.
+        # faces), so later frames skip the O(V + F) checks; likewise (vertex_material,
+        # face_material, materials count) of the material arrays that passed the index check
+        # (arrays given again are taken as unchanged, as a frame's mesh arrays are).
         self.mesh_checked = False
+        self.materials_checked = None
         self.normals = normals
         self.unit_normals = unit_normals
         self.cones = cones
@@ -1047,11 +1050,17 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     same_mesh = (tables is not None and getattr(tables, "faces", None) is faces
                  and getattr(tables, "normals", None) is normals
                  and getattr(tables, "positions", None) is positions)
+    seen = tables.materials_checked if same_mesh else None
+    known_materials = (seen[2] if seen is not None and seen[0] is vertex_material
+                       and seen[1] is face_material else 0)
+    source_materials = vertex_material, face_material
     (positions, normals, vertex_material, faces, face_material, materials, lights, eye,
      q) = coerce_inputs(positions, normals, vertex_material, faces, face_material, materials,
-                        lights, eye, q, same_mesh and tables.mesh_checked)
+                        lights, eye, q, same_mesh and tables.mesh_checked, known_materials)
     if same_mesh:
         tables.mesh_checked = True
+        if not (known_materials and len(materials) >= known_materials):
+            tables.materials_checked = source_materials + (len(materials),)
     max_depth = int(max_depth)
     if max_depth < 0 or max_depth > 127:
         raise ValueError("max_depth must be in 0..127 (face_depth is int8)")
