@@ -463,6 +463,44 @@ def test_tables_skip_checks_only_for_the_arrays_they_checked():
         rf.split_refine(bad, n, np.zeros(len(p), np.int32), f, *rest, tables=tables)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(0, 200), st.integers(1, 3))
+def test_cluster_materials_match_twin(seed, n_faces, n_materials):
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n_faces).astype(np.int32)
+    # Mostly uniform runs (as real objects are), some mixed.
+    face_material = np.repeat(rng.integers(0, n_materials, max(1, n_faces // 40 + 1)),
+                              40)[:n_faces].astype(np.int32)
+    flip = rng.random(n_faces) < 0.02
+    face_material[flip] = rng.integers(0, n_materials, flip.sum())
+    n_clusters = (n_faces + rf.CLUSTER - 1) // rf.CLUSTER
+    want = np.array([m[0] if (m == m[0]).all() else -1 for m in
+                     (face_material[order[c * rf.CLUSTER:(c + 1) * rf.CLUSTER]]
+                      for c in range(n_clusters))], np.int32)
+    assert np.array_equal(rf.cluster_materials(order, face_material, n_clusters), want)
+
+
+def test_cluster_materials_follow_the_face_material_array():
+    # Two objects (materials 0 and 1: the sphere's halves z < 0 and z > 0, each nearly all
+    # whole clusters of the faces' Morton order) of one sphere: a split with the materials
+    # swapped (a new array) must not reuse the kept per-cluster materials.
+    p, n, f = sphere_mesh(2, False)
+    glossy, matte = material(400.0), material(4.0)
+    mats = np.concatenate([glossy, matte])
+    rest = (lights_of([("directional", (-0.3, -0.2, -1.0))]), np.array([0.0, 0.0, 4.0]), 0.01, 3)
+    vm = np.zeros(len(p), np.int32)
+    # The lit half (z > 0) glossy first: kept materials would then judge it glossy again.
+    half = (p[f].mean(axis=1)[:, 2] <= 0).astype(np.int32)
+    tables = rf.refine_tables(p, f, n)
+    a = rf.split_refine(p, n, vm, f, half, mats, *rest, tables=tables)
+    assert (tables.cluster_material[2] >= 0).sum() >= 8
+    b = rf.split_refine(p, n, vm, f, 1 - half, mats, *rest, tables=tables)
+    fresh = rf.split_refine(p, n, vm, f, 1 - half, mats, *rest)
+    for x, y in zip(b[:-1], fresh[:-1]):
+        assert np.array_equal(x, y)
+    assert len(a.faces) != len(b.faces)
+
+
 def test_tables_skip_material_checks_only_for_the_arrays_and_counts_they_checked():
     p, n, f = sphere_mesh(1, False)
     vertex_material = np.zeros(len(p), np.int32)

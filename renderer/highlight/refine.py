@@ -109,6 +109,9 @@ class RefineTables(tuple):
         # (arrays given again are taken as unchanged, as a frame's mesh arrays are).
         self.mesh_checked = False
         self.materials_checked = None
+        # (face_material, order, cluster_materials(...)) of the last split (_first_range's
+        # per-cluster material).
+        self.cluster_material = None
         self.normals = normals
         self.unit_normals = unit_normals
         self.cones = cones
@@ -296,35 +299,29 @@ def _tables_mismatch(faces, position_id, edge_p0, edge_p1, face_edge, edge_face_
 # ---------------------------------------------------------------------------------------------
 
 @njit
-def _first_range(lo, hi, cones, order, clusters, positions, unit_normals, faces,
-                 face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                 eye, q, out, model, state):
+def _first_range(lo, hi, cones, order, clusters, cluster_material, positions, unit_normals,
+                 faces, face_material, light_kind, light_vector, shininess, two_sided, scale,
+                 cos_thr, eye, q, out, model, state):
     """out[order[lo:hi]] (lo a multiple of CLUSTER): whether input face f requests its edges,
     from its cone (built at load): the bound first, the estimate only where the bound exceeds
     q (state[f]: refine_error's MODEL_* for its pieces, model[f] its quadratic model). A
-    cluster of faces whose common cone the range bound rejects (for their common material)
-    skips the faces' own tests; in the others, refine_bound.may_hold's vectorised range test
+    cluster of faces whose common cone the range bound rejects (for their common material,
+    cluster_material[c]; -1 where they have several) skips the faces' own tests; in the others, refine_bound.may_hold's vectorised range test
     picks the faces cone_bound must see (most of a cluster near a highlight lies outside it)."""
     may = np.empty(CLUSTER, np.bool_)
     work = np.empty(estimate_work(light_kind.shape[0]))
     for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
         first = c * CLUSTER
         last = min(first + CLUSTER, hi)
-        m = face_material[order[first]]
-        same = True
-        for i in range(first + 1, last):
-            same = same and face_material[order[i]] == m
-        if same:
+        m = cluster_material[c]
+        if m >= 0:
             mask, _, _ = cone_bound(
                 clusters[c, 0], clusters[c, 1], clusters[c, 2], clusters[c, 3],
                 clusters[c, 4], clusters[c, 5], clusters[c, 6], clusters[c, 7],
                 clusters[c, 8], clusters[c, 9], m, light_kind, light_vector, shininess,
                 two_sided, scale, cos_thr, eye)
             if mask == 0 and light_kind.shape[0] <= MASK_LIGHTS:
-                for i in range(first, last):
-                    out[order[i]] = False
-                    state[order[i]] = MODEL_QUIET
-                continue
+                continue  # out and state start as False and MODEL_QUIET (_first_arrays)
             may_hold(cones, first, last, m, light_kind, light_vector, two_sided, cos_thr, eye,
                      may)
         else:
@@ -340,12 +337,12 @@ def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face
                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q, out,
                  model, state, work):
     """_first_range's per-face test for faces order[lo..hi - 1] (cones' columns lo..hi - 1);
-    may[i - lo] False: the range bound rules face order[i] out (cone_bound's mask 0)."""
+    may[i - lo] False: the range bound rules face order[i] out (cone_bound's mask 0). Writes
+    only the faces estimated: the others keep _first_arrays' False and MODEL_QUIET (order
+    scatters the faces, and most lie away from any highlight)."""
     for i in range(lo, hi):
         f = order[i]
         if not may[i - lo]:
-            out[f] = False
-            state[f] = MODEL_QUIET
             continue
         mask, bound, quadratic = cone_bound(
             cones[0, i], cones[1, i], cones[2, i], cones[3, i], cones[4, i], cones[5, i],
@@ -357,9 +354,6 @@ def _first_faces(lo, hi, may, cones, order, positions, unit_normals, faces, face
                 face_material[f], mask, quadratic, light_kind, light_vector, shininess,
                 two_sided, scale, eye, q, model, f, work)
             state[f] = MODEL_QUADRATIC if quadratic else MODEL_NONE
-        else:
-            out[f] = False
-            state[f] = MODEL_QUIET
 
 
 @njit_inline
@@ -384,15 +378,17 @@ def _count_true(flags):
 @njit
 def _first_arrays(n_faces, n_lights):
     """The first pass's outputs: request (F,) bool, model (F, model_width) (rows written only
-    for the faces the bound leaves: untouched pages cost nothing) and state (F,) int8."""
+    for the faces the bound leaves: untouched pages cost nothing) and state (F,) int8, every
+    face's starting False and MODEL_QUIET (the first pass writes only the faces it
+    estimates)."""
     return (np.zeros(n_faces, np.bool_), np.empty((n_faces, model_width(n_lights))),
-            np.zeros(n_faces, np.int8))
+            np.full(n_faces, MODEL_QUIET, np.int8))
 
 
 @njit_parallel
-def _first_requests(cones, order, clusters, positions, unit_normals, faces, face_material,
-                    light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
-                    stride):
+def _first_requests(cones, order, clusters, cluster_material, positions, unit_normals, faces,
+                    face_material, light_kind, light_vector, shininess, two_sided, scale,
+                    cos_thr, eye, q, stride):
     """(request, model, state, requests made): _first_range over every input face, in
     parallel chunks (one call per chunk: passing the arrays per face would count references
     on every call)."""
@@ -406,19 +402,21 @@ def _first_requests(cones, order, clusters, positions, unit_normals, faces, face
             continue
         start = c * REQUEST_CHUNK
         _first_range(start, min(start + REQUEST_CHUNK, n), cones, order, clusters,
-                     positions, unit_normals, faces, face_material, light_kind, light_vector,
-                     shininess, two_sided, scale, cos_thr, eye, q, out, model, state)
+                     cluster_material, positions, unit_normals, faces, face_material,
+                     light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q,
+                     out, model, state)
     return out, model, state, _count_true(out)
 
 
 @njit
-def _first_serial(cones, order, clusters, positions, unit_normals, faces, face_material,
-                  light_kind, light_vector, shininess, two_sided, scale, cos_thr, eye, q):
+def _first_serial(cones, order, clusters, cluster_material, positions, unit_normals, faces,
+                  face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
+                  eye, q):
     """_first_requests on this thread."""
     out, model, state = _first_arrays(faces.shape[0], light_kind.shape[0])
-    _first_range(0, faces.shape[0], cones, order, clusters, positions, unit_normals, faces,
-                 face_material, light_kind, light_vector, shininess, two_sided, scale, cos_thr,
-                 eye, q, out, model, state)
+    _first_range(0, faces.shape[0], cones, order, clusters, cluster_material, positions,
+                 unit_normals, faces, face_material, light_kind, light_vector, shininess,
+                 two_sided, scale, cos_thr, eye, q, out, model, state)
     return out, model, state, _count_true(out)
 
 
@@ -1085,8 +1083,10 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
     threads = np.int64(numba.get_num_threads())
     t_first = t_refined = time.perf_counter()
     if max_depth > 0 and len(kind):
-        args = (cones, order, clusters, positions, unit, faces, face_material, kind, vector,
-                shininess, two_sided, scale, cos_thr, eye, q)
+        cluster_material = _cached_cluster_materials(tables, source_materials[1], order,
+                                                     face_material, len(clusters))
+        args = (cones, order, clusters, cluster_material, positions, unit, faces,
+                face_material, kind, vector, shininess, two_sided, scale, cos_thr, eye, q)
         if n_f0 >= PARALLEL_MIN_FACES:
             first_request, first_model, first_state, requested = _first_requests(*args,
                                                                                  threads)
@@ -1115,6 +1115,35 @@ def split_refine(positions, normals, vertex_material, faces, face_material, mate
                  split_decisions=int(decided), split_inherited=int(inherited))
     stats["split_phases_ms"] = _phases_ms(t_start, t_first, t_refined, t_end, ticks)
     return SplitResult(all_p, all_n, all_m, out_faces, parent, cls, depth, stats)
+
+
+def _cached_cluster_materials(tables, source, order, face_material, n_clusters):
+    """cluster_materials for this split, kept on the tables for the face_material array given
+    (source; its clusters are the tables' own) so later frames skip the O(F) gather."""
+    kept = getattr(tables, "cluster_material", None)
+    if (kept is not None and kept[0] is source and kept[1] is order
+            and len(kept[2]) == n_clusters):
+        return kept[2]
+    out = cluster_materials(order, face_material, n_clusters)
+    if isinstance(tables, RefineTables) and order is tables.clusters[0]:
+        tables.cluster_material = (source, order, out)
+    return out
+
+
+@njit
+def cluster_materials(order, face_material, n_clusters):
+    """(n_clusters,) int32: the material of the faces order[c * CLUSTER:(c + 1) * CLUSTER] where
+    they all have one, else -1."""
+    out = np.empty(n_clusters, np.int32)
+    n = order.shape[0]
+    for c in range(n_clusters):
+        first = c * CLUSTER
+        m = face_material[order[first]] if first < n else -1
+        for i in range(first + 1, min(first + CLUSTER, n)):
+            if face_material[order[i]] != m:
+                m = -1
+        out[c] = m
+    return out
 
 
 def _phases_ms(t_start, t_first, t_refined, t_end, ticks):
