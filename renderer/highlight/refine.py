@@ -1125,7 +1125,8 @@ def _cached_cluster_materials(tables, source, order, face_material, n_clusters):
             and len(kept[2]) == n_clusters):
         return kept[2]
     out = cluster_materials(order, face_material, n_clusters)
-    if isinstance(tables, RefineTables) and order is tables.clusters[0]:
+    if (isinstance(tables, RefineTables) and tables.clusters is not None
+            and order is tables.clusters[0]):
         tables.cluster_material = (source, order, out)
     return out
 
