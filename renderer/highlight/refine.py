@@ -1153,10 +1153,11 @@ def _phases_ms(t_start, t_first, t_refined, t_end, ticks):
     wall time; None where the CPU has no cycle counter) and glue (the checks and conversions
     around the kernels)."""
     refine_ms = (t_end - t_refined) * 1e3
-    total = int(ticks.sum())
+    counts = ticks.tolist()  # (Python ints: each numpy scalar operation costs more)
+    total = sum(counts)
     out = {"first_pass": (t_refined - t_first) * 1e3}
-    for i, name in enumerate(PHASES):
-        out[name] = (refine_ms * int(ticks[i]) / total if total > 0 else
+    for name, count in zip(PHASES, counts):
+        out[name] = (refine_ms * count / total if total > 0 else
                      (0.0 if refine_ms == 0.0 else None))
     out["glue"] = (t_first - t_start) * 1e3
     return out
