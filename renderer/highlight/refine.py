@@ -306,8 +306,9 @@ def _first_range(lo, hi, cones, order, clusters, cluster_material, positions, un
     from its cone (built at load): the bound first, the estimate only where the bound exceeds
     q (state[f]: refine_error's MODEL_* for its pieces, model[f] its quadratic model). A
     cluster of faces whose common cone the range bound rejects (for their common material,
-    cluster_material[c]; -1 where they have several) skips the faces' own tests; in the others, refine_bound.may_hold's vectorised range test
-    picks the faces cone_bound must see (most of a cluster near a highlight lies outside it)."""
+    cluster_material[c]; -1 where they have several) skips the faces' own tests; in the
+    others, refine_bound.may_hold's vectorised range test picks the faces cone_bound must see
+    (most of a cluster near a highlight lies outside it)."""
     may = np.empty(CLUSTER, np.bool_)
     work = np.empty(estimate_work(light_kind.shape[0]))
     for c in range(lo // CLUSTER, (hi + CLUSTER - 1) // CLUSTER):
