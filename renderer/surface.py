@@ -32,6 +32,10 @@ def split_surface(plan, world, arrays, eye, settings):
                  else settings.max_depth)
         result = highlight.split_refine(*args, settings.q, depth,
                                         tables=world.edges if every else None)
+    if every and result.stats["vertices_added"] == 0 and len(result.faces) == len(faces):
+        # Nothing was split: the faces are the input's, in order (each its own parent), so the
+        # world renders as it is, with no arrays rebuilt.
+        return world, result
     if not every:
         # Reattach the faces that were not classified, as unsplit pieces of themselves.
         chosen_index = np.flatnonzero(chosen).astype(np.int32)

@@ -561,6 +561,37 @@ def test_no_specular_or_depth_zero_never_splits():
         assert all(phases[name] == 0.0 for name in rf.PHASES)
 
 
+def test_a_split_that_adds_no_vertex_is_its_input_and_the_world_renders_as_it_is(tmp_path):
+    # surface.split_surface returns the world itself when the split added no vertex and kept
+    # the face count: that must mean the input faces, in order, each its own parent.
+    import gouraud
+    from gouraud.plan import plan_effects
+    from gouraud.surface import split_surface
+    from gouraud.world import frame_camera, load_world, scene_arrays
+    from scenes.generate_meshes import icosphere as icosphere_file, write_obj
+
+    p, f = icosphere(2)
+    args = (p, p, np.zeros(len(p), np.int32), f, np.zeros(len(f), np.int32))
+    eye = np.array([0.0, 0.0, 4.0])
+    for mats, light, q, depth in ((material(100.0), (0.0, 0.0, 1.0), 0.02, 4),   # lit from behind
+                                  (material(100.0), (0.0, 0.0, -1.0), 2.0, 4),   # q above ks
+                                  (material(100.0), (0.0, 0.0, -1.0), 0.02, 0)):
+        r = rf.split_refine(*args, mats, lights_of([("directional", light)]), eye, q, depth)
+        assert r.stats["vertices_added"] == 0 and len(r.faces) == len(f)
+        assert np.array_equal(r.faces, f) and np.array_equal(r.face_parent, np.arange(len(f)))
+        assert not r.face_class.any() and not r.face_depth.any()
+    path = str(tmp_path / "ico.obj")
+    write_obj(path, *icosphere_file(2), "icosphere")
+    for q, split in ((0.002, True), (10.0, False)):
+        scene = gouraud.with_overrides(gouraud.scene_for_mesh(path), shading="adaptive", q=q)
+        world = load_world(scene, [])
+        plan = plan_effects(scene)
+        eye = np.asarray(frame_camera(scene, world).eye, np.float64)
+        split_world, result = split_surface(plan, world, scene_arrays(scene, plan.active_lights),
+                                            eye, scene.render)
+        assert (split_world is world) is not split, (q, result.stats["vertices_added"])
+
+
 def test_split_phases_account_for_the_split_time():
     import platform
     import time
