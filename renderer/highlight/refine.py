@@ -1122,8 +1122,7 @@ def _cached_cluster_materials(tables, source, order, face_material, n_clusters):
     """cluster_materials for this split, kept on the tables for the face_material array given
     (source; its clusters are the tables' own) so later frames skip the O(F) gather."""
     kept = getattr(tables, "cluster_material", None)
-    if (kept is not None and kept[0] is source and kept[1] is order
-            and len(kept[2]) == n_clusters):
+    if kept is not None and kept[0] is source and kept[1] is order:
         return kept[2]
     out = cluster_materials(order, face_material, n_clusters)
     if (isinstance(tables, RefineTables) and tables.clusters is not None
