@@ -175,8 +175,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
         # Say so when kernels compile rather than load from the cache (their first use).
         with api.on_first_compile(_say(_compile_notice([scene.render.shading],
                                                        scene.render.outputs))):
-            compile_ms = api.warm_up(scene)
-            result = api.render(scene, out=frame())
+            result, compile_ms = api.render_warm(scene, out=frame)
         if explain:
             click.echo(api.explain(result), err=True)
         with api.all_or_nothing():  # a failed write changes none of the outputs

@@ -29,14 +29,24 @@ def check_outputs(image_path, stats_path=None, *extra_images):
             raise UserError(f"{stats_path}: folder {folder} is not writable")
 
 
-def warm_up(scene, shadings=None):
+def warm_up(scene, shadings=None, world=None):
     """Compile or load from the cache every kernel rendering and writing `scene` will call (the
     pipeline's and the image encoder's), so the stage timings hold none of it; in each of
-    `shadings` (None: the scene's own). Returns ms."""
+    `shadings` (None: the scene's own); world: the WorldMesh it draws, if known (only its
+    paths, warmup.warm_up). Returns ms."""
     t = time.perf_counter()
-    warm_up_pipeline(scene, shadings)
+    warm_up_pipeline(scene, shadings, world)
     warm_up_encoder()
     return (time.perf_counter() - t) * 1e3
+
+
+def render_warm(scene, out=None):
+    """(RenderResult, ms): render(scene, out=out) with the kernels for the world it loads
+    compiled or loaded from the cache first (warm_up for that world: the paths it takes only),
+    outside the stage timings; ms is that warm-up's time."""
+    spent = []
+    result = render(scene, out=out, loaded=lambda world: spent.append(warm_up(scene, world=world)))
+    return result, spent[0]
 
 
 def touched_frame(width, height):

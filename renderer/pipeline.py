@@ -35,18 +35,27 @@ def _scene_tables(scene):
     return plan, scene_arrays(scene, plan.active_lights)
 
 
-def render(scene, world=None, keep_visibility=False, out=None, meshes=None):
+def render(scene, world=None, keep_visibility=False, out=None, meshes=None, loaded=None):
     """RenderResult for a validated Scene. `world` may be passed in to skip loading; meshes:
     {object mesh name: (MeshData, LoadReport)} given in code instead of read from files;
     keep_visibility=True also returns the frame's VisBuffer as extras["vis"] (made anyway when
     an output needs it); out: a (H, W, 3) float32 frame buffer to render into and return as
-    the image (reused across frames, as a GL framebuffer is)."""
+    the image (reused across frames, as a GL framebuffer is), or a callable giving one or None
+    once the world is loaded (api.touched_frame's: its pages are touched meanwhile); loaded:
+    called with the world once it is loaded, before the stages that draw it (api.render_warm
+    warms up the kernels there), its time in no stage timing and not in the total."""
     t_start = time.perf_counter()
     timings = {"split": 0.0}  # reported for every mode, 0 where nothing is split
     warnings = []
     width, height, settings = scene.width, scene.height, scene.render
     with _stage(timings, "load"):
         source = load_world(scene, warnings, meshes) if world is None else world
+    if loaded is not None:
+        t_loaded = time.perf_counter()
+        loaded(source)
+        t_start += time.perf_counter() - t_loaded
+    if callable(out):
+        out = out()
     with _stage(timings, "prepare"):
         camera = frame_camera(scene, source)
         plan, arrays = _scene_tables(scene)

@@ -11,6 +11,8 @@ from dataclasses import replace
 import numpy as np
 
 from .geometry.mesh import part_labels
+from .kernels.raster import SETUP_CHUNK
+from .kernels.tiles import vertex_path
 from .modes import MODES, ROWS, SPLIT_ADAPTIVE, SPLIT_NONE, split_free
 from .pipeline import render
 from .types import Camera, WorldMesh
@@ -34,12 +36,15 @@ def grid_world(n):
                      np.zeros(len(positions), np.int32), np.zeros(len(faces), np.int32))
 
 
-def warm_up(scene, shadings=None):
+def warm_up(scene, shadings=None, world=None):
     """Compile (or load from Numba's cache) every kernel `render(scene)` will call, in the
     scene's shading or in each of `shadings`: on a one-triangle scene and on a grid large enough
     for the parallel and dense-mesh paths, with the same dtypes; and the split kernels of each
     mode's own split method, if any. Where those split kernels must compile, a child process
-    compiles them meanwhile (split_compiles_aside). Returns the time it took in ms."""
+    compiles them meanwhile (split_compiles_aside). world: the WorldMesh the render will draw,
+    if known: a mode without a split then warms up only the paths that world takes at the
+    scene's size (warm_up_cases), and a render that takes another compiles it on the way.
+    Returns the time it took in ms."""
     from .io.scene import with_overrides
 
     t = time.perf_counter()
@@ -58,28 +63,48 @@ def warm_up(scene, shadings=None):
         raise
     _wait(children)
     for shading in shadings:
-        _warm_up_mode(with_overrides(scene, shading=shading))
+        _warm_up_mode(with_overrides(scene, shading=shading), world)
     return (time.perf_counter() - t) * 1e3
 
 
-def _warm_up_mode(scene):
-    mode = MODES[scene.render.shading]
+def warm_up_cases(world=None, width=None, height=None):
+    """[(WorldMesh, (width, height))]: the warm-up renders. Without a world, all three: one
+    triangle (the one-thread per-triangle kernels), and a grid past one setup chunk (their
+    parallel variants) at a size where it takes the vertex path and at one where it takes
+    attribute planes. For a world drawn at width x height, only the one with its size class
+    and pixel path: each path a render never takes costs a cold start seconds."""
     small = WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
                       np.array([[0.0, 0.0, 1.0]] * 3), np.array([[0, 1, 2]], np.int32),
                       np.zeros(3, np.int32), np.zeros(1, np.int32))
-    facing = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
     grid = grid_world(WARM_UP_GRID)
-    # The grid at 8 x 8 is dense (vertex path), at 256 x 192 not (per-triangle planes).
-    for world, (width, height) in ((small, (8, 8)), (grid, (8, 8)), (grid, (256, 192))):
+    # Sizes at which each, wholly in view, takes the vertex path or attribute planes.
+    small_vertices, small_planes = (small, (2, 2)), (small, (8, 8))
+    grid_vertices, grid_planes = (grid, (8, 8)), (grid, (256, 192))
+    if world is None:
+        return [small_planes, grid_vertices, grid_planes]
+    large = max(len(world.faces), len(world.positions)) > SETUP_CHUNK
+    if vertex_path(len(world.faces), width, height):
+        return [grid_vertices if large else small_vertices]
+    return [grid_planes if large else small_planes]
+
+
+def _warm_up_mode(scene, world=None):
+    """Warm-up renders of scene's mode (warm_up_cases; for world only if the mode has no split:
+    a split changes the mesh the later stages see), then its split kernels."""
+    mode = MODES[scene.render.shading]
+    facing = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
+    known = None if mode.uses_split_kernels else world
+    for mesh, (width, height) in warm_up_cases(known, scene.width, scene.height):
         if mode.edge_table:
-            world = with_edge_table(world)
-        render(replace(scene, width=width, height=height, camera=facing), world=world)
+            mesh = with_edge_table(mesh)
+        render(replace(scene, width=width, height=height, camera=facing), world=mesh)
     if mode.uses_split_kernels:
         from .highlight import warm_up_splits
 
         warm_up_splits(mode.split_kernels)
-    # Loading a closed mesh finds its parts with the loader's one kernel.
-    part_labels(np.zeros(1, np.int32), np.zeros(1, np.int32), np.int64(1))
+    if world is None:
+        # Loading a closed mesh finds its parts with the loader's one kernel.
+        part_labels(np.zeros(1, np.int32), np.zeros(1, np.int32), np.int64(1))
 
 
 def _cores():

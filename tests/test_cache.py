@@ -113,3 +113,58 @@ def test_a_mode_compiles_only_its_own_pixel_pass(shading, shade):
     compiled, reached = result.stdout.splitlines()
     assert compiled in ("[]", f"['{shade}']")  # [] when the cache already held it
     assert reached == f"['{shade}']"
+
+
+KNOWN_WORLD_CHECK = """
+import sys
+from dataclasses import replace
+
+import numba
+from gouraud import pipeline, warmup
+from gouraud.io.scene import load_scene, with_overrides
+from gouraud.types import Camera
+from gouraud.warmup import grid_world
+
+shading, n, width, height = sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+world = grid_world(n)
+# The grid wholly in view, so the frame's triangles are the world's faces.
+camera = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
+scene = replace(with_overrides(load_scene(sys.argv[1]), shading=shading, width=width,
+                              height=height), camera=camera)
+warmup.warm_up(scene, world=world)
+
+
+def dispatchers():
+    found = {}
+    for name, module in list(sys.modules.items()):
+        if name.startswith("gouraud"):
+            for value in vars(module).values():
+                if isinstance(value, numba.core.dispatcher.Dispatcher):
+                    found[value] = len(value.overloads)
+    return found
+
+
+before = dispatchers()
+pipeline.render(scene, world=world)
+after = dispatchers()
+print(sorted(d.py_func.__qualname__ for d, k in after.items() if k > before.get(d, 0)))
+"""
+
+
+@pytest.mark.parametrize("shading", ["gouraud", "phong", "flat"])
+@pytest.mark.parametrize("n, width, height", [
+    (10, 320, 240),  # 200 faces (one setup chunk), attribute planes
+    (10, 8, 8),      # the vertex path
+    (80, 320, 240),  # 12,800 faces: the parallel per-triangle kernels, attribute planes
+    (80, 32, 24),    # the vertex path
+])
+def test_warm_up_for_a_known_world_reaches_what_its_render_uses(shading, n, width, height):
+    # In a process of its own, so nothing an earlier case compiled or loaded hides a kernel
+    # this case's warm-up missed: a render after warm_up(world=...) compiles and loads nothing
+    # (a kernel first compiled or loaded there adds an overload to its dispatcher).
+    result = subprocess.run([sys.executable, "-c", KNOWN_WORLD_CHECK,
+                             os.path.join(SCENES, "lowpoly_sphere.toml"), shading, str(n),
+                             str(width), str(height)], capture_output=True, text=True,
+                            timeout=900)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"

@@ -216,6 +216,12 @@ def scratch_views(floats, ints):
 # denser meshes the pixels read their face's vertices instead (the *_VERTICES kernels).
 PIXELS_PER_TRIANGLE_FOR_PLANES = 5
 
+
+def vertex_path(n_triangles, width, height):
+    """Whether a frame of n_triangles (after culling and clipping) at width x height shades from
+    the faces' vertices rather than from attribute planes."""
+    return n_triangles * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
+
 @njit_parallel
 def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
@@ -470,7 +476,7 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
     try:
         mat = with_specular_cutoffs(materials, lights)
-        dense = len(tris.face) * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
+        dense = vertex_path(len(tris.face), width, height)
         shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
         stream = out.nbytes >= STREAM_BYTES
         floats, ints = pixel_scratch()
