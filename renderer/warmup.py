@@ -1,7 +1,8 @@
 """Compile (or load from Numba's cache) the kernels a render will call, before it is timed.
 
 Run as `python -m gouraud.warmup --splits METHOD[,METHOD]`: compile those split methods' kernels
-into Numba's disk cache (the child process of split_compiles_aside)."""
+into Numba's disk cache (the child process of split_compiles_aside); as `python -m gouraud.warmup
+--tile-pass MODE vertices|planes`, that mode's tile kernel (the child of tile_pass_aside)."""
 import os
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import numpy as np
 
 from .geometry.mesh import part_labels
 from .kernels.raster import SETUP_CHUNK
-from .kernels.tiles import vertex_path
+from .kernels.tiles import tile_kernels_after, vertex_path
 from .modes import MODES, ROWS, SPLIT_ADAPTIVE, SPLIT_NONE, split_free
 from .pipeline import render
 from .types import Camera, WorldMesh
@@ -21,6 +22,8 @@ from .world import with_edge_table
 # A grid past every kernel's one-chunk threshold (4,096 faces and vertices), so the warm-up
 # also reaches the parallel variants a large mesh uses (and the dense-mesh pixel path).
 WARM_UP_GRID = 70
+# The warm-up renders' camera: the one-triangle mesh and the grid wholly in view.
+FACING = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
 
 
 def grid_world(n):
@@ -43,8 +46,9 @@ def warm_up(scene, shadings=None, world=None):
     mode's own split method, if any. Where those split kernels must compile, a child process
     compiles them meanwhile (split_compiles_aside). world: the WorldMesh the render will draw,
     if known: a mode without a split then warms up only the paths that world takes at the
-    scene's size (warm_up_cases), and a render that takes another compiles it on the way.
-    Returns the time it took in ms."""
+    scene's size (warm_up_cases; a render that takes another compiles it on the way), and a
+    child process compiles its tile kernel meanwhile (tile_pass_aside). Returns the time it
+    took in ms."""
     from .io.scene import with_overrides
 
     t = time.perf_counter()
@@ -63,7 +67,14 @@ def warm_up(scene, shadings=None, world=None):
         raise
     _wait(children)
     for shading in shadings:
-        _warm_up_mode(with_overrides(scene, shading=shading), world)
+        mode_scene = with_overrides(scene, shading=shading)
+        cases = _cases_for(mode_scene, world)
+        child = tile_pass_aside(mode_scene, cases)
+        try:
+            with tile_kernels_after(lambda: _wait(child)):
+                _warm_up_mode(mode_scene, cases)
+        finally:
+            _end(child)  # (done by then, unless interrupted)
     return (time.perf_counter() - t) * 1e3
 
 
@@ -88,23 +99,98 @@ def warm_up_cases(world=None, width=None, height=None):
     return [grid_planes if large else small_planes]
 
 
-def _warm_up_mode(scene, world=None):
-    """Warm-up renders of scene's mode (warm_up_cases; for world only if the mode has no split:
-    a split changes the mesh the later stages see), then its split kernels."""
+def _cases_for(scene, world):
+    """warm_up_cases for scene's mode: for world only if the mode has no split (a split changes
+    the mesh the later stages see)."""
+    known = None if MODES[scene.render.shading].uses_split_kernels else world
+    return warm_up_cases(known, scene.width, scene.height)
+
+
+def _warm_up_mode(scene, cases=None):
+    """The warm-up renders `cases` (default: all, warm_up_cases) in scene's mode, then its split
+    kernels; with all cases, the mesh loader's kernel too."""
     mode = MODES[scene.render.shading]
-    facing = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
-    known = None if mode.uses_split_kernels else world
-    for mesh, (width, height) in warm_up_cases(known, scene.width, scene.height):
+    every = cases is None
+    for mesh, (width, height) in warm_up_cases() if every else cases:
         if mode.edge_table:
             mesh = with_edge_table(mesh)
-        render(replace(scene, width=width, height=height, camera=facing), world=mesh)
+        render(replace(scene, width=width, height=height, camera=FACING), world=mesh)
     if mode.uses_split_kernels:
         from .highlight import warm_up_splits
 
         warm_up_splits(mode.split_kernels)
-    if world is None:
+    if every:
         # Loading a closed mesh finds its parts with the loader's one kernel.
         part_labels(np.zeros(1, np.int32), np.zeros(1, np.int32), np.int64(1))
+
+
+def _tile_kernel_cached(mode, vertices):
+    """Whether Numba's disk cache holds the tile kernel a pixel pass (MODE_*) on the vertex
+    path or from planes calls (tiles.tile_kernel), for the current source: an index entry
+    naming its shade function, where it takes one. True where it cannot tell."""
+    from .kernels import tiles
+
+    kernel = tiles.tile_kernel(mode, vertices)
+    index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+    if not hasattr(index, "_load_index"):
+        return True
+    try:
+        keys = index._load_index()
+    except Exception:  # (an unreadable index: Numba recompiles, and so may this process)
+        return True
+    if kernel is not tiles._tiles:
+        return bool(keys)
+    # _tiles has a specialisation per shade function, each a type named after it in the key.
+    shade = tiles.SHADE[mode].py_func.__name__
+    return any(shade in str(key) for key in keys)
+
+
+def tile_pass_aside(scene, cases):
+    """[a child process compiling into Numba's disk cache the tile kernel that the warm-up
+    render `cases` (one case) calls in scene's mode], or [] if it is cached, if the mode has
+    a split (whose child may hold the other core), on one core or under NUMBA_DISABLE_JIT.
+    The child reaches that kernel with no per-triangle kernel (_compile_tile_pass) while this
+    process compiles those, and waits for the child just before its own tile pass
+    (tiles.tile_kernels_after): the tile kernel is about half of a cold single render."""
+    import numba
+
+    mode = MODES[scene.render.shading]
+    if numba.config.DISABLE_JIT or mode.uses_split_kernels or len(cases) != 1 or _cores() < 2:
+        return []
+    mesh, (width, height) = cases[0]
+    vertices = vertex_path(len(mesh.faces), width, height)
+    if _tile_kernel_cached(mode.pixel_kernel, vertices):
+        return []
+    return [subprocess.Popen([sys.executable, "-m", "gouraud.warmup", "--tile-pass",
+                              scene.render.shading, "vertices" if vertices else "planes"],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)]
+
+
+def _compile_tile_pass(shading, vertices):
+    """Call the tile pass of mode `shading` on the vertex path or from planes as a render
+    would, with the same argument types, reaching no per-triangle kernel but vertex lighting
+    and the planes' (of one triangle): one raster triangle made here, binned in no tile (so the
+    tile kernel writes the background only)."""
+    from .kernels.raster import TILE, Triangles
+    from .pipeline import _scene_tables
+    from .surface import light_surface, shade_pixels
+    from .types import Light, RenderSettings, Scene, SceneObject
+
+    mesh = warm_up_cases()[0][0]
+    width, height = (2, 2) if vertices else (8, 8)
+    scene = Scene("<tile pass>", width, height, camera=FACING,
+                  lights=(Light("directional", (0.0, 0.0, -1.0)),),
+                  objects=(SceneObject("<tile pass>"),), render=RenderSettings(shading=shading))
+    plan, arrays = _scene_tables(scene)
+    eye = np.asarray(FACING.eye, np.float64)
+    lighting = light_surface(plan, mesh, arrays, eye, scene.render)
+    tris = Triangles(np.zeros((1, 3), np.int32), np.zeros((1, 3), np.int32), np.zeros((1, 3)),
+                     np.zeros((1, 3, 3)), np.zeros((1, 4), np.int32), np.zeros(1, np.uint8),
+                     np.zeros(1, np.int32), np.full(1, -1, np.int32), np.zeros((0, 3, 3)))
+    n_tiles = -(-width // TILE) * -(-height // TILE)
+    bins = (np.zeros(n_tiles + 1, np.int64), np.zeros(0, np.int32))
+    shade_pixels(plan, scene, tris, bins, mesh, lighting, arrays, eye)
 
 
 def _cores():
@@ -170,8 +256,14 @@ def _end(children):
 def _main(argv):
     from .highlight import warm_up_splits
 
+    if len(argv) == 3 and argv[0] == "--tile-pass":
+        if argv[1] not in MODES or argv[2] not in ("vertices", "planes"):
+            raise SystemExit(f"--tile-pass: unknown mode or path {argv[1:]}")
+        _compile_tile_pass(argv[1], argv[2] == "vertices")
+        return
     if len(argv) != 2 or argv[0] != "--splits":
-        raise SystemExit("usage: python -m gouraud.warmup --splits METHOD[,METHOD]")
+        raise SystemExit("usage: python -m gouraud.warmup --splits METHOD[,METHOD] | "
+                         "--tile-pass MODE vertices|planes")
     methods = argv[1].split(",")
     for method in methods:
         if method not in {m.split_kernels for m in ROWS} - {SPLIT_NONE}:

@@ -137,3 +137,94 @@ def test_the_cache_probe_sees_an_empty_cache(tmp_path):
                            env=env, capture_output=True, text=True, timeout=300)
     assert probe.returncode == 0, probe.stderr
     assert probe.stdout.split() == ["False", "False"]
+
+
+# ---------------------------------------------------------------------------------------------
+# The tile pass compiled aside (a single render of a mode without a split)
+# ---------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("shading, vertices", [
+    ("gouraud", False), ("gouraud", True), ("phong", False), ("phong", True), ("flat", False)])
+def test_the_tile_pass_compiled_aside_is_the_one_a_render_calls(shading, vertices):
+    # The child's synthetic tile pass must reach the very specialisation a render calls (the
+    # same argument types), or the parent finds nothing in the cache and compiles it anyway.
+    from dataclasses import replace
+
+    from gouraud import pipeline
+    from gouraud.io.scene import load_scene
+    from gouraud.kernels import tiles
+    from tests.conftest import SCENES
+
+    scene = load_scene(os.path.join(SCENES, "lowpoly_sphere.toml"))
+    scene = replace(scene, render=replace(scene.render, shading=shading))
+    mesh, (width, height) = warmup.warm_up_cases()[1 if vertices else 2]
+    assert warmup.vertex_path(len(mesh.faces), width, height) == vertices
+    pipeline.render(replace(scene, width=width, height=height, camera=warmup.FACING),
+                    world=mesh)
+    kernel = tiles.tile_kernel(MODES[shading].pixel_kernel, vertices)
+    before = list(kernel.signatures)
+    warmup._compile_tile_pass(shading, vertices)
+    assert kernel.signatures == before
+
+
+def test_one_child_compiles_an_uncached_tile_pass_of_a_single_render(monkeypatch, recorder):
+    monkeypatch.setattr(warmup, "_tile_kernel_cached", lambda mode, vertices: False)
+    monkeypatch.setattr(warmup, "_cores", lambda: 2)
+    from gouraud.io.scene import load_scene
+    from tests.conftest import SCENES
+
+    scene = load_scene(os.path.join(SCENES, "lowpoly_sphere.toml"))
+    planes = [warmup.warm_up_cases()[2]]
+    vertices = [warmup.warm_up_cases()[1]]
+    warmup._wait(warmup.tile_pass_aside(scene, planes))
+    warmup._wait(warmup.tile_pass_aside(scene, vertices))
+    assert [argv[1:] for argv in recorder.argv] == [
+        ["-m", "gouraud.warmup", "--tile-pass", scene.render.shading, "planes"],
+        ["-m", "gouraud.warmup", "--tile-pass", scene.render.shading, "vertices"]]
+    recorder.argv.clear()
+    # None for every case at once (warm_up without a world), a mode with a split, one core,
+    # or a cached kernel.
+    from gouraud.io.scene import with_overrides
+
+    assert warmup.tile_pass_aside(scene, warmup.warm_up_cases()) == []
+    assert warmup.tile_pass_aside(with_overrides(scene, shading="adaptive"), planes) == []
+    monkeypatch.setattr(warmup, "_cores", lambda: 1)
+    assert warmup.tile_pass_aside(scene, planes) == []
+    monkeypatch.setattr(warmup, "_cores", lambda: 2)
+    monkeypatch.setattr(warmup, "_tile_kernel_cached", lambda mode, vertices: True)
+    assert warmup.tile_pass_aside(scene, planes) == []
+    assert recorder.argv == []
+
+
+def test_the_next_tile_pass_waits_once_before_its_kernel():
+    from gouraud import pipeline
+    from gouraud.io.scene import load_scene, with_overrides
+    from gouraud.kernels import tiles
+    from tests.conftest import SCENES
+
+    scene = with_overrides(load_scene(os.path.join(SCENES, "lowpoly_sphere.toml")), width=32,
+                           height=24)
+    waits = []
+    with tiles.tile_kernels_after(lambda: waits.append(1)):
+        pipeline.render(scene)
+        pipeline.render(scene)
+    pipeline.render(scene)
+    assert waits == [1]
+
+
+def test_a_cold_render_loads_the_tile_pass_the_child_compiled(tmp_path):
+    # End to end on an empty cache: the child compiles the tile kernel into the cache and the
+    # command loads it from there (Numba's cache log: "data saved" by the child only).
+    from tests.conftest import SCENES
+
+    if warmup._cores() < 2:
+        pytest.skip("one core: nothing is compiled aside")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), NUMBA_DEBUG_CACHE="1")
+    run = subprocess.run([sys.executable, "-m", "gouraud_cli.main", "render",
+                          os.path.join(SCENES, "lowpoly_sphere.toml"), "--shading", "gouraud",
+                          "--width", "64", "--height", "48", "-o", str(tmp_path / "a.png")],
+                         env=env, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr
+    lines = [line for line in run.stdout.splitlines() if "_tiles_colour_planes" in line]
+    assert any("data loaded" in line for line in lines), lines
+    assert not any("data saved" in line for line in lines), lines

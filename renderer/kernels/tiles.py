@@ -5,6 +5,7 @@ The tile's depth and triangle buffers (TILE x TILE) stay in the core's cache, no
 visibility buffer is written or read back unless an output asks for it (raster.rasterize), and
 hidden fragments are never shaded (deferred shading per tile).
 """
+import contextlib
 import threading
 from typing import NamedTuple
 
@@ -443,6 +444,26 @@ def _planes_buffer(n, rows):
     return buffer[:need].reshape(n, rows, 3)
 
 
+def tile_kernel(mode, vertices):
+    """The tile kernel render_image calls for pixel pass `mode` (MODE_*) from the faces'
+    vertices (or with no triangle) or from attribute planes: _tiles_colour_planes, or _tiles
+    (given SHADE[mode])."""
+    return _tiles_colour_planes if DIRECT_PLANES and mode == MODE_GOURAUD and not vertices \
+        else _tiles
+
+
+@contextlib.contextmanager
+def tile_kernels_after(wait):
+    """Within the block, this thread's next tile pass calls wait() just before its tile
+    kernel: warmup.warm_up waits there for a child process compiling that kernel into the disk
+    cache, having compiled every kernel before it meanwhile."""
+    _scratch.gate = wait
+    try:
+        yield
+    finally:
+        _scratch.gate = None
+
+
 def render_image(mode, tris, width, height, surface, materials, lights, ambient, eye, terms,
                  background, bins=None, out=None):
     """((H, W, 3) float32 linear RGB, covered pixel count, non-finite pixel count).
@@ -480,7 +501,11 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
         stream = out.nbytes >= STREAM_BYTES
         floats, ints = pixel_scratch()
-        if DIRECT_PLANES and mode == MODE_GOURAUD and planes.shape[0] > 0:
+        gate = getattr(_scratch, "gate", None)
+        if gate is not None:
+            _scratch.gate = None
+            gate()
+        if tile_kernel(mode, planes.shape[0] == 0) is _tiles_colour_planes:
             _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg,
                                  stream, busy, out, covered, bad, floats, ints)
         else:
