@@ -29,11 +29,13 @@ Method of measurement
 - The memory floor, in the same rounds: numpy fill of a reused float32 array of the frame's
   bytes (one thread), and np.empty + fill (the fill plus the first-touch faults); and to_8bit
   (io/image.py, the command line's next step) on the rendered frame.
-- The first frame of a fresh process (--fresh-repeats): what one `gouraud render` pays. Each
-  run is a new Python process that warms the kernels up (on small frames), then renders one
-  empty frame into a new buffer on 2 threads, with numpy's huge-page advice on (the default) or
-  off; the two alternate, run by run. In a loop (above) a new frame reuses memory the process
-  touched before; a fresh process's frame is memory it never touched.
+- The first frame of a fresh process (--fresh-repeats). Each run is a new Python process that
+  warms the kernels up (on small frames), then renders one empty frame on 2 threads: into a
+  new buffer the render allocates, with numpy's huge-page advice on (its default) or off; or,
+  as one `gouraud render` does, into api.touched_frame's buffer, made before the warm-up so a
+  thread of its own touches the pages meanwhile ("waited": how long the render then waited for
+  that thread). The three alternate, run by run. In a loop (above) a new frame reuses memory
+  the process touched before; a fresh process's frame is memory it never touched.
 - Every kernel compiled first (gouraud.warmup); one untimed render per configuration; then
   `repeats` rounds, every configuration once per round in the same order (threads set per
   call), garbage collector off. Medians and quartiles reported. Numba's threads wait passively
@@ -200,74 +202,93 @@ def _find(rows, width, height, threads, frame):
 
 
 FRESH_FRAME = """
-import json, os, resource, sys
+import json, os, resource, sys, time
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 sys.path[:0] = [sys.argv[5], sys.argv[6]]
 import numba
 from bench_frame import empty_scene, set_hugepage_advice, tiny_world
+from gouraud.api import touched_frame
 from gouraud.pipeline import render
 from gouraud.warmup import warm_up
-width, height, huge, threads = (int(v) for v in sys.argv[1:5])
+width, height, frame_kind, threads = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+set_hugepage_advice(frame_kind != "4k")
+# As the command: the frame's pages touched on a thread of their own while the kernels load.
+frame = touched_frame(width, height) if frame_kind == "touched" else (lambda: None)
 warm_up(empty_scene(64, 64, (0.0, 0.0, 0.0)))
 numba.set_num_threads(threads)
 render(empty_scene(64, 64, (0.0, 0.0, 0.0)), world=tiny_world())
-set_hugepage_advice(bool(huge))
+t = time.perf_counter()
+out = frame()
+waited = (time.perf_counter() - t) * 1e3
 faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-result = render(empty_scene(width, height, (0.0, 0.0, 0.0)), world=tiny_world())
+result = render(empty_scene(width, height, (0.0, 0.0, 0.0)), world=tiny_world(), out=out)
 faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
 print(json.dumps(dict(stage_ms={k: result.stats["timings_ms"][k]
-                                for k in ("prepare", "raster", "shade")}, faults=faults)))
+                                for k in ("prepare", "raster", "shade")}, faults=faults,
+                      waited_ms=waited)))
 """
+
+# The first frame of a fresh process: (argument, label): a new frame the render allocates,
+# with numpy's huge-page advice (its default) or without; the command's touched frame.
+FRESH_KINDS = (("huge", "new, huge pages (numpy's default)"), ("4k", "new, 4 KiB pages"),
+               ("touched", "touched while the kernels load (as `gouraud render`)"))
 
 
 def fresh_first_frames(sizes, repeats, threads=2):
-    """[row per (size, pages)]: the first frame of a fresh process (FRESH_FRAME), huge-page
-    advice on and off alternating, `repeats` processes each."""
+    """[row per (size, frame kind)]: the first frame of a fresh process (FRESH_FRAME), the
+    FRESH_KINDS alternating, `repeats` processes each."""
     import subprocess
 
     runs = {}
     for _ in range(repeats):
         for width, height in sizes:
-            for huge in (True, False):
+            for kind, _label in FRESH_KINDS:
                 proc = subprocess.run(
-                    [sys.executable, "-c", FRESH_FRAME, str(width), str(height), str(int(huge)),
+                    [sys.executable, "-c", FRESH_FRAME, str(width), str(height), kind,
                      str(threads), PROJECT, HERE], capture_output=True, text=True, timeout=600)
                 if proc.returncode != 0:
                     raise SystemExit(f"fresh-process frame failed: {proc.stderr.strip()[-500:]}")
-                runs.setdefault((width, height, huge), []).append(json.loads(
+                runs.setdefault((width, height, kind), []).append(json.loads(
                     proc.stdout.strip().splitlines()[-1]))
     rows = []
-    for (width, height, huge), done in runs.items():
-        rows.append(dict(width=width, height=height, threads=threads,
-                         pages="huge (numpy's default)" if huge else "4 KiB",
+    labels = dict(FRESH_KINDS)
+    for (width, height, kind), done in runs.items():
+        rows.append(dict(width=width, height=height, threads=threads, kind=kind,
+                         frame=labels[kind],
                          work_ms=spread([sum(r["stage_ms"].values()) for r in done]),
                          shade_ms=spread([r["stage_ms"]["shade"] for r in done]),
+                         waited_ms=spread([r["waited_ms"] for r in done]),
                          minor_faults=float(np.median([r["faults"] for r in done])),
                          runs=len(done)))
     return rows
 
 
 def fresh_table(rows):
-    lines = ["| size | threads | pages | p + r + s (q1-q3) | shade | minor faults | runs |",
-             "|---|---:|---|---:|---:|---:|---:|"]
+    lines = ["| size | threads | frame | p + r + s (q1-q3) | shade | minor faults | waited for "
+             "the frame | runs |", "|---|---:|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         w = r["work_ms"]
-        lines.append(f"| {r['width']}x{r['height']} | {r['threads']} | {r['pages']} | "
+        lines.append(f"| {r['width']}x{r['height']} | {r['threads']} | {r['frame']} | "
                      f"**{w['median']:.2f}** ({w['q1']:.2f}-{w['q3']:.2f}) | "
-                     f"{r['shade_ms']['median']:.2f} | {r['minor_faults']:.0f} | {r['runs']} |")
+                     f"{r['shade_ms']['median']:.2f} | {r['minor_faults']:.0f} | "
+                     f"{r['waited_ms']['median']:.2f} ms | {r['runs']} |")
     return "\n".join(lines)
 
 
 def targets(result):
     """[(description, met or None, detail)] for readme_block."""
     rows, out = result["renders"], []
+    fresh = {(r["width"], r["height"]): r for r in result.get("fresh") or []
+             if r["kind"] == "touched"}
     for (w, h), limit in TARGET_MS.items():
-        for frame in ("reused", "new"):
-            r = _find(rows, w, h, 2, frame)
+        for frame in ("reused", "new", "touched"):
+            r = fresh.get((w, h)) if frame == "touched" else _find(rows, w, h, 2, frame)
             met = None if r is None else r["work_ms"]["median"] <= limit
             detail = None if r is None else f"median {r['work_ms']['median']:.2f} ms"
-            what = ("a reused frame buffer" if frame == "reused"
-                    else "a new frame, as one `gouraud render`")
+            what = {"reused": "a reused frame buffer",
+                    "new": "a new frame the render allocates (a library call without out)",
+                    "touched": "the first frame of a fresh process, into the frame "
+                               "`gouraud render` has touched while its kernels load"}[frame]
             out.append((f"empty {w}x{h} frame, prepare + raster + shade <= {limit:g} ms on 2 "
                         f"threads, {what}", met, detail))
     for (w, h) in TARGET_MS:
@@ -311,7 +332,7 @@ def table(result):
         lines.append(f"| {w}x{h} | {f['frame_mb']:.1f} | {f['fill_ms']['median']:.2f} ms | "
                      f"{f['new_fill_ms']['median']:.2f} ms |")
     if fresh:
-        lines += ["", "The first frame of a fresh process, as one `gouraud render` (medians of "
+        lines += ["", "The first frame of a fresh process (medians of "
                   f"{fresh[0]['runs']} processes per row, alternating):", "", fresh_table(fresh)]
     return "\n".join(lines)
 

@@ -33,7 +33,10 @@ Method of measurement
 - Reported: median and IQR (q1-q3) of the repeats; ratio = llvmpipe median / ours median
   (target >= 2: ours at least twice as fast); ours per covered pixel and per input triangle
   (ns, total time divided by each); ours 2-thread vs 1-thread speed-up on 3840x2160 phong
-  (target >= 1.8; medians from the two workers, so from one run but two processes).
+  (target >= 1.8): in the 2-thread worker, after its cases, ours alone at 1 and 2 threads
+  alternating render by render (interleaved_speedup; the workers run seconds apart, and this
+  machine's speed drifts by more than the target between them); llvmpipe's from the two
+  workers' rows (its thread count is fixed per process).
 - --cull: every case also with back faces culled on both sides (ours: cull_backfaces "auto",
   which culls these closed, outward meshes seen from outside, recorded as backfaces_culled;
   llvmpipe: GL_CULL_FACE), all configurations interleaved in the same rounds; the report adds
@@ -46,7 +49,8 @@ Method of measurement
 
 Outputs in --out (default benchmarks/results/): peer.jsonl (a header record, then one record
 per case, shading and thread count; ours_stage_ms holds the median of each of our stages over
-the timed repeats, gl_read_ms one read-back) and peer.md (what is printed).
+the timed repeats, gl_read_ms one read-back; then the interleaved speed-up records) and
+peer.md (what is printed).
 """
 import argparse
 import dataclasses
@@ -87,6 +91,7 @@ DEFAULT_OUT = os.path.join(HERE, "results")
 SHADINGS = ("gouraud", "phong")
 TARGET_RATIO = 2.0          # llvmpipe ms / ours ms
 TARGET_THREAD_SPEEDUP = 1.8  # ours, 1 thread / 2 threads, 3840x2160 phong
+SPEEDUP_SIZE = (3840, 2160)
 FOV_Y = 40.0
 SHININESS = 64.0
 # Torus framing: R = 1, r = 0.4, tilted 60 degrees about X towards the camera; at this camera
@@ -332,9 +337,40 @@ def worker(config_name, threads, out_path, color_format, culls=("off",)):
         print(f"  [T={threads}] {i + 1}/{len(cases)} {case.name} {case.width}x{case.height}",
               file=sys.stderr, flush=True)
         records += run_case(case, config["repeats"], peer, world, color_format, culls)
+        if threads > 1 and (case.width, case.height) == SPEEDUP_SIZE:
+            records.append(interleaved_speedup(case, world, config["repeats"], threads))
     info["worker_s"] = round(time.perf_counter() - t, 1)
     peer.release()
     write_text(out_path, "".join(json.dumps(_jsonable(r)) + "\n" for r in records))
+
+
+def interleaved_speedup(case, world, repeats, threads):
+    """A record of ours alone in phong at 1 and `threads` threads, render by render alternately
+    in this process (2 * repeats + 1 rounds): the workers of different thread counts run
+    seconds apart, and this machine's speed drifts more than that between them, so their
+    ratio is not one of times taken side by side. llvmpipe's thread count is fixed once its
+    context exists, so its speed-up stays the workers' ratio."""
+    import numba
+
+    from gouraud.api import set_threads
+    from gouraud.io.scene import with_overrides
+
+    scene = with_overrides(case_scene(case, "phong"), cull_backfaces=CULL_SETTINGS["off"][0])
+    frame = np.empty((scene.height, scene.width, 3), np.float32)
+    times = {1: [], threads: []}
+    before = numba.get_num_threads()
+    try:
+        for _ in range(2 * repeats + 1):
+            for t in times:
+                set_threads(t)
+                timings = render(scene, world=world, out=frame).stats["timings_ms"]
+                times[t].append(timings["total"] - timings["load"])
+    finally:
+        set_threads(before)
+    one, many = _spread(times[1]), _spread(times[threads])
+    return dict(record="speedup", scene=case.name, width=case.width, height=case.height,
+                shading="phong", threads=threads, rounds=2 * repeats + 1, ours_1_ms=one,
+                ours_n_ms=many, speedup=one["median"] / many["median"])
 
 
 def _threading_layer():
@@ -391,7 +427,7 @@ def _ms(s):
     return f"{s['median']:.1f} ({s['q1']:.1f}-{s['q3']:.1f})"
 
 
-def report(head, workers, records):
+def report(head, workers, records, speedups=()):
     """The Markdown report (a string)."""
     m = head["machine"]
     lines = [f"# Ours vs OpenGL on llvmpipe ({head['config']}, {head['date'][:19]}Z)", "",
@@ -430,14 +466,14 @@ def report(head, workers, records):
     lines += _culling_section(records)
     lines += ["", f"Ours 2-thread vs 1-thread speed-up, 3840x2160 phong (target >= "
               f"{TARGET_THREAD_SPEEDUP:g}; llvmpipe's alongside; back faces drawn):", ""]
-    speedups = thread_speedups(records)
-    for name, one, two, s, g in speedups:
-        lines.append(f"- {name}: ours {one['ours_ms']['median']:.1f} -> "
-                     f"{two['ours_ms']['median']:.1f} ms, x{s:.2f} "
-                     f"({'met' if s >= TARGET_THREAD_SPEEDUP else 'not met'}); llvmpipe "
-                     f"{one['gl_ms']['median']:.1f} -> {two['gl_ms']['median']:.1f} ms, "
-                     f"x{g:.2f}")
-    if not speedups:
+    rows = thread_speedups(records, speedups)
+    for name, one, two, s, gl_1, gl_2, g, interleaved in rows:
+        how = ("1 and 2 threads alternating in one process" if interleaved
+               else "the two workers' rows")
+        lines.append(f"- {name}: ours {one:.1f} -> {two:.1f} ms, x{s:.2f} "
+                     f"({'met' if s >= TARGET_THREAD_SPEEDUP else 'not met'}; {how}); "
+                     f"llvmpipe {gl_1:.1f} -> {gl_2:.1f} ms, x{g:.2f} (the workers' rows)")
+    if not rows:
         lines.append("- (needs 3840x2160 phong at 1 and 2 threads)")
 
     psnrs = [r["psnr"] for r in records if r["shading"] == "phong"]
@@ -450,29 +486,38 @@ def report(head, workers, records):
     return "\n".join(lines) + "\n"
 
 
-def thread_speedups(records):
-    """[(scene, 1-thread record, 2-thread record, ours' speed-up, llvmpipe's)] of the 3840x2160
-    phong rows with back faces drawn, measured at both 1 and 2 threads."""
+def thread_speedups(records, speedups=()):
+    """[(scene, ours 1-thread ms, 2-thread ms, speed-up, llvmpipe 1-thread ms, 2-thread ms,
+    speed-up, interleaved)] of the 3840x2160 phong rows with back faces drawn, measured at
+    both 1 and 2 threads. Ours from the 2-thread worker's interleaved measurement
+    (interleaved_speedup) where there is one (interleaved True), else the workers' rows."""
     by = {(r["scene"], r["width"], r["height"], r["shading"], r["threads"]): r for r in records
           if _cull(r) == "off"}
+    side_by_side = {r["scene"]: r for r in speedups
+                    if (r["width"], r["height"]) == SPEEDUP_SIZE and r["threads"] == 2}
     out = []
-    for name in sorted({k[0] for k in by if k[1:4] == (3840, 2160, "phong")}):
-        one, two = (by.get((name, 3840, 2160, "phong", t)) for t in (1, 2))
-        if one and two:
-            out.append((name, one, two, one["ours_ms"]["median"] / two["ours_ms"]["median"],
-                        one["gl_ms"]["median"] / two["gl_ms"]["median"]))
+    for name in sorted({k[0] for k in by if k[1:4] == (*SPEEDUP_SIZE, "phong")}):
+        one, two = (by.get((name, *SPEEDUP_SIZE, "phong", t)) for t in (1, 2))
+        if not (one and two):
+            continue
+        gl_1, gl_2 = one["gl_ms"]["median"], two["gl_ms"]["median"]
+        r = side_by_side.get(name)
+        ours_1, ours_2 = ((r["ours_1_ms"]["median"], r["ours_n_ms"]["median"]) if r else
+                          (one["ours_ms"]["median"], two["ours_ms"]["median"]))
+        out.append((name, ours_1, ours_2, ours_1 / ours_2, gl_1, gl_2, gl_1 / gl_2, r is not None))
     return out
 
 
-def targets(records):
+def targets(records, speedups=()):
     """[(description, met or None, detail)] for readme_block: the ratio and thread targets."""
     met = sum(r["ratio"] >= TARGET_RATIO for r in records)
-    speedups = thread_speedups(records)
+    rows = thread_speedups(records, speedups)
     return [(f"llvmpipe ms / ours ms >= {TARGET_RATIO:g} in every row",
              (met == len(records)) if records else None, f"{met}/{len(records)} rows meet it"),
             (f"ours 2-thread / 1-thread speed-up >= {TARGET_THREAD_SPEEDUP:g} at 3840x2160 phong",
-             all(s >= TARGET_THREAD_SPEEDUP for _, _, _, s, _ in speedups) if speedups else None,
-             ", ".join(f"{name} x{s:.2f}" for name, _, _, s, _ in speedups) or None)]
+             all(row[3] >= TARGET_THREAD_SPEEDUP for row in rows) if rows else None,
+             ", ".join(f"{row[0]} x{row[3]:.2f}" + ("" if row[7] else " (workers' rows)")
+                       for row in rows) or None)]
 
 
 def _cull(record):
@@ -531,7 +576,7 @@ def run(config_name, threads, out_dir, color_format, argv, culls=("off",), readm
     config = CONFIGS[config_name](threads)
     ctx = run_context([os.path.relpath(argv[0], PROJECT)] + list(argv[1:]), list(threads))
     head = header(config, argv, _load_average(), gl_info, color_format)
-    workers, records = [], []
+    workers, records, speedups = [], [], []
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for t in threads:
@@ -550,13 +595,15 @@ def run(config_name, threads, out_dir, color_format, argv, culls=("off",), readm
                 rows = [json.loads(line) for line in fh]
             workers += [r for r in rows if r["record"] == "worker"]
             records += [r for r in rows if r["record"] == "run"]
+            speedups += [r for r in rows if r["record"] == "speedup"]
     head["load_average_after"] = _load_average()
     head["run_s"] = round(time.perf_counter() - t0, 1)
-    text = report(head, workers, records)
+    text = report(head, workers, records, speedups)
     print(text)
     os.makedirs(out_dir, exist_ok=True)
     write_text(os.path.join(out_dir, "peer.jsonl"),
-               "".join(json.dumps(_jsonable(r)) + "\n" for r in [head] + workers + records))
+               "".join(json.dumps(_jsonable(r)) + "\n"
+                       for r in [head] + workers + records + speedups))
     write_text(os.path.join(out_dir, "peer.md"), text)
     print(f"wrote {os.path.join(out_dir, 'peer.jsonl')} and peer.md ({head['run_s']} s)",
           file=sys.stderr)
@@ -565,7 +612,7 @@ def run(config_name, threads, out_dir, color_format, argv, culls=("off",), readm
 
         ctx["duration_s"] = head["run_s"]
         name = "bench_peer" if config_name == "default" else f"bench_peer-{config_name}"
-        write_figures_block(name, ctx, targets(records),
+        write_figures_block(name, ctx, targets(records, speedups),
                             f"llvmpipe {head['color_format'].upper()}, GL_RENDERER "
                             f"`{gl_info.get('GL_RENDERER')}`; medians of {head['repeats']} "
                             "interleaved repeats in ms (the method is above and in the "

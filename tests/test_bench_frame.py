@@ -28,14 +28,16 @@ def test_bench_frame_records_every_configuration(tmp_path):
     assert data["context"]["commit"] is None or len(data["context"]["commit"]) == 40
     # Sizes other than the targets' are reported as not measured, never as met or missed.
     assert all(met is None for _, met, _ in bench.targets(data))
-    # The first frame of a fresh process: each size with huge-page advice on and off.
-    assert sorted((r["width"], r["height"], r["pages"], r["runs"]) for r in data["fresh"]) == [
-        (w, h, pages, 1) for w, h in ((33, 65), (70, 40))
-        for pages in ("4 KiB", "huge (numpy's default)")]
+    # The first frame of a fresh process: each size into a new frame with huge-page advice on
+    # and off, and into the command's touched frame.
+    assert sorted((r["width"], r["height"], r["kind"], r["runs"]) for r in data["fresh"]) == [
+        (w, h, kind, 1) for w, h in ((33, 65), (70, 40)) for kind in ("4k", "huge", "touched")]
     assert all(r["work_ms"]["median"] > 0 for r in data["fresh"])
+    assert all(r["waited_ms"]["median"] >= 0 for r in data["fresh"])
     md = (tmp_path / "frame.md").read_text()
     assert "| 70x40 | 1 | reused |" in md and "np.empty + fill" in md
-    assert "| 70x40 | 2 | 4 KiB |" in md
+    assert "| 70x40 | 2 | new, 4 KiB pages |" in md
+    assert "| 70x40 | 2 | touched while the kernels load (as `gouraud render`) |" in md
 
 
 def test_bench_frame_rejects_a_bad_size(tmp_path):

@@ -183,9 +183,16 @@ def test_peer_targets_for_the_readme_block(bench_peer, tmp_path):
     (ratio, ratio_met, ratio_detail), (speed, speed_met, speed_detail) = \
         bench_peer.targets(records)
     assert ratio_met is False and ratio_detail == "2/3 rows meet it"
-    assert speed_met is True and speed_detail == "sphere_5120 x2.00"
+    assert speed_met is True and speed_detail == "sphere_5120 x2.00 (workers' rows)"
     records[1] = rec(2, 60.0, 130.0)
-    assert bench_peer.targets(records)[1][1:] == (False, "sphere_5120 x1.67")
+    assert bench_peer.targets(records)[1][1:] == (False, "sphere_5120 x1.67 (workers' rows)")
+    # The 2-thread worker's interleaved measurement, where there is one, decides ours.
+    side_by_side = dict(record="speedup", scene="sphere_5120", width=3840, height=2160,
+                        shading="phong", threads=2, ours_1_ms={"median": 90.0},
+                        ours_n_ms={"median": 45.0})
+    assert bench_peer.targets(records, [side_by_side])[1][1:] == (True, "sphere_5120 x2.00")
+    row = bench_peer.thread_speedups(records, [side_by_side])[0]
+    assert row[1:4] == (90.0, 45.0, 2.0) and row[6] == 250.0 / 130.0 and row[7] is True
     assert [t[1] for t in bench_peer.targets([rec(2, 10.0, 25.0, width=1920, height=1080)])] \
         == [True, None]
     assert [t[1] for t in bench_peer.targets([])] == [None, None]
