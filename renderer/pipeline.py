@@ -43,19 +43,20 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None, load
     the image (reused across frames, as a GL framebuffer is), or a callable giving one or None
     once the world is loaded (api.touched_frame's: its pages are touched meanwhile); loaded:
     called with the world once it is loaded, before the stages that draw it (api.render_warm
-    warms up the kernels there), its time in no stage timing and not in the total."""
+    warms up the kernels there); neither's time is in a stage timing or the total."""
     t_start = time.perf_counter()
     timings = {"split": 0.0}  # reported for every mode, 0 where nothing is split
     warnings = []
     width, height, settings = scene.width, scene.height, scene.render
     with _stage(timings, "load"):
         source = load_world(scene, warnings, meshes) if world is None else world
+    # (Neither the hook nor waiting for the frame is the render's work.)
+    t_between = time.perf_counter()
     if loaded is not None:
-        t_loaded = time.perf_counter()
         loaded(source)
-        t_start += time.perf_counter() - t_loaded
     if callable(out):
         out = out()
+    t_start += time.perf_counter() - t_between
     with _stage(timings, "prepare"):
         camera = frame_camera(scene, source)
         plan, arrays = _scene_tables(scene)

@@ -223,6 +223,7 @@ def vertex_path(n_triangles, width, height):
     the faces' vertices rather than from attribute planes."""
     return n_triangles * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
 
+
 @njit_parallel
 def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
