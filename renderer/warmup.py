@@ -12,6 +12,8 @@ from dataclasses import replace
 import numpy as np
 
 from .geometry.mesh import part_labels
+from .kernels.attributes import CHUNK as PLANES_CHUNK
+from .kernels.lighting import VERTEX_CHUNK
 from .kernels.raster import SETUP_CHUNK
 from .kernels.tiles import tile_kernels_after, vertex_path
 from .modes import MODES, ROWS, SPLIT_ADAPTIVE, SPLIT_NONE, split_free
@@ -80,23 +82,58 @@ def warm_up(scene, shadings=None, world=None):
 
 def warm_up_cases(world=None, width=None, height=None):
     """[(WorldMesh, (width, height))]: the warm-up renders. Without a world, all three: one
-    triangle (the one-thread per-triangle kernels), and a grid past one setup chunk (their
-    parallel variants) at a size where it takes the vertex path and at one where it takes
-    attribute planes. For a world drawn at width x height, only the one with its size class
-    and pixel path: each path a render never takes costs a cold start seconds."""
-    small = WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
-                      np.array([[0.0, 0.0, 1.0]] * 3), np.array([[0, 1, 2]], np.int32),
-                      np.zeros(3, np.int32), np.zeros(1, np.int32))
+    triangle (the one-thread variants of the per-item kernels), and a grid past one chunk of
+    faces and of vertices (their parallel variants) at a size where it takes the vertex path
+    and at one where it takes attribute planes. For a world drawn at width x height, only what
+    its render will call (each kernel a render never calls costs a cold start a second or
+    more): each per-item kernel picks its variant by its own count (faces for setup and face
+    lighting, vertices for vertex lighting, raster triangles for the planes), so a mesh with
+    the world's counts on the same sides of those chunks (_counts_like), at the size of each
+    pixel path the world may take (its faces' path, and that of half of them: back-face
+    culling leaves about half of a closed mesh); for the planes, also with few raster
+    triangles from many faces (a mesh mostly out of view)."""
+    small = _one_triangle()
     grid = grid_world(WARM_UP_GRID)
-    # Sizes at which each, wholly in view, takes the vertex path or attribute planes.
-    small_vertices, small_planes = (small, (2, 2)), (small, (8, 8))
-    grid_vertices, grid_planes = (grid, (8, 8)), (grid, (256, 192))
     if world is None:
-        return [small_planes, grid_vertices, grid_planes]
-    large = max(len(world.faces), len(world.positions)) > SETUP_CHUNK
-    if vertex_path(len(world.faces), width, height):
-        return [grid_vertices if large else small_vertices]
-    return [grid_planes if large else small_planes]
+        return [(small, (8, 8)), (grid, (8, 8)), (grid, (256, 192))]
+    n_faces = len(world.faces)
+    mesh = _counts_like(n_faces > SETUP_CHUNK, len(world.positions) > VERTEX_CHUNK)
+    one = len(mesh.faces) == 1
+    cases = []
+    for vertices in sorted({vertex_path(n, width, height) for n in (n_faces, n_faces // 2)}):
+        if vertices:
+            cases.append((mesh, (2, 2) if one else (8, 8)))
+            continue
+        for many in sorted({False, n_faces > PLANES_CHUNK}):
+            shown = mesh
+            if not many and len(mesh.faces) > PLANES_CHUNK:
+                # Fewer raster triangles than a chunk from as many faces: mostly out of view.
+                shown = mesh._replace(positions=mesh.positions * 10.0)
+            cases.append((shown, (8, 8) if one else (256, 192)))
+    return cases
+
+
+def _one_triangle():
+    return WorldMesh(np.array([[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [0.0, 1.0, 0.0]]),
+                     np.array([[0.0, 0.0, 1.0]] * 3), np.array([[0, 1, 2]], np.int32),
+                     np.zeros(3, np.int32), np.zeros(1, np.int32))
+
+
+def _counts_like(many_faces, many_vertices):
+    """A warm-up mesh, wholly in view of FACING, with more faces than a setup chunk or not and
+    more vertices than a lighting chunk or not, as asked (and as many raster triangles as
+    faces at 256 x 192)."""
+    if not many_faces and not many_vertices:
+        return _one_triangle()
+    if many_faces:
+        # 9,800 faces and 5,041 vertices; 4,608 faces and 2,401 vertices.
+        return grid_world(WARM_UP_GRID if many_vertices else 48)
+    grid = grid_world(10)  # 200 faces; vertices no face uses, to pass one chunk
+    extra = VERTEX_CHUNK + 1 - len(grid.positions)
+    return grid._replace(
+        positions=np.concatenate([grid.positions, np.zeros((extra, 3))]),
+        normals=np.concatenate([grid.normals, np.tile([0.0, 0.0, 1.0], (extra, 1))]),
+        vertex_material=np.zeros(len(grid.positions) + extra, np.int32))
 
 
 def _cases_for(scene, world):
@@ -147,18 +184,19 @@ def _tile_kernel_cached(mode, vertices):
 
 def tile_pass_aside(scene, cases):
     """[a child process compiling into Numba's disk cache the tile kernel that the warm-up
-    render `cases` (one case) calls in scene's mode], or [] if it is cached, if the mode has
-    a split (whose child may hold the other core), on one core or under NUMBA_DISABLE_JIT.
+    renders `cases` (of one pixel path) call in scene's mode], or [] if it is cached, if the
+    mode has a split (whose child may hold the other core), on one core or under
+    NUMBA_DISABLE_JIT.
     The child reaches that kernel with no per-triangle kernel (_compile_tile_pass) while this
     process compiles those, and waits for the child just before its own tile pass
     (tiles.tile_kernels_after): the tile kernel is about half of a cold single render."""
     import numba
 
     mode = MODES[scene.render.shading]
-    if numba.config.DISABLE_JIT or mode.uses_split_kernels or len(cases) != 1 or _cores() < 2:
+    paths = {vertex_path(len(mesh.faces), width, height) for mesh, (width, height) in cases}
+    if numba.config.DISABLE_JIT or mode.uses_split_kernels or len(paths) != 1 or _cores() < 2:
         return []
-    mesh, (width, height) = cases[0]
-    vertices = vertex_path(len(mesh.faces), width, height)
+    vertices = paths.pop()
     if _tile_kernel_cached(mode.pixel_kernel, vertices):
         return []
     return [subprocess.Popen([sys.executable, "-m", "gouraud.warmup", "--tile-pass",

@@ -127,7 +127,8 @@ from gouraud.warmup import grid_world
 
 shading, n, width, height = sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
 world = grid_world(n)
-# The grid wholly in view, so the frame's triangles are the world's faces.
+# Scaled by argv[6]: at 1 wholly in view, so the frame's triangles are the world's faces.
+world = world._replace(positions=world.positions * float(sys.argv[6]))
 camera = Camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 60.0, 0.5, 10.0)
 scene = replace(with_overrides(load_scene(sys.argv[1]), shading=shading, width=width,
                               height=height), camera=camera)
@@ -152,19 +153,24 @@ print(sorted(d.py_func.__qualname__ for d, k in after.items() if k > before.get(
 
 
 @pytest.mark.parametrize("shading", ["gouraud", "phong", "flat"])
-@pytest.mark.parametrize("n, width, height", [
-    (10, 320, 240),  # 200 faces (one setup chunk), attribute planes
-    (10, 8, 8),      # the vertex path
-    (80, 320, 240),  # 12,800 faces: the parallel per-triangle kernels, attribute planes
-    (80, 32, 24),    # the vertex path
+@pytest.mark.parametrize("n, width, height, scale", [
+    (10, 320, 240, 1),   # 200 faces (one setup chunk), attribute planes
+    (10, 8, 8, 1),       # the vertex path
+    (80, 320, 240, 1),   # 12,800 faces: the parallel per-triangle kernels, attribute planes
+    (80, 32, 24, 1),     # the vertex path
+    (46, 320, 240, 1),   # 4,232 faces past one chunk, 2,209 vertices within one
+    (46, 32, 24, 1),
+    (80, 320, 240, 10),  # 12,800 faces, about 400 in view: fewer raster triangles than a chunk
 ])
-def test_warm_up_for_a_known_world_reaches_what_its_render_uses(shading, n, width, height):
+def test_warm_up_for_a_known_world_reaches_what_its_render_uses(shading, n, width, height,
+                                                                 scale):
     # In a process of its own, so nothing an earlier case compiled or loaded hides a kernel
     # this case's warm-up missed: a render after warm_up(world=...) compiles and loads nothing
-    # (a kernel first compiled or loaded there adds an overload to its dispatcher).
+    # (a kernel first compiled or loaded there adds an overload to its dispatcher). Each
+    # per-item kernel picks its one-thread or parallel variant by its own count.
     result = subprocess.run([sys.executable, "-c", KNOWN_WORLD_CHECK,
                              os.path.join(SCENES, "lowpoly_sphere.toml"), shading, str(n),
-                             str(width), str(height)], capture_output=True, text=True,
-                            timeout=900)
+                             str(width), str(height), str(scale)], capture_output=True,
+                            text=True, timeout=900)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "[]"

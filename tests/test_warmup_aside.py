@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from gouraud import warmup
@@ -228,3 +229,35 @@ def test_a_cold_render_loads_the_tile_pass_the_child_compiled(tmp_path):
     lines = [line for line in run.stdout.splitlines() if "_tiles_colour_planes" in line]
     assert any("data loaded" in line for line in lines), lines
     assert not any("data saved" in line for line in lines), lines
+
+
+def test_warm_up_cases_for_a_world_match_its_counts_and_both_culled_paths():
+    # The warm-up mesh has the world's counts on the same sides of each per-item kernel's
+    # chunk (faces, vertices); each pixel path the world may take (its faces', or half of
+    # them after culling) is warmed at its size; for the planes of many faces, also with few
+    # raster triangles (a mesh mostly out of view).
+    from gouraud.kernels.lighting import VERTEX_CHUNK
+    from gouraud.kernels.raster import SETUP_CHUNK
+
+    small = warmup.warm_up_cases()[0][0]
+
+    def world(n_faces, n_vertices):
+        return small._replace(faces=np.zeros((n_faces, 3), np.int32),
+                              positions=np.zeros((n_vertices, 3)))
+
+    def picked(w, width, height):  # [(many faces, many vertices, vertex path, out of view)]
+        return [(len(mesh.faces) > SETUP_CHUNK, len(mesh.positions) > VERTEX_CHUNK,
+                 warmup.vertex_path(len(mesh.faces), *size),
+                 bool(np.abs(mesh.positions).max() > 2.0))
+                for mesh, size in warmup.warm_up_cases(w, width, height)]
+
+    assert picked(world(100, 60), 1920, 1080) == [(False, False, False, False)]
+    assert picked(world(100, 60), 8, 8) == [(False, False, True, False)]
+    assert picked(world(5000, 2600), 1920, 1080) == [(True, False, False, True),
+                                                     (True, False, False, False)]
+    assert picked(world(3000, 4100), 1920, 1080) == [(False, True, False, False)]
+    assert picked(world(10_000, 5_000), 1920, 1080) == [(True, True, False, True),
+                                                        (True, True, False, False)]
+    # 600,000 faces x 5 pixels exceed 1920 x 1080; half of them do not.
+    assert picked(world(600_000, 300_000), 1920, 1080) == [
+        (True, True, False, True), (True, True, False, False), (True, True, True, False)]
