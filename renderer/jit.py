@@ -1,5 +1,6 @@
 """The Numba presets every kernel uses: one fastmath set, on-disk caching."""
 import contextlib
+import os
 import uuid
 
 import numba
@@ -46,6 +47,29 @@ _FAST_LOAD = all(hasattr(FunctionCache, name)
                  for name in ("_load_overload", "_guard_against_spurious_io_errors"))
 
 
+def package_source_stamp(root=os.path.dirname(os.path.abspath(__file__))):
+    """(path, mtime, size) of every .py file under root (the package), sorted.
+
+    Numba keys a cached kernel to its own source file alone, but a kernel's machine code holds
+    every kernel it calls: after an edit of pixels.py, the tile kernel of tiles.py loaded from
+    the cache still ran the old pixel passes. Each kernel's cache entry is therefore keyed to
+    the whole package's sources (set on its cache file in _preset): any edit recompiles,
+    never loads stale code. An installed package's files do not change, so users lose
+    nothing."""
+    stamp = []
+    for folder, dirs, files in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                st = os.stat(path)
+                stamp.append((os.path.relpath(path, root), st.st_mtime, st.st_size))
+    return tuple(stamp)
+
+
+SOURCE_STAMP = package_source_stamp()
+
+
 # A compiled function passed to a kernel as an argument is part of the kernel's signature (each
 # dispatcher is a type of its own), and so of the key its machine code is cached under. Numba
 # pickles a dispatcher in that key by a random per-process id, so a new process never found the
@@ -80,6 +104,9 @@ def _preset(argument=False, **options):
             dispatcher.__class__ = _Kernel
         if _FAST_LOAD and type(getattr(dispatcher, "_cache", None)) is FunctionCache:
             dispatcher._cache.__class__ = _LoadingCache
+        cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+        if hasattr(cache_file, "_source_stamp"):
+            cache_file._source_stamp = SOURCE_STAMP
         # (NUMBA_DISABLE_JIT gives back the plain function: nothing to name.)
         if argument and _STABLE_ID and hasattr(dispatcher, "_set_uuid"):
             name = f"{func.__module__}.{func.__qualname__}"

@@ -39,3 +39,33 @@ def test_every_preset_gives_the_same_dispatcher_class():
     if not hasattr(kernels[0], "signatures"):
         pytest.skip("NUMBA_DISABLE_JIT")
     assert {type(k) for k in kernels} == {jit._Kernel}
+
+
+def test_package_source_stamp_changes_with_any_source_file(tmp_path):
+    import os
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "sub" / "b.py").write_text("y = 2\n")
+    (tmp_path / "notes.txt").write_text("not source\n")
+    before = jit.package_source_stamp(str(tmp_path))
+    assert [entry[0] for entry in before] == ["a.py", os.path.join("sub", "b.py")]
+    assert jit.package_source_stamp(str(tmp_path)) == before
+    (tmp_path / "notes.txt").write_text("still not source\n")
+    assert jit.package_source_stamp(str(tmp_path)) == before
+    (tmp_path / "sub" / "b.py").write_text("y = 22\n")  # a callee's file only
+    assert jit.package_source_stamp(str(tmp_path)) != before
+
+
+def test_every_kernel_cache_is_keyed_to_the_whole_package():
+    # A kernel's machine code holds the kernels it calls, from other files: its cache entry
+    # must go stale when any of them changes, not only its own file.
+    from gouraud.kernels import pixels, raster, tiles
+    from gouraud.highlight import refine
+
+    for kernel in (tiles._tiles, tiles._tiles_colour_planes, raster._fill, refine._refine,
+                   pixels.add_light):
+        assert kernel._cache._cache_file._source_stamp == jit.SOURCE_STAMP
+    names = {entry[0] for entry in jit.SOURCE_STAMP}
+    assert {"jit.py", "kernels/pixels.py", "kernels/tiles.py"} <= {
+        n.replace("\\", "/") for n in names}
