@@ -405,3 +405,77 @@ def test_direct_plane_shading_equals_the_pixel_list_path(rng, monkeypatch, size)
     np.testing.assert_array_equal(direct.image, listed.image)
     assert direct.stats["pixels_covered"] == listed.stats["pixels_covered"]
     assert (direct.image == np.float32([0.1, 0.2, 0.3])).all(axis=2).any()
+
+
+def _runs_twin(materials):
+    """numpy: the starts of the runs of equal values, then the length."""
+    n = len(materials)
+    starts = np.flatnonzero(np.r_[True, materials[1:] != materials[:-1]]) if n else np.zeros(0, int)
+    return np.r_[starts, n]
+
+
+@pytest.mark.parametrize("kind", ["random", "one", "alternating", "empty", "single"])
+def test_material_runs_match_numpy(rng, kind):
+    n = {"empty": 0, "single": 1}.get(kind, 500)
+    materials = {"random": np.repeat(rng.integers(0, 3, 60), rng.integers(1, 20, 60))[:n],
+                 "one": np.zeros(n, int), "alternating": np.arange(n) % 2,
+                 "empty": np.zeros(0, int), "single": np.array([4])}[kind]
+    n = len(materials)
+    fms = np.zeros((3, n + 5), np.int32)
+    fms[1, :n] = materials
+    fms[1, n:] = 99  # past n: never read
+    runs = np.full(n + 6, -7, np.int32)
+    count = pixels.material_runs(n, fms, runs)
+    np.testing.assert_array_equal(runs[:count + 1], _runs_twin(materials))
+
+
+@pytest.mark.parametrize("layout", ["runs", "alternating", "one"])
+def test_lighting_passes_by_material_runs_match_numpy_per_pixel(rng, layout):
+    # The lighting passes read each run's material once (pixels.material_runs); against numpy
+    # Blinn-Phong pixel by pixel, on runs of every length down to materials alternating per
+    # pixel, a directional and a point light, with the cutoffs the renderer applies.
+    from gouraud.kernels.lighting import (LIGHT_COLUMNS, MAT_COLUMNS, make_lights,
+                                          make_materials, with_specular_cutoffs)
+    n = 3000
+    keys = ("albedo", "ka", "kd", "ks", "shininess", "specular_color", "two_sided")
+    materials = make_materials([dict(zip(keys, row)) for row in (
+        ((0.8, 0.3, 0.2), 0.1, 0.7, 0.5, 40.0, (1.0, 1.0, 1.0), False),
+        ((0.2, 0.6, 0.9), 0.2, 0.5, 0.9, 300.0, (1.0, 0.8, 0.6), False),
+        ((0.5, 0.5, 0.5), 0.3, 0.6, 0.0, 10.0, (1.0, 1.0, 1.0), False))])
+    lights = make_lights([dict(kind="directional", vector=(-0.4, -0.6, -0.7),
+                               radiance=(1.0, 0.9, 0.8)),
+                          dict(kind="point", vector=(2.0, 1.5, 2.5), radiance=(0.6, 0.7, 1.0))])
+    assert materials.shape[1] == MAT_COLUMNS and lights.shape[1] == LIGHT_COLUMNS
+    mat = with_specular_cutoffs(materials, lights)
+    m = {"runs": np.repeat(rng.integers(0, 3, n), rng.integers(1, 40, n))[:n],
+         "alternating": np.arange(n) % 3, "one": np.ones(n, int)}[layout]
+    eye = np.array([0.3, 0.2, 4.0])
+    p = rng.uniform(-1.0, 1.0, (n, 3))
+    # Normals facing the lights' half-way vectors now and then, so highlights are in the list.
+    v = eye - p
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    l0 = lights[0, 1:4]  # (stored as the unit vector towards the light)
+    h = v + l0
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    nrm = np.where(rng.random((n, 1)) < 0.5, h, rng.normal(size=(n, 3)))
+    nrm += 0.01 * rng.normal(size=(n, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    fms = np.zeros((3, n), np.int32)
+    fms[1] = m
+    runs = np.zeros(n + 1, np.int32)
+    n_runs = pixels.material_runs(n, fms, runs)
+    view = np.zeros((6, n))
+    view[:3] = p.T
+    pixels.view_vectors(n, eye, view)
+    rgb = np.zeros((3, n))
+    ndh = np.zeros(n)
+    ambient = np.array([0.2, 0.25, 0.3])
+    pixels.add_ambient(n_runs, runs, fms, mat, ambient, rgb)
+    for j in range(len(lights)):
+        pixels.add_light(n_runs, runs, fms, np.ascontiguousarray(nrm.T), view, mat, lights, j,
+                         True, True, np.zeros(0, np.bool_), False, rgb, ndh)
+        pixels.add_specular(n_runs, runs, fms, ndh, mat, lights, j, rgb)
+    ref = naive.blinn_phong(p, nrm, m, materials, lights, ambient, eye)
+    atol = TILE_COLOUR_ATOL + len(lights) * SPECULAR_FLOOR
+    np.testing.assert_allclose(rgb.T, ref, atol=atol, rtol=0)
+    assert ref.max() > 0.8  # the specular term was exercised

@@ -22,7 +22,8 @@ from ..jit import njit, njit_inline
 from ..modes import MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG  # noqa: F401
 from .lighting import (LIGHT_RADIANCE, MAT_ALBEDO, MAT_CUTOFF, MAT_KA, MAT_KD, MAT_KS,
                        MAT_SHININESS, MAT_SPECULAR, MAT_TWO_SIDED, halfway_cosine,
-                       light_direction, specular_power, unit3)
+                       light_direction, unit3)
+from .vecmath import unit_power
 
 
 class Surface(NamedTuple):
@@ -45,7 +46,7 @@ def barycentrics(n, xy, tri, w_plane, bary):
     """bary (3, >= n): perspective-correct barycentrics of the raster triangles tri[:n] at
     pixels xy (2, >= n) (x, y), from the triangles' planes (raster.Triangles.w_plane)."""
     for k in range(n):
-        t = tri[k]
+        t = np.uint64(tri[k])  # (unsigned indices: see phong_inputs)
         x = np.float64(xy[0, k])
         y = np.float64(xy[1, k])
         q1 = w_plane[t, 0, 0] + w_plane[t, 0, 1] * x + w_plane[t, 0, 2] * y
@@ -75,8 +76,8 @@ def face_of_pixels(n, tri, tri_face, tri_flags, face_material, mat, fms):
     """fms (3, >= n) int32: source face, material and side (1: the back of a two-sided face,
     lit with -N) of each pixel."""
     for k in range(n):
-        t = tri[k]
-        f = tri_face[t]
+        t = np.uint64(tri[k])  # (unsigned indices: see phong_inputs)
+        f = np.uint64(tri_face[t])
         m = face_material[f]
         fms[0, k] = f
         fms[1, k] = m
@@ -103,7 +104,8 @@ def interpolate(n, fms, bary, faces, values, face_mask, out, row0):
         if masked and not face_mask[f]:
             continue
         side = 0 if one_side else fms[2, k]
-        v0, v1, v2 = faces[f, 0], faces[f, 1], faces[f, 2]
+        f = np.uint64(f)  # (unsigned indices: see phong_inputs)
+        v0, v1, v2 = np.uint64(faces[f, 0]), np.uint64(faces[f, 1]), np.uint64(faces[f, 2])
         for c in range(3):
             out[row0 + c, k] = (bary[0, k] * values[side, v0, c] + bary[1, k] * values[side, v1, c]
                                 + bary[2, k] * values[side, v2, c])
@@ -161,50 +163,88 @@ def interpolate_normals(n, fms, bary, faces, normals, face_normal, nrm):
 
 
 @njit
-def add_ambient(n, fms, mat, ambient, rgb):
+def material_runs(n, fms, runs):
+    """runs (>= n + 1) int32: where each run of pixels of one material starts (fms[1]), then
+    n; returns the count of runs. The lighting passes take a run's material as scalars, so
+    their loops read no table per pixel and vectorise (a list from one chunk of tiles is
+    mostly a single run)."""
+    count = 0
     for k in range(n):
-        m = fms[1, k]
-        for c in range(3):
-            rgb[c, k] += mat[m, MAT_KA] * ambient[c] * mat[m, MAT_ALBEDO + c]
+        if k == 0 or fms[1, k] != fms[1, k - 1]:
+            runs[count] = k
+            count += 1
+    runs[count] = n
+    return count
 
 
 @njit
-def add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, face_flag,
-              flagged_only, rgb, ndh_out):
+def add_ambient(n_runs, runs, fms, mat, ambient, rgb):
+    for r in range(n_runs):
+        m = fms[1, runs[r]]
+        for c in range(3):
+            term = mat[m, MAT_KA] * ambient[c] * mat[m, MAT_ALBEDO + c]
+            for k in range(np.uint64(runs[r]), np.uint64(runs[r + 1])):
+                rgb[c, k] += term
+
+
+@njit
+def add_light(n_runs, runs, fms, nrm, view, mat, light, j, with_diffuse, with_specular,
+              face_flag, flagged_only, rgb, ndh_out):
     """Light j's diffuse term into rgb; its N.H into ndh_out where the specular term is to be
     added (lit, ks > 0, N.H at or above the material's cutoff, and for hybrid a flagged face),
-    -inf elsewhere."""
-    for k in range(n):
-        m = fms[1, k]
-        nx, ny, nz = nrm[0, k], nrm[1, k], nrm[2, k]
-        lx, ly, lz = light_direction(light, j, view[0, k], view[1, k], view[2, k])
-        ndl = nx * lx + ny * ly + nz * lz
-        lit = ndl > 0.0
-        ndl = min(ndl, 1.0) if lit else 0.0
-        if with_diffuse:
-            dr = mat[m, MAT_KD] * ndl
-            for c in range(3):
-                rgb[c, k] += light[j, LIGHT_RADIANCE + c] * dr * mat[m, MAT_ALBEDO + c]
-        if with_specular:
-            ndh = halfway_cosine(nx, ny, nz, lx, ly, lz, view[3, k], view[4, k], view[5, k])
-            # Below the cutoff the power cannot reach a visible value (specular_cutoffs).
-            use = lit and mat[m, MAT_KS] > 0.0 and ndh >= mat[m, MAT_CUTOFF]
-            if flagged_only and not face_flag[fms[0, k]]:
-                use = False
-            ndh_out[k] = ndh if use else -np.inf
+    -inf elsewhere. Runs of one material (material_runs)."""
+    for r in range(n_runs):
+        m = fms[1, runs[r]]
+        kd = mat[m, MAT_KD]
+        albedo0, albedo1, albedo2 = (mat[m, MAT_ALBEDO], mat[m, MAT_ALBEDO + 1],
+                                     mat[m, MAT_ALBEDO + 2])
+        radiance0, radiance1, radiance2 = (light[j, LIGHT_RADIANCE],
+                                           light[j, LIGHT_RADIANCE + 1],
+                                           light[j, LIGHT_RADIANCE + 2])
+        shiny = mat[m, MAT_KS] > 0.0
+        cutoff = mat[m, MAT_CUTOFF]
+        for k in range(np.uint64(runs[r]), np.uint64(runs[r + 1])):
+            nx, ny, nz = nrm[0, k], nrm[1, k], nrm[2, k]
+            lx, ly, lz = light_direction(light, j, view[0, k], view[1, k], view[2, k])
+            ndl = nx * lx + ny * ly + nz * lz
+            lit = ndl > 0.0
+            ndl = min(ndl, 1.0) if lit else 0.0
+            if with_diffuse:
+                dr = kd * ndl
+                rgb[0, k] += radiance0 * dr * albedo0
+                rgb[1, k] += radiance1 * dr * albedo1
+                rgb[2, k] += radiance2 * dr * albedo2
+            if with_specular:
+                ndh = halfway_cosine(nx, ny, nz, lx, ly, lz, view[3, k], view[4, k], view[5, k])
+                # Below the cutoff the power cannot reach a visible value (specular_cutoffs).
+                use = lit and shiny and ndh >= cutoff
+                ndh_out[k] = ndh if use else -np.inf
+    if with_specular and flagged_only:
+        # (A pass of its own: the face look-up would keep the loop above scalar.)
+        for k in range(np.uint64(runs[n_runs])):
+            ndh_out[k] = ndh_out[k] if face_flag[fms[0, k]] else -np.inf
 
 
 @njit
-def add_specular(n, fms, ndh, mat, light, j, rgb):
-    """Light j's specular term where add_light left N.H (the power: one call per pixel that
-    needs it)."""
-    for k in range(n):
-        if ndh[k] == -np.inf:
-            continue
-        m = fms[1, k]
-        sr = mat[m, MAT_KS] * specular_power(ndh[k], mat[m, MAT_SHININESS])
-        for c in range(3):
-            rgb[c, k] += light[j, LIGHT_RADIANCE + c] * sr * mat[m, MAT_SPECULAR + c]
+def add_specular(n_runs, runs, fms, ndh, mat, light, j, rgb):
+    """Light j's specular term where add_light left N.H (vecmath.unit_power: the power in
+    straight-line code, so the loop vectorises; 0 added where add_light left -inf)."""
+    for r in range(n_runs):
+        m = fms[1, runs[r]]
+        ks = mat[m, MAT_KS]
+        shininess = mat[m, MAT_SHININESS]
+        specular0, specular1, specular2 = (mat[m, MAT_SPECULAR], mat[m, MAT_SPECULAR + 1],
+                                           mat[m, MAT_SPECULAR + 2])
+        radiance0, radiance1, radiance2 = (light[j, LIGHT_RADIANCE],
+                                           light[j, LIGHT_RADIANCE + 1],
+                                           light[j, LIGHT_RADIANCE + 2])
+        for k in range(np.uint64(runs[r]), np.uint64(runs[r + 1])):
+            use = ndh[k] > -np.inf
+            sr = ks * unit_power(ndh[k] if use else 0.0, shininess)
+            sr = sr if use else 0.0
+            rgb[0, k] += radiance0 * sr * specular0
+            rgb[1, k] += radiance1 * sr * specular1
+            rgb[2, k] += radiance2 * sr * specular2
 
 
 @njit
@@ -216,7 +256,7 @@ def write_pixels(n, xy, rgb, out):
         r, g, b = rgb[0, k], rgb[1, k], rgb[2, k]
         if not (abs(r) + abs(g) + abs(b) < np.inf):
             bad += 1
-        y, x = xy[1, k], xy[0, k]
+        y, x = np.uint64(xy[1, k]), np.uint64(xy[0, k])  # (unsigned: see phong_inputs)
         out[y, x, 0] = r
         out[y, x, 1] = g
         out[y, x, 2] = b
@@ -249,7 +289,7 @@ def plane_colour(w_plane, planes, t, x, y):
 def plane_colours(n, xy, tri, w_plane, planes, rgb):
     """rgb (3, >= n): colours from the triangles' colour planes (plane_colour)."""
     for k in range(n):
-        rgb[0, k], rgb[1, k], rgb[2, k] = plane_colour(w_plane, planes, tri[k],
+        rgb[0, k], rgb[1, k], rgb[2, k] = plane_colour(w_plane, planes, np.uint64(tri[k]),
                                                        np.float64(xy[0, k]),
                                                        np.float64(xy[1, k]))
 
@@ -260,23 +300,23 @@ def phong_inputs(n, xy, tri, w_plane, planes, eye, view, nrm):
     rows 3-5 V = unit(eye - p) (0 at the eye itself); nrm (3, >= n) the unit normal, the face
     normal where the interpolated one has zero (or non-finite) length."""
     for k in range(n):
-        t = tri[k]
+        # (Unsigned: a listed triangle is >= 0, and a signed index costs each look-up a
+        # negative-index branch, which keeps the loop scalar.)
+        t = np.uint64(tri[k])
         x = np.float64(xy[0, k])
         y = np.float64(xy[1, k])
         inv = _over_w(w_plane, t, x, y)
-        for c in range(3):
-            view[c, k] = _plane_at(planes, t, c, x, y) * inv
+        view[0, k] = _plane_at(planes, t, 0, x, y) * inv
+        view[1, k] = _plane_at(planes, t, 1, x, y) * inv
+        view[2, k] = _plane_at(planes, t, 2, x, y) * inv
         # W > 0, so the normal plane's value has the interpolated normal's direction.
         nx = _plane_at(planes, t, 3, x, y)
         ny = _plane_at(planes, t, 4, x, y)
         nz = _plane_at(planes, t, 5, x, y)
         d = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if d > 1e-300 and d < np.inf:
-            nrm[0, k] = nx / d
-            nrm[1, k] = ny / d
-            nrm[2, k] = nz / d
-        else:
-            nrm[0, k] = planes[t, 6, 0]
-            nrm[1, k] = planes[t, 6, 1]
-            nrm[2, k] = planes[t, 6, 2]
+        usable = d > 1e-300 and d < np.inf
+        inv_d = 1.0 / d if usable else 0.0
+        nrm[0, k] = nx * inv_d if usable else planes[t, 6, 0]
+        nrm[1, k] = ny * inv_d if usable else planes[t, 6, 1]
+        nrm[2, k] = nz * inv_d if usable else planes[t, 6, 2]
     view_vectors(n, eye, view)

@@ -20,7 +20,7 @@ from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECUL
 from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambient, add_light,
                      add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
                      hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
-                     phong_inputs, plane_colour, plane_colours, write_pixels)
+                     material_runs, phong_inputs, plane_colour, plane_colours, write_pixels)
 from .raster import TILE, bin_triangles, raster_tile, set_tile_chunks
 from .stream import store_fence, stream_copy
 
@@ -187,15 +187,17 @@ class PixelScratch(NamedTuple):
     points: np.ndarray   # (6, N) float64: position and V (pixels.interpolate_points)
     nrm: np.ndarray      # (3, N) float64: unit normals
     ndh: np.ndarray      # (N,) float64: one light's N.H (pixels.add_light)
+    runs: np.ndarray     # (N,) int32: where each run of one material starts (pixels.material_runs)
 
 
 # A row of a thread's buffers: CHUNK_PIXELS plus 3 cache lines. At exactly CHUNK_PIXELS a
 # float64 row is 64 KiB, so the rows a pixel pass reads and writes together (rgb, normal and
 # position components) all map to the same L1 cache sets and evict each other.
 SCRATCH_ROW = CHUNK_PIXELS + 24
-# A thread's two blocks: float64 zbuf, rgb, bary, points, nrm, ndh; int32 tbuf, xy, tri, fms.
+# A thread's two blocks: float64 zbuf, rgb, bary, points, nrm, ndh; int32 tbuf, xy, tri, fms,
+# runs.
 SCRATCH_FLOATS = TILE * TILE + 16 * SCRATCH_ROW
-SCRATCH_INTS = TILE * TILE + 6 * SCRATCH_ROW
+SCRATCH_INTS = TILE * TILE + 7 * SCRATCH_ROW
 
 
 @njit
@@ -209,7 +211,8 @@ def scratch_views(floats, ints):
                         floats[z:z + 3 * n].reshape((3, n)),
                         floats[z + 3 * n:z + 6 * n].reshape((3, n)),
                         floats[z + 6 * n:z + 12 * n].reshape((6, n)),
-                        floats[z + 12 * n:z + 15 * n].reshape((3, n)), floats[z + 15 * n:z + 16 * n])
+                        floats[z + 12 * n:z + 15 * n].reshape((3, n)), floats[z + 15 * n:z + 16 * n],
+                        ints[z + 6 * n:z + 7 * n])
 
 
 # Attribute planes pay off when a triangle covers this many pixels of the frame on average
@@ -318,10 +321,12 @@ def shade_phong(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, e
                             nrm)
     rgb = scratch.rgb
     _zero_colours(n, rgb)
+    runs = scratch.runs
+    n_runs = material_runs(n, fms, runs)
     if (terms & TERMS_AMBIENT) != 0:
-        add_ambient(n, fms, mat, ambient, rgb)
-    _light_pixels(n, terms, False, fms, nrm, view, mat, light, surface.face_flag, rgb,
-                  scratch.ndh)
+        add_ambient(n_runs, runs, fms, mat, ambient, rgb)
+    _light_pixels(n_runs, runs, terms, False, fms, nrm, view, mat, light, surface.face_flag,
+                  rgb, scratch.ndh)
     return rgb
 
 
@@ -341,8 +346,9 @@ def shade_hybrid(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, 
         interpolate_points(n, fms, bary, surface.faces, surface.positions, eye, view)
         interpolate_normals(n, fms, bary, surface.faces, surface.normals, surface.face_normal,
                             nrm)
-        _light_pixels(n, terms, True, fms, nrm, view, mat, light, surface.face_flag, rgb,
-                      scratch.ndh)
+        runs = scratch.runs
+        _light_pixels(material_runs(n, fms, runs), runs, terms, True, fms, nrm, view, mat,
+                      light, surface.face_flag, rgb, scratch.ndh)
     return rgb
 
 
@@ -368,19 +374,19 @@ def _barycentrics(n, xy, tri, tris, bary):
 
 
 @njit
-def _light_pixels(n, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb, ndh):
+def _light_pixels(n_runs, runs, terms, hybrid, fms, nrm, view, mat, light, face_flag, rgb, ndh):
     """Per-pixel lighting of rgb: every light's diffuse (Phong) and specular terms, as the
-    TERMS_* mask says; hybrid: the specular term only, on flagged faces only. ndh: (>= n)
-    float64 scratch."""
+    TERMS_* mask says; hybrid: the specular term only, on flagged faces only. runs: the
+    pixels' runs of one material (pixels.material_runs); ndh: (>= n) float64 scratch."""
     with_diffuse = (terms & TERMS_DIFFUSE) != 0 and not hybrid
     with_specular = (terms & TERMS_SPECULAR) != 0
     if not (with_diffuse or with_specular):
         return
     for j in range(light.shape[0]):
-        add_light(n, fms, nrm, view, mat, light, j, with_diffuse, with_specular, face_flag,
-                  hybrid, rgb, ndh)
+        add_light(n_runs, runs, fms, nrm, view, mat, light, j, with_diffuse, with_specular,
+                  face_flag, hybrid, rgb, ndh)
         if with_specular:
-            add_specular(n, fms, ndh, mat, light, j, rgb)
+            add_specular(n_runs, runs, fms, ndh, mat, light, j, rgb)
 
 
 def _pixel_pass(mode, dense, tris, surface, mat):
