@@ -1,4 +1,4 @@
-"""Triangle setup, binning and span rasterization with exact fixed-point edge functions.
+"""Triangle setup, binning and tile rasterization with exact fixed-point edge functions.
 
 Pineda (1988) edge functions on fixed-point vertex positions (SUBPIXEL_BITS fractional bits,
 as GPUs snap), the Direct3D/OpenGL top-left fill rule and a z-buffer (less-than: a tile draws
@@ -434,35 +434,14 @@ def edge_setup(tris, t):
                       np.int64(tris.fx[t, 2]), np.int64(tris.fy[t, 2]))
 
 
-@njit
-def _span_limits(v, step, lo, hi):
-    """Narrow [lo, hi] (pixel offsets k from the span start) to the k with v + k * step >= 0,
-    v and step exact integers. The bound comes from a float division (|v| < 2^53, so exact
-    inputs; integer division cost more than the rest of a short span) and is then corrected
-    by the exact integer test, so the result is exact."""
-    if step == 0:
-        return (lo, hi) if v >= 0 else (np.int64(1), np.int64(0))
-    k = np.int64(np.floor(-v / np.float64(step)))
-    if step > 0:
-        # Smallest k with v + k * step >= 0.
-        while v + k * step < 0:
-            k += 1
-        while v + (k - 1) * step >= 0:
-            k -= 1
-        return max(lo, k), hi
-    # Largest k with v + k * step >= 0.
-    while v + k * step < 0:
-        k -= 1
-    while v + (k + 1) * step >= 0:
-        k += 1
-    return lo, min(hi, k)
-
-
 @njit_inline
 def raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf):
     """Depth-test triangle t into one tile's buffers (TILE * TILE, row-major from (tx0, ty0)):
-    zbuf float64 depth, tbuf int32 raster triangle. Each row's covered span is solved exactly
-    from the integer edge functions, so only covered pixels are visited."""
+    zbuf float64 depth, tbuf int32 raster triangle. Every pixel of the triangle's box in the
+    tile is tested against the three integer edge functions (exact: the fill rule's bias
+    included) in a branch-free loop that vectorises; solving each row's covered span exactly
+    instead (a division and a correction per edge and row) cost more than testing the box's
+    extra pixels, whose tiles are small."""
     px0 = max(tris.bbox[t, 0], tx0)
     px1 = min(tris.bbox[t, 2], tx1)
     py0 = max(tris.bbox[t, 1], ty0)
@@ -471,26 +450,22 @@ def raster_triangle(tris, t, tx0, ty0, tx1, ty1, zbuf, tbuf):
         return
     e, sx, sy, bias, _ = edge_setup(tris, t)
     zc, zx, zy = tris.z_plane[t, 0], tris.z_plane[t, 1], tris.z_plane[t, 2]
-    n = px1 - px0
+    t32 = np.int32(t)
     for py in range(py0, py1 + 1):
-        # Edge values at (px0, py), as exact integers.
-        v0 = e[0] + sx[0] * px0 + sy[0] * py
-        v1 = e[1] + sx[1] * px0 + sy[1] * py
-        v2 = e[2] + sx[2] * px0 + sy[2] * py
-        lo, hi = _span_limits(v0 + bias[0], sx[0], 0, n)
-        lo, hi = _span_limits(v1 + bias[1], sx[1], lo, hi)
-        lo, hi = _span_limits(v2 + bias[2], sx[2], lo, hi)
-        if lo > hi:
-            continue
+        # Edge values (plus the fill-rule bias) at (px0, py), as exact integers.
+        v0 = e[0] + sx[0] * px0 + sy[0] * py + bias[0]
+        v1 = e[1] + sx[1] * px0 + sy[1] * py + bias[1]
+        v2 = e[2] + sx[2] * px0 + sy[2] * py + bias[2]
         z_row = zc + zy * py
-        row = (py - ty0) * TILE - tx0
-        # Branch-free depth test (selects, so the loop can vectorise).
-        for px in range(px0 + lo, px0 + hi + 1):
-            z = z_row + zx * px
-            i = row + px
-            closer = z < zbuf[i]
-            zbuf[i] = z if closer else zbuf[i]
-            tbuf[i] = t if closer else tbuf[i]
+        # (Unsigned indices: no negative-index branch in the loop.)
+        row = np.uint64((py - ty0) * TILE - tx0 + px0)
+        for i in range(px1 - px0 + 1):
+            inside = (v0 + sx[0] * i >= 0) & (v1 + sx[1] * i >= 0) & (v2 + sx[2] * i >= 0)
+            z = z_row + zx * (px0 + i)
+            j = row + np.uint64(i)
+            closer = inside & (z < zbuf[j])
+            zbuf[j] = z if closer else zbuf[j]
+            tbuf[j] = t32 if closer else tbuf[j]
 
 
 @njit_inline
