@@ -119,24 +119,21 @@ def _shade_tile_planes(tbuf, tx0, ty0, columns, rows, w_plane, planes, backgroun
     covered = 0
     bad = 0
     for r in range(rows):
-        py = ty0 + r
-        y = np.float64(py)
+        py = np.uint64(ty0 + r)  # (unsigned indices: no negative-index branches)
+        y = np.float64(ty0 + r)
         for i in range(columns):
-            px = tx0 + i
+            px = np.uint64(tx0 + i)
             t = tbuf[r * TILE + i]
-            if t < 0:
-                out[py, px, 0] = bg0
-                out[py, px, 1] = bg1
-                out[py, px, 2] = bg2
-                continue
-            x = np.float64(px)
-            red, green, blue = plane_colour(w_plane, planes, t, x, y)
-            covered += 1
-            if not (abs(red) + abs(green) + abs(blue) < np.inf):
-                bad += 1
-            out[py, px, 0] = red
-            out[py, px, 1] = green
-            out[py, px, 2] = blue
+            drawn = t >= 0
+            # Both sides computed and selected, so the loop has no branch (the background
+            # side reads triangle 0's planes, which every drawn tile has).
+            red, green, blue = plane_colour(w_plane, planes, np.uint64(t if drawn else 0),
+                                            np.float64(tx0 + i), y)
+            covered += 1 if drawn else 0
+            bad += 0 if (not drawn or abs(red) + abs(green) + abs(blue) < np.inf) else 1
+            out[py, px, 0] = red if drawn else bg0
+            out[py, px, 1] = green if drawn else bg1
+            out[py, px, 2] = blue if drawn else bg2
     return covered, bad
 
 
