@@ -109,10 +109,11 @@ def _pixel_box(x0, y0, x1, y1, x2, y2, width, height):
     """Inclusive pixel box of the pixel centres the corners' box holds (x0 > x1 if none): pixel
     i has its centre at i * S + S/2."""
     half = SUBPIXEL // 2
-    bx0 = max((min(x0, x1, x2) - half + SUBPIXEL - 1) // SUBPIXEL, 0)
-    bx1 = min((max(x0, x1, x2) - half) // SUBPIXEL, width - 1)
-    by0 = max((min(y0, y1, y2) - half + SUBPIXEL - 1) // SUBPIXEL, 0)
-    by1 = min((max(y0, y1, y2) - half) // SUBPIXEL, height - 1)
+    # (An arithmetic shift is the floor division by SUBPIXEL, without the sign fix-ups of //.)
+    bx0 = max((min(x0, x1, x2) - half + SUBPIXEL - 1) >> SUBPIXEL_BITS, 0)
+    bx1 = min((max(x0, x1, x2) - half) >> SUBPIXEL_BITS, width - 1)
+    by0 = max((min(y0, y1, y2) - half + SUBPIXEL - 1) >> SUBPIXEL_BITS, 0)
+    by1 = min((max(y0, y1, y2) - half) >> SUBPIXEL_BITS, height - 1)
     return bx0, by0, bx1, by1
 
 
