@@ -90,6 +90,11 @@ from gouraud.io.scene import (KEY_LIGHT, Camera, Material, RenderSettings, Scene
 DEFAULT_OUT = os.path.join(HERE, "results")
 SHADINGS = ("gouraud", "phong")
 TARGET_RATIO = 2.0          # llvmpipe ms / ours ms
+NEXT_GOAL_RATIO = 3.0       # reported as such (issue 13: "that is the next goal")
+# The rows issue 13's ratio target names: 2 threads, back faces drawn, gouraud and phong.
+ISSUE_ROWS = (("sphere_5120", 1920, 1080), ("sphere_5120", 3840, 2160),
+              ("sphere_81920", 1920, 1080), ("sphere_81920", 3840, 2160),
+              ("sphere_1310720", 1920, 1080))
 TARGET_THREAD_SPEEDUP = 1.8  # ours, 1 thread / 2 threads, 3840x2160 phong
 SPEEDUP_SIZE = (3840, 2160)
 FOV_Y = 40.0
@@ -460,8 +465,14 @@ def report(head, workers, records, speedups=()):
             f"| {_fmt(r['ours_ns_per_pixel'], '.1f')} | {_fmt(r['ours_ns_per_triangle'], '.0f')} "
             f"| {_fmt(r['psnr'], '.1f')} | {r['mismatch']} |")
     met = sum(r["ratio"] >= TARGET_RATIO for r in records)
+    next_goal = sum(r["ratio"] >= NEXT_GOAL_RATIO for r in records)
     lines += ["", f"Ratio target (llvmpipe/ours >= {TARGET_RATIO:g}): met in {met} of "
-              f"{len(records)} rows."]
+              f"{len(records)} rows; >= {NEXT_GOAL_RATIO:g} (the next goal) in {next_goal}."]
+    mine = issue_rows(records)
+    if mine:
+        lines += ["", "The issue's rows (2 threads, back faces drawn): " + "; ".join(
+            f"{r['scene']} {r['width']}x{r['height']} {r['shading']} {r['ratio']:.2f}"
+            for r in mine) + "."]
 
     lines += _culling_section(records)
     lines += ["", f"Ours 2-thread vs 1-thread speed-up, 3840x2160 phong (target >= "
@@ -508,12 +519,37 @@ def thread_speedups(records, speedups=()):
     return out
 
 
+def issue_rows(records):
+    """The records of ISSUE_ROWS (2 threads, back faces drawn; gouraud, then phong), in that
+    order; rows the run did not measure are left out."""
+    by = {(r["scene"], r["width"], r["height"], r["shading"]): r for r in records
+          if r["threads"] == 2 and _cull(r) == "off"}
+    keys = [(name, w, h, shading) for name, w, h in ISSUE_ROWS for shading in ("gouraud", "phong")]
+    return [by[k] for k in keys if k in by]
+
+
 def targets(records, speedups=()):
-    """[(description, met or None, detail)] for readme_block: the ratio and thread targets."""
+    """[(description, met or None, detail)] for readme_block: the ratio over every row, over the
+    issue's rows (with the next goal's count), and the thread target."""
     met = sum(r["ratio"] >= TARGET_RATIO for r in records)
     rows = thread_speedups(records, speedups)
+    mine = issue_rows(records)
+    wanted = 2 * len(ISSUE_ROWS)
+    mine_met = sum(r["ratio"] >= TARGET_RATIO for r in mine)
+    below = ", ".join(f"{r['scene']} {r['width']}x{r['height']} {r['shading']} {r['ratio']:.2f}"
+                      for r in mine if r["ratio"] < TARGET_RATIO)
+    mine_detail = (f"{mine_met} of {len(mine)} rows"
+                   + (f" ({len(mine)} of {wanted} measured)" if len(mine) < wanted else "")
+                   + f"; >= {NEXT_GOAL_RATIO:g} (the next goal) in "
+                   f"{sum(r['ratio'] >= NEXT_GOAL_RATIO for r in mine)}"
+                   + (f"; below: {below}" if below else ""))
     return [(f"llvmpipe ms / ours ms >= {TARGET_RATIO:g} in every row",
              (met == len(records)) if records else None, f"{met}/{len(records)} rows meet it"),
+            (f"llvmpipe ms / ours ms >= {TARGET_RATIO:g} in each of the issue's {wanted} rows "
+             "(2 threads: spheres of 5,120 and 81,920 triangles at 1920x1080 and 3840x2160, "
+             "1,310,720 at 1920x1080; gouraud and phong)",
+             (len(mine) == wanted and mine_met == wanted) if mine else None,
+             mine_detail if mine else None),
             (f"ours 2-thread / 1-thread speed-up >= {TARGET_THREAD_SPEEDUP:g} at 3840x2160 phong",
              all(row[3] >= TARGET_THREAD_SPEEDUP for row in rows) if rows else None,
              ", ".join(f"{row[0]} x{row[3]:.2f}" + ("" if row[7] else " (workers' rows)")

@@ -180,22 +180,33 @@ def test_peer_targets_for_the_readme_block(bench_peer, tmp_path):
                     ratio=gl / ours)
 
     records = [rec(1, 100.0, 250.0), rec(2, 50.0, 130.0), rec(2, 10.0, 15.0, "gouraud")]
-    (ratio, ratio_met, ratio_detail), (speed, speed_met, speed_detail) = \
-        bench_peer.targets(records)
+    (ratio, ratio_met, ratio_detail), (_, mine_met, mine_detail), \
+        (speed, speed_met, speed_detail) = bench_peer.targets(records)
     assert ratio_met is False and ratio_detail == "2/3 rows meet it"
+    # The issue's rows: only sphere_5120 at 3840x2160 (2 threads) is here, of the ten.
+    assert mine_met is False
+    assert mine_detail == ("1 of 2 rows (2 of 10 measured); >= 3 (the next goal) in 0; "
+                           "below: sphere_5120 3840x2160 gouraud 1.50")
     assert speed_met is True and speed_detail == "sphere_5120 x2.00 (workers' rows)"
     records[1] = rec(2, 60.0, 130.0)
-    assert bench_peer.targets(records)[1][1:] == (False, "sphere_5120 x1.67 (workers' rows)")
+    assert bench_peer.targets(records)[2][1:] == (False, "sphere_5120 x1.67 (workers' rows)")
     # The 2-thread worker's interleaved measurement, where there is one, decides ours.
     side_by_side = dict(record="speedup", scene="sphere_5120", width=3840, height=2160,
                         shading="phong", threads=2, ours_1_ms={"median": 90.0},
                         ours_n_ms={"median": 45.0})
-    assert bench_peer.targets(records, [side_by_side])[1][1:] == (True, "sphere_5120 x2.00")
+    assert bench_peer.targets(records, [side_by_side])[2][1:] == (True, "sphere_5120 x2.00")
     row = bench_peer.thread_speedups(records, [side_by_side])[0]
     assert row[1:4] == (90.0, 45.0, 2.0) and row[6] == 250.0 / 130.0 and row[7] is True
     assert [t[1] for t in bench_peer.targets([rec(2, 10.0, 25.0, width=1920, height=1080)])] \
-        == [True, None]
-    assert [t[1] for t in bench_peer.targets([])] == [None, None]
+        == [True, False, None]
+    # All ten of the issue's rows at >= 2, two of them (3.0 and 3.5) at >= 3.
+    ten = [dict(scene=name, width=w, height=h, threads=2, shading=shading,
+                ours_ms={"median": 10.0}, gl_ms={"median": gl}, ratio=gl / 10.0)
+           for (name, w, h), gls in zip(bench_peer.ISSUE_ROWS,
+                                        [(20, 30), (25, 21), (35, 20), (22, 23), (20, 20)])
+           for shading, gl in zip(("gouraud", "phong"), gls)]
+    assert bench_peer.targets(ten)[1][1:] == (True, "10 of 10 rows; >= 3 (the next goal) in 2")
+    assert [t[1] for t in bench_peer.targets([])] == [None, None, None]
     readme = tmp_path / "README.md"
     readme.write_text("# Benchmarks\n")
     ctx = dict(date="2026-01-01T00:00:00+00:00", command="benchmarks/bench_peer.py --quick",
