@@ -5,7 +5,7 @@ import uuid
 
 import numba
 from llvmlite import ir
-from numba.core import types
+from numba.core import cgutils, types
 from numba.core.caching import FunctionCache
 from numba.core.registry import CPUDispatcher
 from numba.core.runtime.nrt import rtsys
@@ -148,6 +148,29 @@ def cycles(typingctx):
         return builder.call(builder.module.declare_intrinsic("llvm.readcyclecounter",
                                                              fnty=fnty), [])
     return types.int64(), codegen
+
+
+@intrinsic
+def fetch_add(typingctx, counters, index, value):
+    """counters[index] += value, atomically; returns the value before (LLVM atomicrmw add,
+    sequentially consistent). counters: a 1-D int64 array; index and value: integers. For
+    handing out work items to a kernel's threads without Numba's dynamic scheduling, whose
+    hand-out takes a lock that, with OMP_WAIT_POLICY=PASSIVE (the command's), sleeps and wakes
+    the threads (a 4K Phong tile pass on 2 threads: 39 ms so, 30 with spinning threads)."""
+    if not (isinstance(counters, types.Array) and counters.dtype == types.int64
+            and counters.ndim == 1 and isinstance(index, types.Integer)
+            and isinstance(value, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        array_type, index_type, value_type = signature.args
+        array = context.make_array(array_type)(context, builder, args[0])
+        at = context.cast(builder, args[1], index_type, types.intp)
+        amount = context.cast(builder, args[2], value_type, types.int64)
+        pointer = cgutils.get_item_pointer(context, builder, array_type, array, [at],
+                                           wraparound=False)
+        return builder.atomic_rmw("add", pointer, amount, "seq_cst")
+    return types.int64(counters, index, value), codegen
 
 
 @contextlib.contextmanager

@@ -1,4 +1,5 @@
 """The kernel presets (gouraud.jit): what they promise about compiling."""
+import numba
 import numpy as np
 import pytest
 
@@ -69,3 +70,41 @@ def test_every_kernel_cache_is_keyed_to_the_whole_package():
     names = {entry[0] for entry in jit.SOURCE_STAMP}
     assert {"jit.py", "kernels/pixels.py", "kernels/tiles.py"} <= {
         n.replace("\\", "/") for n in names}
+
+
+@jit.njit
+def _fetch_twice(counters, index):
+    return jit.fetch_add(counters, index, 5), jit.fetch_add(counters, index, 1)
+
+
+@jit.njit_parallel
+def _hand_out(workers, n, handed, taken):
+    for _ in numba.prange(workers):
+        while True:
+            item = jit.fetch_add(handed, 0, 1)
+            if item >= n:
+                break
+            taken[item] += 1
+
+
+def test_fetch_add_returns_the_value_before_and_adds():
+    counters = np.array([7, -3, 0], np.int64)
+    assert _fetch_twice(counters, 1) == (-3, 2)
+    np.testing.assert_array_equal(counters, [7, 3, 0])
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_fetch_add_hands_every_item_out_exactly_once(threads):
+    # The tile pass hands its work items out this way (tiles._next_item): none lost, none
+    # done twice, whatever the threads' interleaving.
+    numba_threads = numba.get_num_threads()
+    try:
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        n = 200_000
+        handed = np.zeros(1, np.int64)
+        taken = np.zeros(n, np.int64)
+        _hand_out(numba.get_num_threads(), n, handed, taken)
+    finally:
+        numba.set_num_threads(numba_threads)
+    np.testing.assert_array_equal(taken, np.ones(n, np.int64))
+    assert n <= handed[0] <= n + threads  # (each thread's last take overshoots once)

@@ -18,7 +18,6 @@ from typing import NamedTuple
 
 import math
 
-import numba
 import numpy as np
 from numba import prange
 
@@ -614,10 +613,3 @@ def rasterize(tris, width, height, bins=None):
                     np.empty((height, width), np.float32), np.empty((height, width), np.float32))
     _visibility_tiles(tris, bins[0], bins[1], (width + TILE - 1) // TILE, width, height, *vis)
     return vis
-
-
-def set_tile_chunks(n):
-    """Hand tiles to threads n at a time, first come first served (numba's default splits the
-    range into one static block per thread, which leaves a thread idle when the object sits in
-    one half of the frame). Returns the previous setting."""
-    return numba.set_parallel_chunksize(n)

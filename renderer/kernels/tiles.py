@@ -13,7 +13,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from ..jit import njit, njit_argument, njit_no_nrt, njit_parallel
+from ..jit import fetch_add, njit, njit_argument, njit_inline, njit_no_nrt, njit_parallel
 from .attributes import PHONG_ROWS, colour_planes, phong_planes
 from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
                        with_specular_cutoffs)
@@ -21,13 +21,11 @@ from .pixels import (MODE_FLAT, MODE_GOURAUD, MODE_HYBRID, MODE_PHONG, add_ambie
                      add_specular, barycentrics, compose_clipped, face_of_pixels, flat_colours,
                      hybrid_base, interpolate_colours, interpolate_normals, interpolate_points,
                      material_runs, phong_inputs, plane_colour, plane_colours, write_pixels)
-from .raster import TILE, bin_triangles, raster_tile, set_tile_chunks
+from .raster import TILE, bin_triangles, raster_tile
 from .stream import store_fence, stream_copy
 
-# Tiles per call of the chunk function (the arrays are passed once per call), and chunks handed
-# to a thread at a time.
+# Tiles per call of the chunk function (the arrays are passed once per call).
 TILES_PER_CALL = 8
-CHUNKS_PER_THREAD_GRAB = 1
 # Frames of at least this many bytes get their background with streaming stores (stream.py):
 # well past the last-level cache, a frame's lines would be evicted before anything reads them
 # again, and plain stores would read each line first.
@@ -227,7 +225,7 @@ def vertex_path(n_triangles, width, height):
 @njit_parallel
 def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
-           ints):
+           ints, workers, handed):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
     of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
     touches) rasterized, its visible pixels listed, shaded by `shade` (a mode's shade_*
@@ -235,40 +233,65 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
     (scratch_views of its blocks; floats and ints: a block per thread, pixel_scratch). Numba compiles this kernel once per shade function it is given (each
     compiled function is a type of its own), so a render compiles its own mode's pixel passes
     only (jit.njit_argument keeps that in the disk cache). tile_covered (tiles,), chunk_bad
-    (chunks,) int64, zero on entry: covered and non-finite pixels."""
+    (chunks,) int64, zero on entry: covered and non-finite pixels. workers: the threads to
+    run; handed (2,) int64, zero on entry: the work items handed out so far (_next_item)."""
     flat = out.reshape(-1)
-    for ty in prange((offsets.shape[0] - 1) // tiles_x):
-        # (np.int64: inside prange's gufunc the index is uint64, a second specialisation)
-        background_band(np.int64(ty), offsets, tiles_x, width, height, row_bg, stream, flat)
-    for j in prange(busy.shape[0]):
-        chunk = busy[j]
+    rows = (offsets.shape[0] - 1) // tiles_x
+    for _ in prange(workers):
         thread = numba.get_thread_id()
         mine = scratch_views(floats[thread], ints[thread])
         xy = mine.xy
         tri = mine.tri
-        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
-                         tile_covered, mine.zbuf, mine.tbuf, xy, tri)
-        if n:
-            rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye,
-                        mine)
-            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+        ty = _next_item(handed, 0, rows)
+        while ty >= 0:
+            background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
+            ty = _next_item(handed, 0, rows)
+        j = _next_item(handed, 1, busy.shape[0])
+        while j >= 0:
+            chunk = busy[j]
+            n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
+                             tile_covered, mine.zbuf, mine.tbuf, xy, tri)
+            if n:
+                rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye,
+                            mine)
+                chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
+            j = _next_item(handed, 1, busy.shape[0])
+
+
+@njit_inline
+def _next_item(handed, kind, count):
+    """The next of `count` work items of kind `kind` (0: background rows, 1: busy chunks) for
+    this thread, first come first served, or -1 when all are handed out. Threads take items one
+    at a time from an atomic counter (jit.fetch_add) rather than from Numba's dynamic
+    scheduling, whose hand-out takes a lock: with OMP_WAIT_POLICY=PASSIVE (the command's
+    setting) a thread waiting for it sleeps and is woken, which cost a 3840x2160 Phong tile pass
+    on 2 threads a fifth of its time. Both kinds in one parallel region, with no barrier
+    between them: they write disjoint pixels."""
+    item = fetch_add(handed, kind, 1)
+    return item if item < count else -1
 
 
 @njit_parallel
 def _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg, stream,
-                         busy, out, tile_covered, chunk_bad, floats, ints):
-    """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list. Both
-    loops in one kernel, as in _tiles, so a frame wakes the threads once."""
+                         busy, out, tile_covered, chunk_bad, floats, ints, workers, handed):
+    """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list; its work
+    handed out as _tiles hands out its own, in one parallel region."""
     flat = out.reshape(-1)
-    for ty in prange((offsets.shape[0] - 1) // tiles_x):
-        background_band(np.int64(ty), offsets, tiles_x, width, height, row_bg, stream, flat)
-    for j in prange(busy.shape[0]):
-        chunk = busy[j]
+    rows = (offsets.shape[0] - 1) // tiles_x
+    for _ in prange(workers):
         thread = numba.get_thread_id()
         mine = scratch_views(floats[thread], ints[thread])
-        chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
-                                              height, row_bg, out, tile_covered, mine.zbuf,
-                                              mine.tbuf, planes)
+        ty = _next_item(handed, 0, rows)
+        while ty >= 0:
+            background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
+            ty = _next_item(handed, 0, rows)
+        j = _next_item(handed, 1, busy.shape[0])
+        while j >= 0:
+            chunk = busy[j]
+            chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
+                                                  height, row_bg, out, tile_covered, mine.zbuf,
+                                                  mine.tbuf, planes)
+            j = _next_item(handed, 1, busy.shape[0])
 
 
 # The pixel pass of each mode (Mode.pixel_kernel): (3, >= n) float64 linear RGB of the visible
@@ -498,26 +521,25 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
     edges = offsets[np.minimum(np.arange(n_chunks + 1) * TILES_PER_CALL, n_tiles)]
     busy = np.flatnonzero(edges[1:] != edges[:-1])
     bad = np.zeros(n_chunks, np.int64)
-    previous = set_tile_chunks(CHUNKS_PER_THREAD_GRAB)
-    try:
-        mat = with_specular_cutoffs(materials, lights)
-        dense = vertex_path(len(tris.face), width, height)
-        shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
-        stream = out.nbytes >= STREAM_BYTES
-        floats, ints = pixel_scratch()
-        gate = getattr(_scratch, "gate", None)
-        if gate is not None:
-            _scratch.gate = None
-            gate()
-        if tile_kernel(mode, planes.shape[0] == 0) is _tiles_colour_planes:
-            _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg,
-                                 stream, busy, out, covered, bad, floats, ints)
-        else:
-            _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
-                   planes, mat, np.ascontiguousarray(lights, np.float64),
-                   np.ascontiguousarray(ambient, np.float64),
-                   np.ascontiguousarray(eye, np.float64), row_bg, stream, busy, out, covered,
-                   bad, floats, ints)
-    finally:
-        set_tile_chunks(previous)
+    handed = np.zeros(2, np.int64)
+    # One worker iteration per thread (the items are handed out inside, _next_item).
+    workers = numba.get_num_threads()
+    mat = with_specular_cutoffs(materials, lights)
+    dense = vertex_path(len(tris.face), width, height)
+    shade, planes = _pixel_pass(mode, dense, tris, surface, mat)
+    stream = out.nbytes >= STREAM_BYTES
+    floats, ints = pixel_scratch()
+    gate = getattr(_scratch, "gate", None)
+    if gate is not None:
+        _scratch.gate = None
+        gate()
+    if tile_kernel(mode, planes.shape[0] == 0) is _tiles_colour_planes:
+        _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg,
+                             stream, busy, out, covered, bad, floats, ints, workers, handed)
+    else:
+        _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
+               planes, mat, np.ascontiguousarray(lights, np.float64),
+               np.ascontiguousarray(ambient, np.float64),
+               np.ascontiguousarray(eye, np.float64), row_bg, stream, busy, out, covered,
+               bad, floats, ints, workers, handed)
     return out, int(covered.sum()), int(bad.sum())
