@@ -206,8 +206,8 @@ def scratch_views(floats, ints):
                         floats[z:z + 3 * n].reshape((3, n)),
                         floats[z + 3 * n:z + 6 * n].reshape((3, n)),
                         floats[z + 6 * n:z + 12 * n].reshape((6, n)),
-                        floats[z + 12 * n:z + 15 * n].reshape((3, n)), floats[z + 15 * n:z + 16 * n],
-                        ints[z + 6 * n:z + 7 * n])
+                        floats[z + 12 * n:z + 15 * n].reshape((3, n)),
+                        floats[z + 15 * n:z + 16 * n], ints[z + 6 * n:z + 7 * n])
 
 
 # Attribute planes pay off when a triangle covers this many pixels of the frame on average
@@ -227,14 +227,16 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
            light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
            ints, workers, handed):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
-    of tile rows at a time; then each chunk of tiles in busy (the chunks some triangle
+    of tile rows at a time, and each chunk of tiles in busy (the chunks some triangle
     touches) rasterized, its visible pixels listed, shaded by `shade` (a mode's shade_*
-    function, SHADE) and written, every pixel of the frame once, in the thread's own buffers
-    (scratch_views of its blocks; floats and ints: a block per thread, pixel_scratch). Numba compiles this kernel once per shade function it is given (each
-    compiled function is a type of its own), so a render compiles its own mode's pixel passes
-    only (jit.njit_argument keeps that in the disk cache). tile_covered (tiles,), chunk_bad
-    (chunks,) int64, zero on entry: covered and non-finite pixels. workers: the threads to
-    run; handed (2,) int64, zero on entry: the work items handed out so far (_next_item)."""
+    function, SHADE) and written: every pixel of the frame once, each thread taking rows, then
+    chunks, as they come (_next_item), in its own buffers (scratch_views of its blocks; floats
+    and ints: a block per thread, pixel_scratch). Numba compiles this kernel once per shade
+    function it is given (each compiled function is a type of its own), so a render compiles
+    its own mode's pixel passes only (jit.njit_argument keeps that in the disk cache).
+    tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
+    pixels. workers: the threads to run; handed (2,) int64, zero on entry: the work items
+    handed out so far."""
     flat = out.reshape(-1)
     rows = (offsets.shape[0] - 1) // tiles_x
     for _ in prange(workers):
