@@ -138,6 +138,22 @@ njit_inline = _preset(inline="always")
 njit_argument = _preset(argument=True)
 
 
+def intrinsic_or_python(fallback):
+    """Decorator: an intrinsic, or under NUMBA_DISABLE_JIT (where the kernels run as Python,
+    which cannot call an intrinsic) its Python equivalent, `fallback`."""
+    def decorate(definition):
+        return fallback if numba.config.DISABLE_JIT else intrinsic(definition)
+    return decorate
+
+
+def _fetch_add_in_python(counters, index, value):
+    before = int(counters[index])  # (prange runs as range without the JIT: no other thread)
+    counters[index] += value
+    return before
+
+
+# (No Python equivalent: under NUMBA_DISABLE_JIT the adaptive split does not match its
+# compiled self, so calling it fails loudly there rather than giving another image.)
 @intrinsic
 def cycles(typingctx):
     """The CPU's cycle counter (LLVM's readcyclecounter: the time-stamp counter on x86-64; 0
@@ -150,7 +166,7 @@ def cycles(typingctx):
     return types.int64(), codegen
 
 
-@intrinsic
+@intrinsic_or_python(_fetch_add_in_python)
 def fetch_add(typingctx, counters, index, value):
     """counters[index] += value, atomically; returns the value before (LLVM atomicrmw add,
     sequentially consistent). counters: a 1-D int64 array; index and value: integers. For

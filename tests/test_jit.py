@@ -108,3 +108,36 @@ def test_fetch_add_hands_every_item_out_exactly_once(threads):
         numba.set_num_threads(numba_threads)
     np.testing.assert_array_equal(taken, np.ones(n, np.int64))
     assert n <= handed[0] <= n + threads  # (each thread's last take overshoots once)
+
+
+NO_JIT_RENDER = """
+import sys
+import numpy as np
+from gouraud import pipeline
+from gouraud.io.scene import load_scene, with_overrides
+scene = with_overrides(load_scene(sys.argv[1]), width=24, height=18, shading=sys.argv[2])
+np.save(sys.argv[3], pipeline.render(scene).image)
+"""
+
+
+@pytest.mark.parametrize("shading", ["gouraud", "phong"])
+def test_a_render_without_the_jit_gives_the_compiled_image(tmp_path, shading):
+    # Under NUMBA_DISABLE_JIT the kernels run as Python: the intrinsics they call (the atomic
+    # hand-out of the tile pass, the power's bit casts) have Python equivalents there.
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import SCENES
+
+    images = {}
+    for jit_off in ("1", "0"):
+        out = tmp_path / f"image_{jit_off}.npy"
+        run = subprocess.run([sys.executable, "-c", NO_JIT_RENDER,
+                              os.path.join(SCENES, "lowpoly_sphere.toml"), shading, str(out)],
+                             env=dict(os.environ, NUMBA_DISABLE_JIT=jit_off),
+                             capture_output=True, text=True, timeout=900)
+        assert run.returncode == 0, run.stderr
+        images[jit_off] = np.load(out)
+    assert images["1"].max() > 0.5  # the sphere and its highlight are in the frame
+    np.testing.assert_allclose(images["1"], images["0"], rtol=0, atol=1e-6)

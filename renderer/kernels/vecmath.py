@@ -16,9 +16,8 @@ below 2^-1022 (no pixel can show them) are returned as 0.
 import numpy as np
 from llvmlite import ir
 from numba.core import types
-from numba.extending import intrinsic
 
-from ..jit import njit_inline
+from ..jit import intrinsic_or_python, njit_inline
 
 LN2 = 0.6931471805599453
 LOG2_E = 1.4426950408889634
@@ -27,7 +26,7 @@ MANTISSA_MASK = (1 << 52) - 1
 EXPONENT_ONE = 1023 << 52
 
 
-@intrinsic
+@intrinsic_or_python(lambda x: int(np.float64(x).view(np.int64)))
 def f64_bits(typingctx, x):
     """The bits of a float64 as an int64 (an LLVM bitcast: no memory round trip)."""
     if x != types.float64:
@@ -38,7 +37,7 @@ def f64_bits(typingctx, x):
     return types.int64(types.float64), codegen
 
 
-@intrinsic
+@intrinsic_or_python(lambda x: float(np.int64(x).view(np.float64)))
 def bits_f64(typingctx, x):
     """The float64 whose bits are the int64 x."""
     if x != types.int64:
