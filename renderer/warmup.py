@@ -168,12 +168,8 @@ def _tile_kernel_cached(mode, vertices):
     from .kernels import tiles
 
     kernel = tiles.tile_kernel(mode, vertices)
-    index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
-    if not hasattr(index, "_load_index"):
-        return True
-    try:
-        keys = index._load_index()
-    except Exception:  # (an unreadable index: Numba recompiles, and so may this process)
+    keys = _cached_keys(kernel)
+    if keys is None:
         return True
     if kernel is not tiles._tiles:
         return bool(keys)
@@ -244,14 +240,20 @@ def _split_kernels_cached(method):
     so nothing is compiled aside then."""
     from .highlight import pieces, refine
 
-    kernel = refine._refine if method == SPLIT_ADAPTIVE else pieces.fill_pieces
+    keys = _cached_keys(refine._refine if method == SPLIT_ADAPTIVE else pieces.fill_pieces)
+    return True if keys is None else bool(keys)
+
+
+def _cached_keys(kernel):
+    """The keys of a kernel's Numba disk-cache index for the current source (empty where
+    nothing is cached), or None where it cannot tell (no cache, an unreadable index)."""
     index = getattr(getattr(kernel, "_cache", None), "_cache_file", None)
     if not hasattr(index, "_load_index"):
-        return True
+        return None
     try:
-        return bool(index._load_index())
+        return index._load_index()
     except Exception:  # (an unreadable index: Numba recompiles, and so may this process)
-        return True
+        return None
 
 
 def split_compiles_aside(modes):

@@ -187,20 +187,24 @@ def add_ambient(n_runs, runs, fms, mat, ambient, rgb):
                 rgb[c, k] += term
 
 
+@njit_inline
+def _three(table, row, column):
+    """table[row, column:column + 3] as three scalars: a light's or a run's constants, held
+    in registers through the pixel loop."""
+    return table[row, column], table[row, column + 1], table[row, column + 2]
+
+
 @njit
 def add_light(n_runs, runs, fms, nrm, view, mat, light, j, with_diffuse, with_specular,
               face_flag, flagged_only, rgb, ndh_out):
     """Light j's diffuse term into rgb; its N.H into ndh_out where the specular term is to be
     added (lit, ks > 0, N.H at or above the material's cutoff, and for hybrid a flagged face),
     -inf elsewhere. Runs of one material (material_runs)."""
+    radiance0, radiance1, radiance2 = _three(light, j, LIGHT_RADIANCE)
     for r in range(n_runs):
         m = fms[1, runs[r]]
         kd = mat[m, MAT_KD]
-        albedo0, albedo1, albedo2 = (mat[m, MAT_ALBEDO], mat[m, MAT_ALBEDO + 1],
-                                     mat[m, MAT_ALBEDO + 2])
-        radiance0, radiance1, radiance2 = (light[j, LIGHT_RADIANCE],
-                                           light[j, LIGHT_RADIANCE + 1],
-                                           light[j, LIGHT_RADIANCE + 2])
+        albedo0, albedo1, albedo2 = _three(mat, m, MAT_ALBEDO)
         shiny = mat[m, MAT_KS] > 0.0
         cutoff = mat[m, MAT_CUTOFF]
         for k in range(np.uint64(runs[r]), np.uint64(runs[r + 1])):
@@ -229,15 +233,12 @@ def add_light(n_runs, runs, fms, nrm, view, mat, light, j, with_diffuse, with_sp
 def add_specular(n_runs, runs, fms, ndh, mat, light, j, rgb):
     """Light j's specular term where add_light left N.H (vecmath.unit_power: the power in
     straight-line code, so the loop vectorises; 0 added where add_light left -inf)."""
+    radiance0, radiance1, radiance2 = _three(light, j, LIGHT_RADIANCE)
     for r in range(n_runs):
         m = fms[1, runs[r]]
         ks = mat[m, MAT_KS]
         shininess = mat[m, MAT_SHININESS]
-        specular0, specular1, specular2 = (mat[m, MAT_SPECULAR], mat[m, MAT_SPECULAR + 1],
-                                           mat[m, MAT_SPECULAR + 2])
-        radiance0, radiance1, radiance2 = (light[j, LIGHT_RADIANCE],
-                                           light[j, LIGHT_RADIANCE + 1],
-                                           light[j, LIGHT_RADIANCE + 2])
+        specular0, specular1, specular2 = _three(mat, m, MAT_SPECULAR)
         for k in range(np.uint64(runs[r]), np.uint64(runs[r + 1])):
             use = ndh[k] > -np.inf
             sr = ks * unit_power(ndh[k] if use else 0.0, shininess)

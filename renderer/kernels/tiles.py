@@ -238,16 +238,12 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
     pixels. workers: the threads to run; handed (2,) int64, zero on entry: the work items
     handed out so far."""
     flat = out.reshape(-1)
-    rows = (offsets.shape[0] - 1) // tiles_x
     for _ in prange(workers):
         thread = numba.get_thread_id()
         mine = scratch_views(floats[thread], ints[thread])
         xy = mine.xy
         tri = mine.tri
-        ty = _next_item(handed, 0, rows)
-        while ty >= 0:
-            background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
-            ty = _next_item(handed, 0, rows)
+        _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat)
         j = _next_item(handed, 1, busy.shape[0])
         while j >= 0:
             chunk = busy[j]
@@ -258,6 +254,17 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
                             mine)
                 chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
             j = _next_item(handed, 1, busy.shape[0])
+
+
+@njit
+def _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat):
+    """This thread's share of the background: tile rows (background_band) as they come
+    (_next_item, kind 0), until all are handed out."""
+    rows = (offsets.shape[0] - 1) // tiles_x
+    ty = _next_item(handed, 0, rows)
+    while ty >= 0:
+        background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
+        ty = _next_item(handed, 0, rows)
 
 
 @njit_inline
@@ -279,14 +286,10 @@ def _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes,
     """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list; its work
     handed out as _tiles hands out its own, in one parallel region."""
     flat = out.reshape(-1)
-    rows = (offsets.shape[0] - 1) // tiles_x
     for _ in prange(workers):
         thread = numba.get_thread_id()
         mine = scratch_views(floats[thread], ints[thread])
-        ty = _next_item(handed, 0, rows)
-        while ty >= 0:
-            background_band(ty, offsets, tiles_x, width, height, row_bg, stream, flat)
-            ty = _next_item(handed, 0, rows)
+        _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat)
         j = _next_item(handed, 1, busy.shape[0])
         while j >= 0:
             chunk = busy[j]
