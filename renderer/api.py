@@ -12,7 +12,7 @@ from .io.image import check_writable, warm_up_encoder, write_image
 from .io.inputs import load_input  # noqa: F401  (re-exported for the CLI)
 from .jit import on_first_compile  # noqa: F401  (re-exported for the CLI)
 from .pipeline import render  # noqa: F401  (re-exported for the CLI)
-from .warmup import warm_up as warm_up_pipeline
+from .warmup import split_compiles_started, warm_up as warm_up_pipeline, warm_up_split_world
 from .io.scene import (flag_settings, load_scene, parse_setting, scene_for_mesh,  # noqa: F401
                        with_overrides)
 
@@ -29,24 +29,35 @@ def check_outputs(image_path, stats_path=None, *extra_images):
             raise UserError(f"{stats_path}: folder {folder} is not writable")
 
 
-def warm_up(scene, shadings=None, world=None):
+def warm_up(scene, shadings=None, world=None, children=None):
     """Compile or load from the cache every kernel rendering and writing `scene` will call (the
     pipeline's and the image encoder's), so the stage timings hold none of it; in each of
     `shadings` (None: the scene's own); world: the WorldMesh it draws, if known (only its
-    paths, warmup.warm_up). Returns ms."""
+    paths, warmup.warm_up); children: its split compiles, if started already. Returns ms."""
     t = time.perf_counter()
     warm_up_encoder()  # (first: it compiles while a child compiles the tile pass, if one does)
-    warm_up_pipeline(scene, shadings, world)
+    warm_up_pipeline(scene, shadings, world, children)
     return (time.perf_counter() - t) * 1e3
 
 
 def render_warm(scene, out=None):
     """(RenderResult, ms): render(scene, out=out) with the kernels for the world it loads
-    compiled or loaded from the cache first (warm_up for that world: the paths it takes only),
-    outside the stage timings; ms is that warm-up's time."""
-    spent = []
-    result = render(scene, out=out, loaded=lambda world: spent.append(warm_up(scene, world=world)))
-    return result, spent[0]
+    compiled or loaded from the cache first (warm_up for that world: the paths it takes only;
+    a split mode's split mesh adds its own after the split, warm_up_split_world), outside the
+    stage timings, the split kernels compiling aside from the start (while the mesh loads); ms
+    is the warm-up's time."""
+    spent, loaded = [], []
+
+    def warm(world):
+        loaded.append(world)
+        spent.append(warm_up(scene, world=world, children=children))
+
+    def warm_split(split):
+        spent.append(warm_up_split_world(scene, loaded[0], split))
+
+    with split_compiles_started([scene.render.shading]) as children:
+        result = render(scene, out=out, loaded=warm, split_done=warm_split)
+    return result, sum(spent)
 
 
 def touched_frame(width, height):

@@ -33,7 +33,7 @@ from .debug_view import ERROR_MAP_SCALE, error_map  # noqa: F401  (re-exported)
 from .io.scene import with_overrides
 from .modes import REFERENCE, SHADING_MODES
 from .pipeline import render, render_reference
-from .warmup import warm_up
+from .warmup import split_compiles_started, warm_up
 from .world import load_world, with_edge_table
 
 DEFAULT_METHODS = ("gouraud", "paper", "adaptive", "phong")
@@ -151,13 +151,14 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
 
     say("loading mesh")
     mesh_warnings = []
-    # The edge table is view-independent preprocessing, made once (as load_world does for
-    # adaptive scenes), so every method is timed on the same footing.
-    world = with_edge_table(load_world(scene, mesh_warnings))
-    for line in mesh_warnings:
-        note(line)
-    say("compiling or loading kernels")
-    warm_up(scene, shadings=methods + (REFERENCE,))
+    with split_compiles_started(methods) as children:  # (compiling while the mesh loads)
+        # The edge table is view-independent preprocessing, made once (as load_world does for
+        # adaptive scenes), so every method is timed on the same footing.
+        world = with_edge_table(load_world(scene, mesh_warnings))
+        for line in mesh_warnings:
+            note(line)
+        say("compiling or loading kernels")
+        warm_up(scene, shadings=methods + (REFERENCE,), children=children)
 
     say(f"rendering the {REFERENCE} reference")
     reference = render_reference(scene, world)

@@ -35,7 +35,8 @@ def _scene_tables(scene):
     return plan, scene_arrays(scene, plan.active_lights)
 
 
-def render(scene, world=None, keep_visibility=False, out=None, meshes=None, loaded=None):
+def render(scene, world=None, keep_visibility=False, out=None, meshes=None, loaded=None,
+           split_done=None):
     """RenderResult for a validated Scene. `world` may be passed in to skip loading; meshes:
     {object mesh name: (MeshData, LoadReport)} given in code instead of read from files;
     keep_visibility=True also returns the frame's VisBuffer as extras["vis"] (made anyway when
@@ -43,7 +44,9 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None, load
     the image (reused across frames, as a GL framebuffer is), or a callable giving one or None
     once the world is loaded (api.touched_frame's: its pages are touched meanwhile); loaded:
     called with the world once it is loaded, before the stages that draw it (api.render_warm
-    warms up the kernels there); neither's time is in a stage timing or the total."""
+    warms up the kernels there); split_done: likewise with the split world, once a split mode
+    has split it (api.render_warm warms up any path that mesh takes and the loaded one did
+    not); none of their time is in a stage timing or the total."""
     t_start = time.perf_counter()
     timings = {"split": 0.0}  # reported for every mode, 0 where nothing is split
     warnings = []
@@ -67,6 +70,10 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None, load
         with _stage(timings, "split"):
             world, split = split_surface(plan, source, arrays, eye, settings)
         warnings += split_warnings(split)
+        if split_done is not None:
+            t_between = time.perf_counter()
+            split_done(world)
+            t_start += time.perf_counter() - t_between
     # A mesh of one setup chunk: its per-vertex and per-face kernels run on this thread (waking
     # the workers for a few items cost more than the items).
     with one_thread_if(max(len(world.faces), len(world.positions)) <= SETUP_CHUNK):

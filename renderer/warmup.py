@@ -3,6 +3,7 @@
 Run as `python -m gouraud.warmup --splits METHOD[,METHOD]`: compile those split methods' kernels
 into Numba's disk cache (the child process of split_compiles_aside); as `python -m gouraud.warmup
 --tile-pass MODE vertices|planes`, that mode's tile kernel (the child of tile_pass_aside)."""
+import contextlib
 import os
 import subprocess
 import sys
@@ -41,29 +42,33 @@ def grid_world(n):
                      np.zeros(len(positions), np.int32), np.zeros(len(faces), np.int32))
 
 
-def warm_up(scene, shadings=None, world=None):
+def warm_up(scene, shadings=None, world=None, children=None):
     """Compile (or load from Numba's cache) every kernel `render(scene)` will call, in the
     scene's shading or in each of `shadings`: on a one-triangle scene and on a grid large enough
     for the parallel and dense-mesh paths, with the same dtypes; and the split kernels of each
     mode's own split method, if any. Where those split kernels must compile, a child process
     compiles them meanwhile (split_compiles_aside). world: the WorldMesh the render will draw,
-    if known: a mode without a split then warms up only the paths that world takes at the
-    scene's size (warm_up_cases; a render that takes another compiles it on the way), and a
-    child process compiles its tile kernel meanwhile (tile_pass_aside). Returns the time it
-    took in ms."""
+    if known: a mode then warms up only the paths that world takes at the scene's size
+    (warm_up_cases; a render that takes another compiles it on the way), a split mode with a
+    twin those of the world as loaded (warm_up_split_world adds the split mesh's, after the
+    split), and a child process compiles a split-free mode's tile kernel meanwhile
+    (tile_pass_aside). children: those split
+    compiles, if already started (split_compiles_started). Returns the time it took in ms."""
     from .io.scene import with_overrides
 
     t = time.perf_counter()
     shadings = list(dict.fromkeys([scene.render.shading] if shadings is None else shadings))
     modes = [MODES[s] for s in shadings]
-    children = split_compiles_aside(modes)
+    if children is None:
+        children = split_compiles_aside(modes)
     try:
         if children:
             # Meanwhile, the render kernels: those of the modes without a split, and of each
             # split mode's twin without it (adaptive renders as gouraud does after its split).
             for name in dict.fromkeys(split_free(m) for m in modes):
                 if name is not None:
-                    _warm_up_mode(with_overrides(scene, shading=name))
+                    twin_scene = with_overrides(scene, shading=name)
+                    _warm_up_mode(twin_scene, _cases_for(twin_scene, world))
     except BaseException:  # an interrupt, or a failure here: nobody waits for the children
         _end(children)
         raise
@@ -92,25 +97,36 @@ def warm_up_cases(world=None, width=None, height=None):
     pixel path the world may take (its faces' path, and that of half of them: back-face
     culling leaves about half of a closed mesh); for the planes, also with few raster
     triangles from many faces (a mesh mostly out of view)."""
-    small = _one_triangle()
-    grid = grid_world(WARM_UP_GRID)
     if world is None:
-        return [(small, (8, 8)), (grid, (8, 8)), (grid, (256, 192))]
+        grid = grid_world(WARM_UP_GRID)
+        return [(_one_triangle(), (8, 8)), (grid, (8, 8)), (grid, (256, 192))]
+    return [_spec_case(spec) for spec in _case_specs(world, width, height)]
+
+
+def _case_specs(world, width, height):
+    """warm_up_cases of a world drawn at width x height, as specs (many faces, many vertices,
+    vertex path, many raster triangles): which side of each chunk threshold, which pixel
+    path."""
     n_faces = len(world.faces)
-    mesh = _counts_like(n_faces > SETUP_CHUNK, len(world.positions) > VERTEX_CHUNK)
-    one = len(mesh.faces) == 1
-    cases = []
+    counts = (n_faces > SETUP_CHUNK, len(world.positions) > VERTEX_CHUNK)
+    specs = []
     for vertices in sorted({vertex_path(n, width, height) for n in (n_faces, n_faces // 2)}):
-        if vertices:
-            cases.append((mesh, (2, 2) if one else (8, 8)))
-            continue
-        for many in sorted({False, n_faces > PLANES_CHUNK}):
-            shown = mesh
-            if not many and len(mesh.faces) > PLANES_CHUNK:
-                # Fewer raster triangles than a chunk from as many faces: mostly out of view.
-                shown = mesh._replace(positions=mesh.positions * 10.0)
-            cases.append((shown, (8, 8) if one else (256, 192)))
-    return cases
+        for many in (False,) if vertices else sorted({False, n_faces > PLANES_CHUNK}):
+            specs.append(counts + (vertices, many))
+    return specs
+
+
+def _spec_case(spec):
+    """The warm-up case (WorldMesh, (width, height)) of a _case_specs spec."""
+    many_faces, many_vertices, vertices, many = spec
+    mesh = _counts_like(many_faces, many_vertices)
+    one = len(mesh.faces) == 1
+    if vertices:
+        return mesh, ((2, 2) if one else (8, 8))
+    if not many and len(mesh.faces) > PLANES_CHUNK:
+        # Fewer raster triangles than a chunk from as many faces: mostly out of view.
+        mesh = mesh._replace(positions=mesh.positions * 10.0)
+    return mesh, ((8, 8) if one else (256, 192))
 
 
 def _one_triangle():
@@ -137,21 +153,50 @@ def _counts_like(many_faces, many_vertices):
 
 
 def _cases_for(scene, world):
-    """warm_up_cases for scene's mode: for world only if the mode has no split (a split changes
-    the mesh the later stages see)."""
-    known = None if MODES[scene.render.shading].uses_split_kernels else world
-    return warm_up_cases(known, scene.width, scene.height)
+    """warm_up_cases for scene's mode: for world if the mode draws it as loaded, or as its
+    split-free twin draws the split mesh (the twin renders the cases, _warm_up_mode, and
+    warm_up_split_world adds the paths of the split mesh); else (hybrid) every case."""
+    mode = MODES[scene.render.shading]
+    drawn_as_loaded = not mode.uses_split_kernels or split_free(mode) is not None
+    return warm_up_cases(world if drawn_as_loaded else None, scene.width, scene.height)
+
+
+def warm_up_split_world(scene, source, split):
+    """After scene's split mode split the world `source` (warmed up for by warm_up) into
+    `split`: the warm-up renders, in the mode's twin, of the paths the split mesh takes and
+    `source` does not (its counts past a chunk threshold, or its pixel path), so the stages
+    after the split compile nothing. Returns the time it took in ms."""
+    from .io.scene import with_overrides
+
+    t = time.perf_counter()
+    twin = split_free(MODES[scene.render.shading])
+    if twin is not None and split is not source:
+        done = set(_case_specs(source, scene.width, scene.height))
+        new = [spec for spec in _case_specs(split, scene.width, scene.height)
+               if spec not in done]
+        if new:
+            _warm_up_mode(with_overrides(scene, shading=twin), [_spec_case(s) for s in new])
+    return (time.perf_counter() - t) * 1e3
 
 
 def _warm_up_mode(scene, cases=None):
     """The warm-up renders `cases` (default: all, warm_up_cases) in scene's mode, then its split
-    kernels; with all cases, the mesh loader's kernel too."""
+    kernels; with all cases, the mesh loader's kernel too. Given cases, a split mode with a
+    twin has the twin render them: its own renders would split the cases' meshes into counts
+    of their own (past other thresholds: a 9,800-face grid split to over 9,830 faces at 256 x
+    192 takes the vertex path, 9 s of compiling a tile kernel the render may never call)."""
+    from .io.scene import with_overrides
+
     mode = MODES[scene.render.shading]
     every = cases is None
+    drawn = scene
+    if not every and mode.uses_split_kernels and split_free(mode) is not None:
+        drawn = with_overrides(scene, shading=split_free(mode))
+    edge_table = MODES[drawn.render.shading].edge_table
     for mesh, (width, height) in warm_up_cases() if every else cases:
-        if mode.edge_table:
+        if edge_table:
             mesh = with_edge_table(mesh)
-        render(replace(scene, width=width, height=height, camera=FACING), world=mesh)
+        render(replace(drawn, width=width, height=height, camera=FACING), world=mesh)
     if mode.uses_split_kernels:
         from .highlight import warm_up_splits
 
@@ -277,6 +322,19 @@ def split_compiles_aside(modes):
                              stderr=subprocess.DEVNULL) for i in range(n)]
 
 
+@contextlib.contextmanager
+def split_compiles_started(shadings):
+    """split_compiles_aside for these shading names, started on entering, so that the children
+    compile while this process loads the mesh (7 s of a cold adaptive render of the Stanford
+    bunny, the mesh kernels compiling); gives the children for warm_up, and ends any still
+    running on leaving (an error before warm_up waited for them)."""
+    children = split_compiles_aside([MODES[s] for s in dict.fromkeys(shadings)])
+    try:
+        yield children
+    finally:
+        _end(children)
+
+
 def _wait(children):
     """Wait for the children; on an interrupt, end them first."""
     try:
@@ -308,6 +366,12 @@ def _main(argv):
     for method in methods:
         if method not in {m.split_kernels for m in ROWS} - {SPLIT_NONE}:
             raise SystemExit(f"--splits: unknown split method {method!r}")
+    if SPLIT_ADAPTIVE in methods:
+        # First what the parent does not compile meanwhile (its mesh loading compiles the
+        # refinement tables' kernels, which warm_up_splits then loads here).
+        from .highlight.warmup import compile_refine_kernels
+
+        compile_refine_kernels()
     grid = grid_world(WARM_UP_GRID)
     for method in methods:
         warm_up_splits(method, grid=grid)

@@ -200,8 +200,8 @@ def test_one_process_loads_each_mesh_once_warms_once_and_reuses_its_frame_buffer
                                          gouraud.pipeline.render)
     monkeypatch.setattr(gouraud.world, "load_mesh", lambda path: loads.append(path) or
                         real_load(path))
-    monkeypatch.setattr(gouraud.api, "warm_up", lambda scene, shadings=None: warms.append(
-        tuple(shadings or (scene.render.shading,))) or real_warm(scene, shadings))
+    monkeypatch.setattr(gouraud.api, "warm_up", lambda scene, shadings=None, **kw: warms.append(
+        tuple(shadings or (scene.render.shading,))) or real_warm(scene, shadings, **kw))
 
     def render(scene, world=None, out=None, **kw):
         buffers.append(out)

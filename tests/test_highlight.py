@@ -545,6 +545,19 @@ def test_float32_and_float64_inputs_agree_and_compile_once():
         assert len(kernel.signatures) <= 1, kernel
 
 
+def test_refine_kernels_compile_as_a_split_calls_them():
+    """A cold adaptive start's child compiles the refinement on empty tables made by hand
+    (compile_refine_kernels): with other dtypes than a real split's, the parent would compile
+    every kernel again."""
+    from gouraud.highlight.warmup import compile_refine_kernels
+    from gouraud.warmup import WARM_UP_GRID, grid_world
+
+    compile_refine_kernels()
+    hl.warm_up_splits("adaptive", grid=grid_world(WARM_UP_GRID))  # (the parallel first pass)
+    for kernel in (refine._first_serial, refine._first_requests, refine._refine):
+        assert len(kernel.signatures) == 1, kernel
+
+
 @settings(max_examples=80, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.booleans(), st.booleans(),
        st.lists(st.sampled_from(["face", "vertex_material", "face_material", "position",

@@ -47,7 +47,7 @@ def test_render_warm_warms_up_for_the_loaded_world_before_taking_the_frame(monke
     fresh = render(scene)
     events = []
 
-    def warm_up(scene_, shadings=None, world=None):
+    def warm_up(scene_, shadings=None, world=None, children=None):
         events.append(("warm_up", world))
         time.sleep(1.0)
         return 1000.0

@@ -75,7 +75,7 @@ def test_an_interrupt_meanwhile_ends_the_children_at_once(monkeypatch):
     child = _POPEN([sys.executable, "-c", "import time; time.sleep(120)"])
     monkeypatch.setattr(warmup, "split_compiles_aside", lambda modes: [child])
 
-    def interrupted(scene):
+    def interrupted(scene, cases=None):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(warmup, "_warm_up_mode", interrupted)
@@ -261,3 +261,63 @@ def test_warm_up_cases_for_a_world_match_its_counts_and_both_culled_paths():
     # 600,000 faces x 5 pixels exceed 1920 x 1080; half of them do not.
     assert picked(world(600_000, 300_000), 1920, 1080) == [
         (True, True, False, True), (True, True, False, False), (True, True, True, False)]
+
+
+def test_a_render_starts_the_split_compiles_before_loading_and_ends_them_on_an_error(
+        monkeypatch, tmp_path):
+    """api.render_warm starts the children before the mesh loads (they compile meanwhile), and
+    a load that fails leaves none running."""
+    from gouraud import api
+    from gouraud.errors import UserError
+    from gouraud.io.scene import load_scene
+
+    child = _POPEN([sys.executable, "-c", "import time; time.sleep(120)"])
+    started = []
+    monkeypatch.setattr(warmup, "split_compiles_aside",
+                        lambda modes: started.append([m.name for m in modes]) or [child])
+
+    def failing_load(scene, warnings, meshes=None):
+        assert started == [["adaptive"]]  # (already started when the load begins)
+        raise UserError("the mesh file is broken")
+
+    monkeypatch.setattr(api, "render", lambda scene, out=None, loaded=None, split_done=None:
+                        failing_load(scene, []))
+    scene = load_scene(os.path.join(os.path.dirname(__file__), "..", "scenes",
+                                    "lowpoly_sphere.toml"))
+    with pytest.raises(UserError):
+        api.render_warm(api.with_overrides(scene, shading="adaptive"))
+    assert child.poll() is not None  # ended, not left compiling
+
+
+def _grid_like(n_faces, n_vertices):
+    """A WorldMesh-shaped stand-in with these counts (only the counts matter to the cases)."""
+    from gouraud.types import WorldMesh
+
+    return WorldMesh(np.zeros((n_vertices, 3)), np.zeros((n_vertices, 3)),
+                     np.zeros((n_faces, 3), np.int32), np.zeros(n_vertices, np.int32),
+                     np.zeros(n_faces, np.int32))
+
+
+def test_after_a_split_the_twin_warms_up_only_the_paths_the_loaded_mesh_did_not_take(
+        monkeypatch):
+    """A split mode warms up for the world as loaded; a split that takes its face count past a
+    chunk threshold (968 faces split to 6,393: the parallel setup) or onto the other pixel path
+    adds those cases, in the twin; a split within the same cases adds none."""
+    from gouraud.io.scene import load_scene, with_overrides
+
+    rendered = []
+    monkeypatch.setattr(warmup, "_warm_up_mode", lambda scene, cases=None: rendered.append(
+        (scene.render.shading, [(len(mesh.faces), size) for mesh, size in cases])))
+    scene = with_overrides(load_scene(os.path.join(os.path.dirname(__file__), "..", "scenes",
+                                                   "lowpoly_sphere.toml")),
+                           shading="adaptive", width=1920, height=1080)
+    small = _grid_like(968, 500)
+    warmup.warm_up_split_world(scene, small, _grid_like(1_200, 640))
+    assert rendered == []
+    warmup.warm_up_split_world(scene, small, _grid_like(6_393, 3_300))
+    assert len(rendered) == 1 and rendered[0][0] == "gouraud"
+    assert all(n_faces > 4096 for n_faces, _ in rendered[0][1])
+    rendered.clear()
+    big = _grid_like(300_000, 150_000)  # planes at 1920 x 1080; the vertex path at 600,000
+    warmup.warm_up_split_world(scene, big, _grid_like(600_000, 300_000))
+    assert len(rendered) == 1 and all(size == (8, 8) for _, size in rendered[0][1])

@@ -33,6 +33,7 @@ def render_frame(job):
     """(RenderResult, {stage: ms}, [warning lines]) of one Job, not written. Raises UserError for
     a bad input."""
     from ..api import set_threads, warm_up
+    from ..warmup import split_compiles_started
     from ..io.scene import with_overrides
     from ..pipeline import render
     from ..world import frame_camera
@@ -40,22 +41,23 @@ def render_frame(job):
     state = _state()
     timings = {}
     set_threads(job.scene.render.threads)
-    t = time.perf_counter()
-    world, load_warnings = _world(state, job.scene)
-    timings["load"] = (time.perf_counter() - t) * 1e3
     scene = job.scene
-    if job.frames:
-        scene = dataclasses.replace(
-            scene, camera=orbit_camera(frame_camera(scene, world), job.frame, job.frames))
-    t = time.perf_counter()
-    warm_key = _warm_key(scene)
-    if warm_key not in state.warmed:
-        # All the input's shadings at once: one's split kernels compile aside while the others'
-        # render kernels compile here (warmup.split_compiles_aside).
-        together = tuple(dict.fromkeys((scene.render.shading,) + tuple(job.shadings)))
-        warm_up(scene, shadings=together)
-        state.warmed.update(_warm_key(with_overrides(scene, shading=s)) for s in together)
-    timings["warm"] = (time.perf_counter() - t) * 1e3
+    # All the input's shadings at once: one's split kernels compile aside (from before the
+    # mesh loads) while the others' render kernels compile here (warmup.split_compiles_aside).
+    cold = _warm_key(scene) not in state.warmed
+    together = tuple(dict.fromkeys((scene.render.shading,) + tuple(job.shadings)))
+    with split_compiles_started(together if cold else ()) as children:
+        t = time.perf_counter()
+        world, load_warnings = _world(state, job.scene)
+        timings["load"] = (time.perf_counter() - t) * 1e3
+        if job.frames:
+            scene = dataclasses.replace(
+                scene, camera=orbit_camera(frame_camera(scene, world), job.frame, job.frames))
+        t = time.perf_counter()
+        if cold:
+            warm_up(scene, shadings=together, children=children)
+            state.warmed.update(_warm_key(with_overrides(scene, shading=s)) for s in together)
+        timings["warm"] = (time.perf_counter() - t) * 1e3
     size = (scene.height, scene.width)
     if size not in state.buffers:
         state.buffers.clear()  # one size at a time: a 4K buffer is 100 MB

@@ -3,8 +3,49 @@ import numpy as np
 
 from ..kernels.lighting import make_lights, make_materials
 from ..modes import SPLIT_PAPER
+from . import refine
 from .paper import split_paper
 from .refine import refine_tables, split_refine
+from .refine_bound import CONE_COLUMNS
+from .refine_error import lighting_arrays
+
+
+def compile_refine_kernels():
+    """Compile the refinement's own kernels (refine._first_serial, _first_requests, _refine,
+    and everything they call) on a mesh of no faces, its tables made here in the dtypes that
+    refine_tables and coerce_inputs give, so that no kernel of refine_tables' runs: the cold
+    adaptive start's child calls this first, while its parent's mesh loading compiles those
+    (the same mesh kernels; the child's warm_up_splits then loads them from the cache).
+    tests/test_highlight.py checks that these are the signatures a real split compiles."""
+    def ints(*shape):
+        return np.zeros(shape, np.int32)
+
+    def floats(*shape):
+        return np.zeros(shape)
+
+    materials, lights = _fan_lighting()
+    tables = lighting_arrays(materials, lights, 0.001)
+    eye = np.array([0.0, 0.0, 3.0])
+    first = (floats(CONE_COLUMNS, 0), ints(0), floats(0, CONE_COLUMNS), ints(0), floats(0, 3),
+             floats(0, 3), ints(0, 3), ints(0)) + tables + (eye, 0.001)
+    request, model, state, _ = refine._first_serial(*first)
+    refine._first_requests(*first, np.int64(2))
+    mesh = (floats(0, 3), floats(0, 3), floats(0, 3), ints(0), ints(0, 3), ints(0))
+    edges = (ints(0), ints(0), ints(0), ints(0, 3), ints(1), ints(0))
+    refine._refine(*mesh, *edges, request, model, state, *tables, eye, 0.001, np.int64(3),
+                   np.int64(refine.BUDGET_MIN), np.int64(2), np.zeros(len(refine.PHASES),
+                                                                    np.int64))
+
+
+def _fan_lighting():
+    """The warm-up's (materials, lights): a shiny material, a directional and a point light."""
+    materials = make_materials([dict(albedo=(0.8, 0.8, 0.8), ka=0.1, kd=0.7, ks=1.0,
+                                     shininess=200.0, specular_color=(1.0, 1.0, 1.0),
+                                     two_sided=False)])
+    lights = make_lights([dict(kind="directional", vector=(0.3, 0.2, -1.0),
+                               radiance=(1.0, 1.0, 1.0)),
+                          dict(kind="point", vector=(0.2, 0.1, 3.0), radiance=(1.0, 1.0, 1.0))])
+    return materials, lights
 
 
 def warm_up_splits(method, grid=None):
@@ -22,12 +63,7 @@ def warm_up_splits(method, grid=None):
     normals = np.array([[0.0, 0.0, 1.0]] + [[x * tilt, y * tilt, np.cos(np.radians(50.0))]
                                             for x, y in ((1, 0), (0, 1), (-1, 0), (0, -1))])
     faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]], np.int32)
-    materials = make_materials([dict(albedo=(0.8, 0.8, 0.8), ka=0.1, kd=0.7, ks=1.0,
-                                     shininess=200.0, specular_color=(1.0, 1.0, 1.0),
-                                     two_sided=False)])
-    lights = make_lights([dict(kind="directional", vector=(0.3, 0.2, -1.0),
-                               radiance=(1.0, 1.0, 1.0)),
-                          dict(kind="point", vector=(0.2, 0.1, 3.0), radiance=(1.0, 1.0, 1.0))])
+    materials, lights = _fan_lighting()
     eye = np.array([0.0, 0.0, 3.0])
     meshes = [(positions, normals, np.zeros(5, np.int32), faces, np.zeros(4, np.int32), None)]
     if grid is not None:  # its edge table with the normals, as with_edge_table builds it
