@@ -321,3 +321,23 @@ def test_after_a_split_the_twin_warms_up_only_the_paths_the_loaded_mesh_did_not_
     big = _grid_like(300_000, 150_000)  # planes at 1920 x 1080; the vertex path at 600,000
     warmup.warm_up_split_world(scene, big, _grid_like(600_000, 300_000))
     assert len(rendered) == 1 and all(size == (8, 8) for _, size in rendered[0][1])
+
+
+def test_render_warm_warms_up_for_the_split_mesh_after_the_split(monkeypatch):
+    """api.render_warm hands the split world to warm_up_split_world (outside the stage
+    timings), for a split mode only."""
+    from gouraud import api
+    from gouraud.io.scene import load_scene
+
+    seen = []
+    monkeypatch.setattr(api, "warm_up_split_world", lambda scene, source, split: seen.append(
+        (scene.render.shading, len(source.faces), len(split.faces))) or 0.0)
+    scene = load_scene(os.path.join(os.path.dirname(__file__), "..", "scenes",
+                                    "lowpoly_sphere.toml"))
+    result, _ = api.render_warm(api.with_overrides(scene, shading="adaptive", width=64,
+                                                   height=48))
+    assert len(seen) == 1 and seen[0][0] == "adaptive"
+    assert seen[0][2] == result.stats["triangles_out"] > seen[0][1]
+    seen.clear()
+    api.render_warm(api.with_overrides(scene, shading="gouraud", width=64, height=48))
+    assert seen == []
