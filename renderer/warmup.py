@@ -52,8 +52,8 @@ def warm_up(scene, shadings=None, world=None, children=None):
     (warm_up_cases; a render that takes another compiles it on the way), a split mode with a
     twin those of the world as loaded (warm_up_split_world adds the split mesh's, after the
     split), and a child process compiles a split-free mode's tile kernel meanwhile
-    (tile_pass_aside). children: those split
-    compiles, if already started (split_compiles_started). Returns the time it took in ms."""
+    (tile_pass_aside). children: the split compiles, if already started
+    (split_compiles_started). Returns the time it took in ms."""
     from .io.scene import with_overrides
 
     t = time.perf_counter()
@@ -183,8 +183,8 @@ def _warm_up_mode(scene, cases=None):
     """The warm-up renders `cases` (default: all, warm_up_cases) in scene's mode, then its split
     kernels; with all cases, the mesh loader's kernel too. Given cases, a split mode with a
     twin has the twin render them: its own renders would split the cases' meshes into counts
-    of their own (past other thresholds: a 9,800-face grid split to over 9,830 faces at 256 x
-    192 takes the vertex path, 9 s of compiling a tile kernel the render may never call)."""
+    of their own, past other thresholds (the 9,800-face grid, split at 256 x 192, takes the
+    vertex path: a tile kernel the render may never call)."""
     from .io.scene import with_overrides
 
     mode = MODES[scene.render.shading]
@@ -325,9 +325,9 @@ def split_compiles_aside(modes):
 @contextlib.contextmanager
 def split_compiles_started(shadings):
     """split_compiles_aside for these shading names, started on entering, so that the children
-    compile while this process loads the mesh (7 s of a cold adaptive render of the Stanford
-    bunny, the mesh kernels compiling); gives the children for warm_up, and ends any still
-    running on leaving (an error before warm_up waited for them)."""
+    compile while this process loads the mesh (on a cold start that is compiling too: the
+    mesh kernels); gives the children for warm_up, and ends any still running on leaving (an
+    error before warm_up waited for them)."""
     children = split_compiles_aside([MODES[s] for s in dict.fromkeys(shadings)])
     try:
         yield children

@@ -98,7 +98,8 @@ def unique_edges(faces, n_vertices):
 def _edge_table(faces, n_vertices):
     """unique_edges by two counting sorts of the half-edges over the n_vertices buckets, by
     the higher index and then, stably, by the lower: the (lower, higher) order with no
-    comparison sort (np.argsort's compiled mergesort was 2 s of every cold start)."""
+    comparison sort (np.argsort's mergesort is slow to compile, and every cold start that
+    builds an edge table compiled it)."""
     n_f = faces.shape[0]
     n_h = 3 * n_f
     lo = np.empty(n_h, np.int32)
