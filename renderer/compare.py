@@ -158,7 +158,9 @@ def compare(scene, methods=DEFAULT_METHODS, out_dir=".", progress=None, repeats=
         for line in mesh_warnings:
             note(line)
         say("compiling or loading kernels")
-        warm_up(scene, shadings=methods + (REFERENCE,), children=children)
+        # For this world's paths: the untimed first render of each method (_timed_render)
+        # compiles any other its split mesh takes.
+        warm_up(scene, shadings=methods + (REFERENCE,), world=world, children=children)
 
     say(f"rendering the {REFERENCE} reference")
     reference = render_reference(scene, world)

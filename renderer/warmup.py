@@ -161,6 +161,16 @@ def _cases_for(scene, world):
     return warm_up_cases(world if drawn_as_loaded else None, scene.width, scene.height)
 
 
+def world_paths(scene, world):
+    """What of `world` decides which paths a render of it in scene's mode takes at the
+    scene's size (warm_up_cases' specs), or None where the mode warms up every path (hybrid):
+    warm_up for one world warms up every world with equal world_paths."""
+    mode = MODES[scene.render.shading]
+    if mode.uses_split_kernels and split_free(mode) is None:
+        return None
+    return tuple(_case_specs(world, scene.width, scene.height))
+
+
 def warm_up_split_world(scene, source, split):
     """After scene's split mode split the world `source` (warmed up for by warm_up) into
     `split`: the warm-up renders, in the mode's twin, of the paths the split mesh takes and

@@ -341,3 +341,19 @@ def test_render_warm_warms_up_for_the_split_mesh_after_the_split(monkeypatch):
     seen.clear()
     api.render_warm(api.with_overrides(scene, shading="gouraud", width=64, height=48))
     assert seen == []
+
+
+def test_world_paths_tell_worlds_whose_warm_up_differs():
+    """Equal for worlds on the same sides of every threshold at the scene's size (one warm-up
+    serves both), different past one, None for hybrid (it warms up every path)."""
+    from gouraud.io.scene import load_scene, with_overrides
+
+    scene = with_overrides(load_scene(os.path.join(os.path.dirname(__file__), "..", "scenes",
+                                                   "lowpoly_sphere.toml")),
+                           shading="gouraud", width=1920, height=1080)
+    assert warmup.world_paths(scene, _grid_like(900, 500)) == warmup.world_paths(
+        scene, _grid_like(1_200, 700))
+    assert warmup.world_paths(scene, _grid_like(900, 500)) != warmup.world_paths(
+        scene, _grid_like(9_000, 5_000))
+    assert warmup.world_paths(with_overrides(scene, shading="hybrid"),
+                              _grid_like(900, 500)) is None

@@ -24,7 +24,8 @@ def _state():
     if not hasattr(_local, "worlds"):
         # key -> ({needs edge table: WorldMesh} | UserError, warnings)
         _local.worlds = collections.OrderedDict()
-        _local.warmed = set()
+        _local.warmed = set()                        # _warm_key of each mode warmed up
+        _local.warmed_paths = set()                  # (_warm_key, warmup.world_paths)
         _local.buffers = {}                          # (height, width) -> (H, W, 3) float32
     return _local
 
@@ -33,7 +34,7 @@ def render_frame(job):
     """(RenderResult, {stage: ms}, [warning lines]) of one Job, not written. Raises UserError for
     a bad input."""
     from ..api import set_threads, warm_up
-    from ..warmup import split_compiles_started
+    from ..warmup import split_compiles_started, warm_up_split_world, world_paths
     from ..io.scene import with_overrides
     from ..pipeline import render
     from ..world import frame_camera
@@ -43,10 +44,12 @@ def render_frame(job):
     set_threads(job.scene.render.threads)
     scene = job.scene
     # All the input's shadings at once: one's split kernels compile aside (from before the
-    # mesh loads) while the others' render kernels compile here (warmup.split_compiles_aside).
+    # mesh loads) while the others' render kernels compile here (warmup.split_compiles_aside);
+    # for the paths this world takes (another world warms up again, where it takes others).
     cold = _warm_key(scene) not in state.warmed
-    together = tuple(dict.fromkeys((scene.render.shading,) + tuple(job.shadings)))
-    with split_compiles_started(together if cold else ()) as children:
+    together = [with_overrides(scene, shading=s) for s in
+                dict.fromkeys((scene.render.shading,) + tuple(job.shadings))]
+    with split_compiles_started([s.render.shading for s in together] if cold else ()) as children:
         t = time.perf_counter()
         world, load_warnings = _world(state, job.scene)
         timings["load"] = (time.perf_counter() - t) * 1e3
@@ -54,15 +57,28 @@ def render_frame(job):
             scene = dataclasses.replace(
                 scene, camera=orbit_camera(frame_camera(scene, world), job.frame, job.frames))
         t = time.perf_counter()
-        if cold:
-            warm_up(scene, shadings=together, children=children)
-            state.warmed.update(_warm_key(with_overrides(scene, shading=s)) for s in together)
+        paths = {(_warm_key(s), world_paths(s, world)) for s in together}
+        if cold or not paths <= state.warmed_paths:
+            warm_up(scene, shadings=[s.render.shading for s in together], world=world,
+                    children=children)
+            state.warmed.update(_warm_key(s) for s in together)
+            state.warmed_paths |= paths
         timings["warm"] = (time.perf_counter() - t) * 1e3
+
+    def warm_split(split):
+        # A split mode's split mesh may take paths its world did not (warm_up_split_world).
+        key = (_warm_key(scene), world_paths(scene, split))
+        if key not in state.warmed_paths:
+            t_split = time.perf_counter()
+            warm_up_split_world(scene, world, split)
+            state.warmed_paths.add(key)
+            timings["warm"] += (time.perf_counter() - t_split) * 1e3
+
     size = (scene.height, scene.width)
     if size not in state.buffers:
         state.buffers.clear()  # one size at a time: a 4K buffer is 100 MB
         state.buffers[size] = np.empty(size + (3,), np.float32)
-    result = render(scene, world=world, out=state.buffers[size])
+    result = render(scene, world=world, out=state.buffers[size], split_done=warm_split)
     timings["render"] = result.stats["timings_ms"]["total"]
     return result, timings, load_warnings + list(result.warnings)
 
