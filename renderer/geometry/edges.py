@@ -63,7 +63,7 @@ def checked_edges(edges, faces, n_vertices):
 def unique_edges(faces, n_vertices):
     """mesh_edges without the checks, for callers whose faces are valid (the split's passes).
 
-    Counting sorts of the half-edges by their indices (_edge_table); a few faces among many
+    A counting sort on the lower index, then a sort of each bucket; a few faces among many
     vertices are first renumbered 0..U-1 in index order (which keeps the order of the edges),
     so the work is O(F + U), not O(V)."""
     n_f = faces.shape[0]
@@ -96,52 +96,57 @@ def unique_edges(faces, n_vertices):
 
 @njit
 def _edge_table(faces, n_vertices):
-    """unique_edges by two counting sorts of the half-edges over the n_vertices buckets, by
-    the higher index and then, stably, by the lower: the (lower, higher) order with no
-    comparison sort (np.argsort's mergesort is slow to compile, and every cold start that
-    builds an edge table compiled it)."""
+    """unique_edges by a counting sort over all n_vertices buckets."""
     n_f = faces.shape[0]
-    n_h = 3 * n_f
-    lo = np.empty(n_h, np.int32)
-    hi = np.empty(n_h, np.int32)
+    start = np.zeros(n_vertices + 1, np.int64)
+    for f in range(n_f):
+        for k in range(3):
+            start[min(faces[f, k], faces[f, (k + 1) % 3]) + 1] += 1
+    for v in range(n_vertices):
+        start[v + 1] += start[v]
+    fill = start[:-1].copy()
+    other = np.empty(3 * n_f, np.int32)
+    half = np.empty(3 * n_f, np.int64)  # 3 f + k
     for f in range(n_f):
         for k in range(3):
             a = faces[f, k]
             b = faces[f, (k + 1) % 3]
-            lo[3 * f + k] = min(a, b)
-            hi[3 * f + k] = max(a, b)
-    natural = np.empty(n_h, np.int32)
-    for h in range(n_h):
-        natural[h] = h
-    order = _counting_order(lo, n_vertices, _counting_order(hi, n_vertices, natural))
-    edge_lo = np.empty(n_h, np.int32)
-    edge_hi = np.empty(n_h, np.int32)
+            slot = fill[min(a, b)]
+            fill[min(a, b)] += 1
+            other[slot] = max(a, b)
+            half[slot] = 3 * f + k
+    edge_lo = np.empty(3 * n_f, np.int32)
+    edge_hi = np.empty(3 * n_f, np.int32)
     face_edge = np.empty((n_f, 3), np.int32)
     n_e = 0
-    for i in range(n_h):
-        h = order[i]
-        if n_e == 0 or lo[h] != edge_lo[n_e - 1] or hi[h] != edge_hi[n_e - 1]:
-            edge_lo[n_e] = lo[h]
-            edge_hi[n_e] = hi[h]
-            n_e += 1
-        face_edge[h // 3, h % 3] = n_e - 1
+    for v in range(n_vertices):
+        s = start[v]
+        t = start[v + 1]
+        if t - s > 16:
+            order = np.argsort(other[s:t], kind="mergesort")
+            bucket_other = other[s:t].copy()
+            bucket_half = half[s:t].copy()
+            for i in range(t - s):  # (a loop: a slice copy compiles Numba's shape-error formatting)
+                other[s + i] = bucket_other[order[i]]
+                half[s + i] = bucket_half[order[i]]
+        else:
+            for i in range(s + 1, t):  # insertion sort of a small bucket
+                key = other[i]
+                h = half[i]
+                i_new = i
+                while i_new > s and other[i_new - 1] > key:
+                    other[i_new] = other[i_new - 1]
+                    half[i_new] = half[i_new - 1]
+                    i_new -= 1
+                other[i_new] = key
+                half[i_new] = h
+        for i in range(s, t):
+            if i == s or other[i] != other[i - 1]:
+                edge_lo[n_e] = v
+                edge_hi[n_e] = other[i]
+                n_e += 1
+            face_edge[half[i] // 3, half[i] % 3] = n_e - 1
     return edge_lo[:n_e].copy(), edge_hi[:n_e].copy(), face_edge
-
-
-@njit
-def _counting_order(keys, n_keys, order):
-    """order (a permutation of keys' indices) stably sorted by keys[order] in 0..n_keys - 1."""
-    start = np.zeros(n_keys + 1, np.int64)
-    for i in range(order.shape[0]):
-        start[keys[order[i]] + 1] += 1
-    for k in range(n_keys):
-        start[k + 1] += start[k]
-    out = np.empty_like(order)
-    for i in range(order.shape[0]):
-        key = keys[order[i]]
-        out[start[key]] = order[i]
-        start[key] += 1
-    return out
 
 
 @njit
