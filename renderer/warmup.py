@@ -156,17 +156,21 @@ def _cases_for(scene, world):
     """warm_up_cases for scene's mode: for world if the mode draws it as loaded, or as its
     split-free twin draws the split mesh (the twin renders the cases, _warm_up_mode, and
     warm_up_split_world adds the paths of the split mesh); else (hybrid) every case."""
-    mode = MODES[scene.render.shading]
-    drawn_as_loaded = not mode.uses_split_kernels or split_free(mode) is not None
-    return warm_up_cases(world if drawn_as_loaded else None, scene.width, scene.height)
+    known = _drawn_as_loaded(MODES[scene.render.shading])
+    return warm_up_cases(world if known else None, scene.width, scene.height)
+
+
+def _drawn_as_loaded(mode):
+    """Whether a mode's warm-up can follow its world as loaded: a mode without a split, or a
+    split mode with a split-free twin (hybrid's split changes the mesh its stages see)."""
+    return not mode.uses_split_kernels or split_free(mode) is not None
 
 
 def world_paths(scene, world):
     """What of `world` decides which paths a render of it in scene's mode takes at the
     scene's size (warm_up_cases' specs), or None where the mode warms up every path (hybrid):
     warm_up for one world warms up every world with equal world_paths."""
-    mode = MODES[scene.render.shading]
-    if mode.uses_split_kernels and split_free(mode) is None:
+    if not _drawn_as_loaded(MODES[scene.render.shading]):
         return None
     return tuple(_case_specs(world, scene.width, scene.height))
 

@@ -24,8 +24,7 @@ def _state():
     if not hasattr(_local, "worlds"):
         # key -> ({needs edge table: WorldMesh} | UserError, warnings)
         _local.worlds = collections.OrderedDict()
-        _local.warmed = set()                        # _warm_key of each mode warmed up
-        _local.warmed_paths = set()                  # (_warm_key, warmup.world_paths)
+        _local.warmed = set()                        # (_warm_key, warmup.world_paths)
         _local.buffers = {}                          # (height, width) -> (H, W, 3) float32
     return _local
 
@@ -46,7 +45,7 @@ def render_frame(job):
     # All the input's shadings at once: one's split kernels compile aside (from before the
     # mesh loads) while the others' render kernels compile here (warmup.split_compiles_aside);
     # for the paths this world takes (another world warms up again, where it takes others).
-    cold = _warm_key(scene) not in state.warmed
+    cold = all(key != _warm_key(scene) for key, _ in state.warmed)
     together = [with_overrides(scene, shading=s) for s in
                 dict.fromkeys((scene.render.shading,) + tuple(job.shadings))]
     with split_compiles_started([s.render.shading for s in together] if cold else ()) as children:
@@ -58,20 +57,19 @@ def render_frame(job):
                 scene, camera=orbit_camera(frame_camera(scene, world), job.frame, job.frames))
         t = time.perf_counter()
         paths = {(_warm_key(s), world_paths(s, world)) for s in together}
-        if cold or not paths <= state.warmed_paths:
+        if not paths <= state.warmed:
             warm_up(scene, shadings=[s.render.shading for s in together], world=world,
                     children=children)
-            state.warmed.update(_warm_key(s) for s in together)
-            state.warmed_paths |= paths
+            state.warmed |= paths
         timings["warm"] = (time.perf_counter() - t) * 1e3
 
     def warm_split(split):
         # A split mode's split mesh may take paths its world did not (warm_up_split_world).
         key = (_warm_key(scene), world_paths(scene, split))
-        if key not in state.warmed_paths:
+        if key not in state.warmed:
             t_split = time.perf_counter()
             warm_up_split_world(scene, world, split)
-            state.warmed_paths.add(key)
+            state.warmed.add(key)
             timings["warm"] += (time.perf_counter() - t_split) * 1e3
 
     size = (scene.height, scene.width)
