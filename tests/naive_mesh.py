@@ -106,3 +106,15 @@ def smooth_normals(positions, faces, face_normals):
         angle = np.arctan2(np.linalg.norm(np.cross(b, c), axis=1), np.einsum("ij,ij->i", b, c))
         np.add.at(acc, merged[faces[:, corner]], face_normals * angle[:, None])
     return acc[merged]
+
+
+def fetch_order(faces, vertex_count):
+    """geometry.mesh.fetch_order by a walk over the corners: each vertex takes the next new
+    number where a face first uses it."""
+    renumbered = [-1] * vertex_count
+    order = []
+    for v in np.asarray(faces).reshape(-1).tolist():
+        if renumbered[v] < 0:
+            renumbered[v] = len(order)
+            order.append(v)
+    return np.array(order, np.int64), np.array(renumbered)[np.asarray(faces)]

@@ -407,6 +407,49 @@ def test_weld_matches_np_unique_over_position_and_normal(rng, creases):
         np.testing.assert_array_equal(mine, ref)
 
 
+@pytest.mark.parametrize("case", ["random", "one face", "reversed", "a hub", "shuffled grid"])
+def test_fetch_order_matches_a_walk_over_the_corners(rng, case):
+    from gouraud.geometry.mesh import fetch_order
+
+    if case == "random":
+        n = 300
+        faces = rng.integers(0, n, (400, 3))
+        faces[:100] = rng.permutation(n)[:300].reshape(100, 3)  # every vertex used
+    elif case == "one face":
+        n, faces = 3, np.array([[2, 0, 1]])
+    elif case == "reversed":  # first used last to first
+        n = 90
+        faces = np.arange(n)[::-1].reshape(-1, 3)
+    elif case == "a hub":  # vertex 0 in every face, met last
+        n = 41
+        faces = np.stack([np.arange(1, n), np.r_[np.arange(2, n), 1], np.zeros(n - 1, int)], 1)
+    else:
+        side = 20
+        ids = rng.permutation(side * side).reshape(side, side)
+        quads = [(ids[i, j], ids[i + 1, j], ids[i, j + 1], ids[i + 1, j + 1])
+                 for i in range(side - 1) for j in range(side - 1)]
+        faces = np.array([f for a, b, c, d in quads for f in ((a, b, c), (c, b, d))])
+        n = side * side
+    order, renumbered = fetch_order(faces, n)
+    ref_order, ref_faces = naive_mesh.fetch_order(faces, n)
+    np.testing.assert_array_equal(order, ref_order)
+    np.testing.assert_array_equal(renumbered, ref_faces)
+    assert renumbered.dtype == np.int32
+    # The same corners, face for face: the renumbered faces index the reordered vertices.
+    np.testing.assert_array_equal(order[renumbered], faces)
+
+
+def test_loaded_vertices_come_in_first_use_order(tmp_path):
+    mesh, _ = load_mesh(write(str(tmp_path / "t.obj"), TETRA_OBJ))
+    flat = mesh.faces.reshape(-1)
+    _, first = np.unique(flat, return_index=True)
+    np.testing.assert_array_equal(np.argsort(first), np.arange(len(mesh.positions)))
+    # Still the tetrahedron: its faces' corner positions, face for face, as the file lists them.
+    file_positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    file_faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    np.testing.assert_array_equal(mesh.positions[mesh.faces], file_positions[file_faces])
+
+
 def test_smooth_normals_keep_the_bits_of_the_per_corner_sum(rng):
     # The np.add.at formulation the bincount one replaced, corner by corner.
     from gouraud.geometry.mesh import face_normals

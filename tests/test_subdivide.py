@@ -50,6 +50,22 @@ def test_zero_levels_returns_input():
     assert k == 0 and out is world
 
 
+def test_uniform_subdivision_renumbers_vertices_in_first_use_order():
+    world = world_from_file("torus_lowpoly.obj")
+    out, k = uniform_subdivide(world, 16 * len(world.faces))
+    assert k == 2
+    twice = subdivide_once(subdivide_once(world))
+    flat = out.faces.reshape(-1)
+    _, first = np.unique(flat, return_index=True)
+    np.testing.assert_array_equal(np.argsort(first), np.arange(len(out.positions)))
+    # The same surface, face for face and corner for corner, only the vertices renumbered.
+    for name in ("positions", "normals", "vertex_material"):
+        np.testing.assert_array_equal(getattr(out, name)[out.faces],
+                                      getattr(twice, name)[twice.faces])
+    np.testing.assert_array_equal(out.face_material, twice.face_material)
+    assert len(out.positions) == len(twice.positions)
+
+
 def test_area_kept_per_parent():
     world = world_from_file("torus_lowpoly.obj")
     out = subdivide_once(world)

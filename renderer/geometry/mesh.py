@@ -345,11 +345,30 @@ def _weld(normals, faces, unique_positions, merged):
             np.ascontiguousarray(ranked_n[new]), inverse[faces].astype(np.int32))
 
 
+def fetch_order(faces, vertex_count):
+    """(order (V,) int64, faces (F, 3) int32): the vertices renumbered in the order the faces
+    first use them (positions[order] etc. are the renumbered arrays; the faces, their order and
+    their corners' order unchanged, index them), every vertex being used. Vertices a face uses
+    then lie near those of the faces before it in memory, as GPU pipelines order a vertex buffer
+    (meshoptimizer's optimizeVertexFetch): the per-face passes (triangle setup) gather three
+    vertices per face, and from vertices sorted by position (the weld's order) or appended per
+    edge (subdivision) most of those gathers missed the cache on large meshes."""
+    flat = np.asarray(faces).reshape(-1)
+    first = np.empty(vertex_count, np.int64)
+    # Assigned from the back, so each vertex keeps its first use (as _weld's `first`).
+    first[flat[::-1]] = np.arange(len(flat) - 1, -1, -1)
+    order = np.argsort(first)
+    renumbered = np.empty(vertex_count, np.int32)
+    renumbered[order] = np.arange(vertex_count, dtype=np.int32)
+    return order, renumbered[faces]
+
+
 def clean_mesh(path, positions, normals, faces, albedo=None):
     """(MeshData, LoadReport) of raw arrays read from `path`: zero-area and duplicate faces
     dropped, unused vertices removed, normals made (or repaired) and equal vertices welded
     (README "Mesh defects"). albedo: (V, 3) linear vertex colours or None, kept with their
-    vertices (vertices of one position and normal but different colours stay apart). Raises
+    vertices (vertices of one position and normal but different colours stay apart); the
+    vertices come in the order the faces first use them (fetch_order). Raises
     UserError naming path when nothing is left."""
     had_file_normals = normals is not None
 
@@ -404,6 +423,9 @@ def clean_mesh(path, positions, normals, faces, albedo=None):
     else:
         positions, rows, faces = _weld(np.hstack([normals, albedo]), faces, unique, merged)
         normals, albedo = np.ascontiguousarray(rows[:, :3]), np.ascontiguousarray(rows[:, 3:])
+    order, faces = fetch_order(faces, len(positions))
+    positions, normals = positions[order], normals[order]
+    albedo = albedo[order] if albedo is not None else None
     return (MeshData(positions, normals, faces, albedo, shape),
             LoadReport(dropped, max(repaired, bad_before), had_file_normals, duplicates,
                        shape.non_manifold_edges, shape.inconsistent_edges))

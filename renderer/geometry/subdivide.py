@@ -11,6 +11,7 @@ import numpy as np
 
 from ..kernels.lighting import unit_rows
 from .edges import mesh_edges
+from .mesh import fetch_order
 
 
 def subdivision_levels(n_faces, target_triangles):
@@ -70,4 +71,10 @@ def uniform_subdivide(world, target_triangles):
     k = subdivision_levels(len(world.faces), int(target_triangles))
     for _ in range(k):
         world = subdivide_once(world)
+    if k:
+        # The midpoints come per edge, after their parents' vertices: renumber the vertices in
+        # the order the faces use them, as a loaded mesh's are (mesh.fetch_order).
+        order, faces = fetch_order(world.faces, len(world.positions))
+        world = world._replace(positions=world.positions[order], normals=world.normals[order],
+                               faces=faces, vertex_material=world.vertex_material[order])
     return world, k
