@@ -149,7 +149,19 @@ def test_same_image_for_one_and_two_threads(rng, shading):
     np.testing.assert_array_equal(images[0], images[1])
 
 
-def test_binning_matches_brute_force(rng):
+@pytest.mark.parametrize("chunk", [37, 100, None])  # 14 and 5 chunks (6 on 2 threads), one
+@pytest.mark.parametrize("threads", [1, 2])
+def test_binning_matches_brute_force(rng, monkeypatch, chunk, threads):
+    if chunk is not None:
+        monkeypatch.setattr(raster, "BIN_CHUNK", chunk)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        _check_binning(rng)
+    finally:
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+def _check_binning(rng):
     width, height = 200, 150
     tri_px = rng.uniform(-40, 240, size=(500, 3, 2))
     tri_px[::4] = tri_px[::4, :1] + rng.uniform(-3, 3, size=(125, 3, 2))

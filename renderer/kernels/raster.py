@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import math
 
+import numba
 import numpy as np
 from numba import prange
 
@@ -27,8 +28,8 @@ from ..jit import njit, njit_inline, njit_no_nrt, njit_parallel
 SUBPIXEL_BITS = 8
 SUBPIXEL = 1 << SUBPIXEL_BITS
 TILE = 32
-# Triangles per binning chunk: chunks are binned in parallel and merged in chunk order, which
-# keeps each tile's list in triangle order.
+# Triangles per binning chunk, at most: chunks are binned in parallel and merged in chunk
+# order, which keeps each tile's list in triangle order (whatever the chunks).
 BIN_CHUNK = 16384
 FLAG_FRONT = 1  # counter-clockwise in NDC (front-facing)
 # Boxes up to this many pixels are tested pixel by pixel in setup (see _keeps).
@@ -348,12 +349,13 @@ def setup_triangles(clip_pos, faces, width, height, cull_backfaces=False):
 
 
 @njit_parallel
-def _bin_walk(bbox, tiles_x, slots, indices, fill):
-    """Walk every chunk's triangles over the tiles their boxes touch, incrementing
-    slots[chunk, tile]: with fill=False slots are the counts (from zero); with fill=True they
-    are the write cursors (_bin_offsets) and each triangle is also written to indices."""
+def _bin_walk(bbox, tiles_x, slots, indices, fill, chunk):
+    """Walk every chunk's triangles (`chunk` each) over the tiles their boxes touch,
+    incrementing slots[chunk, tile]: with fill=False slots are the counts (from zero); with
+    fill=True they are the write cursors (_bin_offsets) and each triangle is also written to
+    indices."""
     for c in prange(slots.shape[0]):
-        for t in range(c * BIN_CHUNK, min((c + 1) * BIN_CHUNK, bbox.shape[0])):
+        for t in range(c * chunk, min((c + 1) * chunk, bbox.shape[0])):
             if bbox[t, 0] > bbox[t, 2] or bbox[t, 1] > bbox[t, 3]:
                 continue
             for ty in range(bbox[t, 1] // TILE, bbox[t, 3] // TILE + 1):
@@ -384,13 +386,18 @@ def bin_triangles(tris, width, height):
     tiles_x = (width + TILE - 1) // TILE
     n_tiles = tiles_x * ((height + TILE - 1) // TILE)
     n_chunks = max(1, -(-len(tris.face) // BIN_CHUNK))
+    if n_chunks > 1:
+        # As many chunks per thread, of equal size: 5 chunks on 2 threads took 3 chunks' time.
+        threads = numba.get_num_threads()
+        n_chunks = -(-n_chunks // threads) * threads
+    chunk = max(1, -(-len(tris.face) // n_chunks))
     counts = np.zeros((n_chunks, n_tiles), np.int64)
-    _bin_walk(tris.bbox, tiles_x, counts, np.empty(0, np.int32), False)
+    _bin_walk(tris.bbox, tiles_x, counts, np.empty(0, np.int32), False, chunk)
     offsets = np.empty(n_tiles + 1, np.int64)
     cursor = np.empty_like(counts)
     _bin_offsets(counts, offsets, cursor)
     indices = np.empty(offsets[-1], np.int32)
-    _bin_walk(tris.bbox, tiles_x, cursor, indices, True)
+    _bin_walk(tris.bbox, tiles_x, cursor, indices, True, chunk)
     return offsets, indices
 
 
