@@ -281,7 +281,9 @@ def test_staged_and_direct_writes_give_the_same_bytes(tmp_path, monkeypatch):
             image_io.write_image(str(tmp_path / f"direct{ext}"), pixels)
         a, b = (read_image(tmp_path / f"{k}{ext}") for k in ("staged", "direct"))
         assert np.array_equal(a, b), ext
-        if ext != ".tif":  # TIFF holds its DateTime, to the second
+        # TIFF holds its DateTime and OpenEXR its capDate, to the second: the two writes may
+        # straddle one (seen once in a full run).
+        if ext not in (".tif", ".exr"):
             assert (tmp_path / f"staged{ext}").read_bytes() == (tmp_path / f"direct{ext}").read_bytes()
 
 
