@@ -7,7 +7,8 @@ import numpy as np
 
 from .io.scene import with_overrides
 from .jit import one_thread_if
-from .kernels.raster import SETUP_CHUNK, bin_triangles, rasterize, setup_triangles
+from .kernels.raster import (SETUP_CHUNK, bin_triangles, kept_setup_block, rasterize,
+                             setup_triangles)
 from .memory import check_fits
 from .modes import REFERENCE
 from .outputs import extra_outputs, needs_visibility
@@ -74,31 +75,35 @@ def render(scene, world=None, keep_visibility=False, out=None, meshes=None, load
             t_between = time.perf_counter()
             split_done(world)
             t_start += time.perf_counter() - t_between
-    # A mesh of one setup chunk: its per-vertex and per-face kernels run on this thread (waking
-    # the workers for a few items cost more than the items).
-    with one_thread_if(max(len(world.faces), len(world.positions)) <= SETUP_CHUNK):
-        with _stage(timings, "prepare"):
-            lighting = light_surface(plan, world, arrays, eye, settings)
-            check_fits(width, height, len(world.faces), len(world.positions), scene.source,
-                       held=0 if out is None else out.nbytes)
-            clip_pos = clip_positions(camera, width / height, world.positions)
-        with _stage(timings, "raster"):
-            tris = setup_triangles(clip_pos, world.faces, width, height, plan.cull_backfaces)
-            bins = bin_triangles(tris, width, height)
-    if len(tris.face) == 0:
-        warnings.append(f"{scene.source}: no triangle is inside the view frustum; the image is "
-                        "background only")
-    with _stage(timings, "shade"):
-        image, covered = shade_pixels(plan, scene, tris, bins, world, lighting, arrays, eye, out)
-    vis = None
-    if keep_visibility or needs_visibility(plan):
-        with _stage(timings, "outputs"):
-            vis = rasterize(tris, width, height, bins)
-    reference = render_reference(scene, source) if plan.phong_reference else None
-    extras = extra_outputs(plan, scene, image, vis, world, split, reference, camera)
-    extras["plan"] = plan  # what ran and why (`--explain`)
-    timings["total"] = (time.perf_counter() - t_start) * 1e3
-    stats = render_stats(scene, plan, camera, source, split, lighting, tris, covered, timings)
+    # Setup's arrays in the block kept from the last frame (a nested render, the reference's,
+    # allocates its own); none of them leaves this block.
+    with kept_setup_block():
+        # A mesh of one setup chunk: its per-vertex and per-face kernels run on this thread
+        # (waking the workers for a few items cost more than the items).
+        with one_thread_if(max(len(world.faces), len(world.positions)) <= SETUP_CHUNK):
+            with _stage(timings, "prepare"):
+                lighting = light_surface(plan, world, arrays, eye, settings)
+                check_fits(width, height, len(world.faces), len(world.positions), scene.source,
+                           held=0 if out is None else out.nbytes)
+                clip_pos = clip_positions(camera, width / height, world.positions)
+            with _stage(timings, "raster"):
+                tris = setup_triangles(clip_pos, world.faces, width, height, plan.cull_backfaces)
+                bins = bin_triangles(tris, width, height)
+        if len(tris.face) == 0:
+            warnings.append(f"{scene.source}: no triangle is inside the view frustum; the "
+                            "image is background only")
+        with _stage(timings, "shade"):
+            image, covered = shade_pixels(plan, scene, tris, bins, world, lighting, arrays,
+                                          eye, out)
+        vis = None
+        if keep_visibility or needs_visibility(plan):
+            with _stage(timings, "outputs"):
+                vis = rasterize(tris, width, height, bins)
+        reference = render_reference(scene, source) if plan.phong_reference else None
+        extras = extra_outputs(plan, scene, image, vis, world, split, reference, camera)
+        extras["plan"] = plan  # what ran and why (`--explain`)
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        stats = render_stats(scene, plan, camera, source, split, lighting, tris, covered, timings)
     return RenderResult(image, stats, warnings, extras)
 
 

@@ -1,4 +1,6 @@
 """Rasterizer: coverage against the integer twin, the fill rule, clipping, determinism."""
+import os
+
 import numba
 import numpy as np
 from hypothesis import given, settings, strategies as st
@@ -377,3 +379,65 @@ def test_front_face_wins_a_tie_with_a_back_face():
             both &= raster.rasterize(alone, width, height).face >= 0
         assert both.any()
         assert (vis.face[both] == int(np.flatnonzero(front)[0])).all()
+
+
+# ---- Setup's block kept across frames ------------------------------------------------------------
+
+def _big_soup(rng, n=12_000, width=200, height=150):
+    """A soup whose setup arrays pass raster.ONE_BLOCK_MIN_BYTES (one block)."""
+    tri_px = rng.uniform(0, 150, size=(n, 3, 2))
+    clip = np.ones((n, 3, 4))
+    clip[..., 0] = tri_px[..., 0] / width * 2 - 1
+    clip[..., 1] = 1 - tri_px[..., 1] / height * 2
+    clip[..., 2] = rng.uniform(-0.5, 0.5, size=(n, 3))
+    return clip
+
+
+def test_setup_reuses_the_kept_block_once_per_frame_and_never_outside_one(rng):
+    clip = _big_soup(rng)
+    with raster.kept_setup_block():
+        first = soup_setup(clip, 200, 150)
+        nested = soup_setup(clip, 200, 150)  # a render nested in the frame: its own arrays
+        assert not np.shares_memory(first.w_plane, nested.w_plane)
+        saved = {k: getattr(first, k).copy() for k in first._fields}
+    with raster.kept_setup_block():
+        second = soup_setup(clip, 200, 150)
+        # The next frame writes the same block, and the same values as a fresh block holds.
+        assert np.shares_memory(first.w_plane, second.w_plane)
+        for k in first._fields:
+            np.testing.assert_array_equal(getattr(second, k), saved[k])
+            np.testing.assert_array_equal(getattr(nested, k), saved[k])
+    outside = soup_setup(clip, 200, 150)
+    assert not np.shares_memory(outside.w_plane, second.w_plane)
+
+
+def test_kept_block_nested_in_a_block_is_the_outer_one(rng):
+    clip = _big_soup(rng)
+    with raster.kept_setup_block():
+        with raster.kept_setup_block():
+            first = soup_setup(clip, 200, 150)
+        # Still the outer frame: the block stays with `first`.
+        again = soup_setup(clip, 200, 150)
+        assert not np.shares_memory(first.w_plane, again.w_plane)
+
+
+def test_a_render_with_its_reference_inside_gives_the_same_images_in_a_run_of_frames():
+    # The error map renders the Phong reference inside the render (a nested setup): frames in
+    # a row must give the same images and error map as the first.
+    from dataclasses import replace
+
+    from gouraud import pipeline, warmup
+    from gouraud.io.scene import load_scene, with_overrides
+    from tests.conftest import SCENES
+
+    scene = with_overrides(load_scene(os.path.join(SCENES, "lowpoly_sphere.toml")),
+                           shading="gouraud", outputs=("color", "error"))
+    world = warmup.grid_world(70)
+    scene = replace(scene, width=256, height=192, camera=warmup.FACING)
+    runs = [pipeline.render(scene, world=world) for _ in range(3)]
+    assert isinstance(runs[0].extras.get("error"), np.ndarray)
+    for run in runs[1:]:
+        np.testing.assert_array_equal(run.image, runs[0].image)
+        for key in runs[0].extras:
+            if isinstance(runs[0].extras[key], np.ndarray):
+                np.testing.assert_array_equal(run.extras[key], runs[0].extras[key])

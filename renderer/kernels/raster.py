@@ -14,9 +14,10 @@ on the thread count.
 Pixel convention: x = (ndc_x + 1) / 2 * W, y = (1 - ndc_y) / 2 * H, row 0 at the top, pixel
 centres at +0.5.
 """
-from typing import NamedTuple
-
+import contextlib
 import math
+import threading
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -283,11 +284,49 @@ def _fill(clip_pos, proj, faces, width, height, counts, clipped, offsets, clip_o
 ONE_BLOCK_MIN_BYTES = 1 << 20
 
 
+# Setup's block kept across frames (kept_setup_block), up to this size: a new block's pages
+# are faulted in again by every frame that writes it (glibc hands large blocks back to the OS
+# when freed).
+KEPT_BLOCK_MAX_BYTES = 256 << 20
+_kept = threading.local()
+
+
+@contextlib.contextmanager
+def kept_setup_block():
+    """Within the block, the first setup_triangles on this thread carves its arrays from one
+    block kept across blocks (where it is large enough: else a new one, kept if at most
+    KEPT_BLOCK_MAX_BYTES), so a run of frames faults its pages in once; later calls inside (a
+    render nested in the render, e.g. the error map's reference) allocate their own. Those
+    arrays must not outlive the block. Nested blocks are part of the outer one."""
+    if getattr(_kept, "open", False):
+        yield
+        return
+    _kept.open = _kept.free = True
+    try:
+        yield
+    finally:
+        _kept.open = _kept.free = False
+
+
+def _block(nbytes):
+    """A uint8 array of nbytes: this thread's kept block if kept_setup_block lends it now."""
+    if not getattr(_kept, "free", False):
+        return np.empty(nbytes, np.uint8)
+    _kept.free = False
+    block = getattr(_kept, "block", None)
+    if block is None or len(block) < nbytes:
+        _kept.block = None  # (let go of the old one before taking the new)
+        block = np.empty(nbytes, np.uint8)
+        if nbytes <= KEPT_BLOCK_MAX_BYTES:
+            _kept.block = block
+    return block
+
+
 def _one_block(specs):
     """Empty arrays of the given (shape, dtype), C-contiguous, as views of one allocation: large
     enough for numpy to ask for huge pages, so the fill faults in a few 2 MiB pages where the
     separate arrays (each below numpy's 4 MiB threshold) took thousands of 4 KiB ones (81,920
-    faces: 2,121 faults per frame)."""
+    faces: 2,121 faults per frame); the kept block where kept_setup_block lends it."""
     # Plain ints: numpy calls on these few numbers cost 30 times the allocation itself.
     sizes = [math.prod(shape) * np.dtype(dtype).itemsize for shape, dtype in specs]
     if sum(sizes) < ONE_BLOCK_MIN_BYTES:
@@ -296,7 +335,7 @@ def _one_block(specs):
     offsets = [0]
     for n in sizes:
         offsets.append(offsets[-1] + -(-n // 64) * 64)
-    block = np.empty(offsets[-1] + 64, np.uint8)
+    block = _block(offsets[-1] + 64)
     start = -block.ctypes.data % 64  # numpy aligns to 16 bytes only
     return [block[start + o:start + o + n].view(dtype).reshape(shape)
             for (shape, dtype), o, n in zip(specs, offsets, sizes)]
