@@ -421,9 +421,9 @@ def test_kept_block_nested_in_a_block_is_the_outer_one(rng):
         assert not np.shares_memory(first.w_plane, again.w_plane)
 
 
-def test_a_render_with_its_reference_inside_gives_the_same_images_in_a_run_of_frames():
-    # The error map renders the Phong reference inside the render (a nested setup): frames in
-    # a row must give the same images and error map as the first.
+def test_frames_that_reuse_the_kept_block_give_the_first_frames_images():
+    # The first frame sets up in a new block, the next ones in that block again; the error map
+    # renders the Phong reference inside each (a nested setup, in a block of its own).
     from dataclasses import replace
 
     from gouraud import pipeline, warmup
@@ -434,7 +434,9 @@ def test_a_render_with_its_reference_inside_gives_the_same_images_in_a_run_of_fr
                            shading="gouraud", outputs=("color", "error"))
     world = warmup.grid_world(70)
     scene = replace(scene, width=256, height=192, camera=warmup.FACING)
+    raster._kept.block = None  # (whatever an earlier test left on this thread)
     runs = [pipeline.render(scene, world=world) for _ in range(3)]
+    assert raster._kept.block is not None
     assert isinstance(runs[0].extras.get("error"), np.ndarray)
     for run in runs[1:]:
         np.testing.assert_array_equal(run.image, runs[0].image)

@@ -323,11 +323,9 @@ def weld(positions, normals, faces):
 def _weld(normals, faces, unique_positions, merged):
     """weld() given the merged positions (unique_positions[merged] == positions). The result is
     sorted by (position, normal), as np.unique over the six columns sorts it."""
-    count = len(unique_positions)
     # The first vertex of each merged position; if every vertex has its position's normal (no
     # creases, the usual case), welding is the position merge itself.
-    first = np.empty(count, np.int64)
-    first[merged[::-1]] = np.arange(len(merged) - 1, -1, -1)
+    first = first_uses(merged, len(unique_positions))
     if (normals == normals[first][merged]).all():
         return (unique_positions, np.ascontiguousarray(normals[first]),
                 merged[faces].astype(np.int32))
@@ -345,6 +343,15 @@ def _weld(normals, faces, unique_positions, merged):
             np.ascontiguousarray(ranked_n[new]), inverse[faces].astype(np.int32))
 
 
+def first_uses(values, count):
+    """(count,) int64: where each of 0..count - 1 first occurs in the 1-D integer array values
+    (each must occur)."""
+    first = np.empty(count, np.int64)
+    # Assigned from the back: where a value repeats, its first occurrence is written last.
+    first[values[::-1]] = np.arange(len(values) - 1, -1, -1)
+    return first
+
+
 def fetch_order(faces, vertex_count):
     """(order (V,) int64, faces (F, 3) int32): the vertices renumbered in the order the faces
     first use them (positions[order] etc. are the renumbered arrays; the faces, their order and
@@ -353,11 +360,7 @@ def fetch_order(faces, vertex_count):
     (meshoptimizer's optimizeVertexFetch): the per-face passes (triangle setup) gather three
     vertices per face, and from vertices sorted by position (the weld's order) or appended per
     edge (subdivision) most of those gathers missed the cache on large meshes."""
-    flat = np.asarray(faces).reshape(-1)
-    first = np.empty(vertex_count, np.int64)
-    # Assigned from the back, so each vertex keeps its first use (as _weld's `first`).
-    first[flat[::-1]] = np.arange(len(flat) - 1, -1, -1)
-    order = np.argsort(first)
+    order = np.argsort(first_uses(np.asarray(faces).reshape(-1), vertex_count))
     renumbered = np.empty(vertex_count, np.int32)
     renumbered[order] = np.arange(vertex_count, dtype=np.int32)
     return order, renumbered[faces]
