@@ -1,4 +1,5 @@
 """`gouraud`: render meshes and scenes from the command line. Parses, calls the library, reports."""
+import gc
 import os
 import signal
 import sys
@@ -31,6 +32,24 @@ def _is_command_process():
     argv0 = sys.argv[0] if sys.argv else ""
     return (os.path.basename(argv0) in ("gouraud", "gouraud.exe")
             or os.path.abspath(argv0) == os.path.abspath(__file__))
+
+
+def _library():
+    """gouraud.api, imported (in the command's own process) with Python's cycle collector
+    paused: importing Numba, numpy and OpenImageIO makes a few hundred thousand objects, and
+    the collections they set off took a quarter of the imports' time (90 of ~350 ms). None of
+    those objects is garbage; they are frozen (gc.freeze: left out of every later collection)
+    and collection resumes for what the command itself makes."""
+    if not (_is_command_process() and gc.isenabled()):
+        from gouraud import api
+        return api
+    gc.disable()
+    try:
+        from gouraud import api
+    finally:
+        gc.freeze()
+        gc.enable()
+    return api
 
 
 def _exit_now(code):
@@ -154,7 +173,7 @@ def render(input_path, output, shading, width, height, threads, q, max_depth, cu
            stats_json, debug_splits, depth_path, depth_kind, normals_path, error_map, explain,
            settings, verbose, **scene_flags):
     """Render INPUT (a scene TOML or a mesh file) to an image."""
-    from gouraud import api
+    api = _library()
     from gouraud.errors import UserError
 
     try:
@@ -230,7 +249,7 @@ def compare(input_path, methods, out_dir, width, height, threads, q, max_depth, 
             settings, verbose, **scene_flags):
     """Render INPUT with several methods; write images, error maps against phong, a contact
     sheet and a table of time and error per method."""
-    from gouraud import api
+    api = _library()
     from gouraud.compare import FLIP_MISSING
     from gouraud.errors import UserError
 

@@ -1,14 +1,21 @@
 """The Numba presets every kernel uses: one fastmath set, on-disk caching."""
 import contextlib
+import hashlib
 import os
+import pickle
+import sys
 import uuid
 
+import llvmlite
 import numba
+from llvmlite import binding as llvm
 from llvmlite import ir
-from numba.core import cgutils, types
+from numba.core import cgutils, environment, types
 from numba.core.caching import FunctionCache
+from numba.core.compiler_lock import global_compiler_lock
 from numba.core.registry import CPUDispatcher
-from numba.core.runtime.nrt import rtsys
+from numba.core.runtime import nrtdynmod
+from numba.core.runtime.nrt import _nrt, rtsys
 from numba.extending import intrinsic
 
 # Numba's OpenMP threads wait actively (spin) by libgomp's default. The `gouraud` command asks
@@ -37,7 +44,7 @@ class _LoadingCache(FunctionCache):
     miss compiles as before, and compiling refreshes the registries itself."""
 
     def load_overload(self, sig, target_context):
-        rtsys.initialize(target_context)
+        start_runtime(target_context, self._cache_path)
         with self._guard_against_spurious_io_errors():
             return self._load_overload(sig, target_context)
 
@@ -45,6 +52,106 @@ class _LoadingCache(FunctionCache):
 # Only where Numba's cache has the private methods the override calls (0.60 to 0.68 do).
 _FAST_LOAD = all(hasattr(FunctionCache, name)
                  for name in ("_load_overload", "_guard_against_spurious_io_errors"))
+# And where its runtime is built as start_runtime rebuilds it (0.60 to 0.68).
+_RUNTIME_CACHE = (hasattr(nrtdynmod, "create_nrt_module") and hasattr(_nrt, "c_helpers")
+                  and hasattr(rtsys, "_init") and hasattr(type(rtsys), "library"))
+
+
+def _runtime_key(target_context):
+    """What the runtime's machine code depends on: Numba, llvmlite, the target and its CPU
+    features, the optimisation level."""
+    codegen = target_context.codegen()
+    return repr((numba.__version__, llvmlite.__version__, llvm.get_process_triple(),
+                 llvm.get_host_cpu_name(), getattr(codegen, "_tm_features", None),
+                 numba.config.OPT)).encode()
+
+
+def runtime_cache_file(target_context, folder):
+    """The file start_runtime keeps the runtime's machine code in, in folder."""
+    digest = hashlib.sha256(_runtime_key(target_context)).hexdigest()[:16]
+    return os.path.join(folder, f"gouraud-runtime-{digest}.nbr")
+
+
+def start_runtime(target_context, folder):
+    """rtsys.initialize(target_context), with the runtime's own compiled functions (NRT_incref,
+    NRT_decref and the few others Numba writes in LLVM IR) loaded from a cache file in folder,
+    written on first use, instead of compiled from IR: compiling them took 20-25 ms of every
+    warm `gouraud render`, loading them takes 3-4 ms. A file that does not match this Numba,
+    llvmlite and CPU, or does not read back whole, is ignored and rewritten."""
+    if rtsys._init:
+        return
+    if not _RUNTIME_CACHE or numba.config.NRT_STATS:
+        rtsys.initialize(target_context)
+        return
+    with global_compiler_lock:
+        if rtsys._init:
+            return
+        # As rtsys.initialize does: the C helpers' addresses, for the compiled code to call.
+        for py_name, address in _nrt.c_helpers.items():
+            llvm.add_symbol(py_name if py_name.startswith("_") else "NRT_" + py_name, address)
+        path = runtime_cache_file(target_context, folder)
+        key = _runtime_key(target_context)
+        library = _cached_runtime(target_context, path, key)
+        if library is None:
+            module, library = nrtdynmod.create_nrt_module(target_context)
+            library.enable_object_caching()
+            library.add_ir_module(module)
+            library.finalize()
+            _save_runtime(path, key, library.serialize_using_object_code())
+        rtsys._library = library
+        rtsys._init = True
+
+
+def _cached_runtime(target_context, path, key):
+    """The runtime library stored at path for key, or None."""
+    try:
+        with open(path, "rb") as f:
+            stored_key, digest, payload = pickle.load(f)
+        if stored_key != key or hashlib.sha256(payload).digest() != digest:
+            return None
+        return target_context.codegen().unserialize_library(pickle.loads(payload))
+    except Exception:  # missing, unreadable, truncated, from another version: compile instead
+        return None
+
+
+def _save_runtime(path, key, state):
+    """Write (key, digest, payload) to path whole or not at all (a temporary file renamed into
+    place, so a concurrent reader never sees half of it)."""
+    payload = pickle.dumps(state)
+    temporary = f"{path}.{os.getpid()}.tmp"
+    try:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(temporary, "wb") as f:
+            pickle.dump((key, hashlib.sha256(payload).digest(), payload), f)
+        os.replace(temporary, path)
+    except OSError:  # a read-only cache: compile the runtime in every process, as Numba does
+        with contextlib.suppress(OSError):
+            os.remove(temporary)
+
+
+def _rebuild_env(modname, consts, env_name):
+    """numba.core.environment._rebuild_env (which unpickles a cached function's Environment),
+    without importing a module of Numba's own that no one has imported yet for a function that
+    holds no constants: numpy.empty's implementation, in every kernel that allocates, names
+    numba.np.arrayobj, whose import (with the string and hashing modules it imports) took 25 ms
+    of every warm `gouraud render`. An Environment's globals are read only by object-mode code
+    and by closures made at run time, neither of which our nopython kernels or Numba's own
+    implementations in them have; the module's name is kept, so the environment pickles as
+    before."""
+    if (not consts and modname not in sys.modules and modname.startswith("numba.")
+            and environment.lookup_environment(env_name) is None):
+        env = environment.Environment({"__name__": modname})
+        env.env_name = env_name
+        environment.Environment._memo[env_name] = env
+        return env
+    return _numba_rebuild_env(modname, consts, env_name)
+
+
+# Only where the cache's pickles name the function replaced (Numba 0.60 to 0.68 do).
+_numba_rebuild_env = getattr(environment, "_rebuild_env", None)
+if (_numba_rebuild_env is not None and hasattr(environment, "lookup_environment")
+        and hasattr(environment.Environment, "_memo")):
+    environment._rebuild_env = _rebuild_env
 
 
 def package_source_stamp(root=os.path.dirname(os.path.abspath(__file__))):

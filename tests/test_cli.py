@@ -138,3 +138,27 @@ def test_the_command_process_exits_at_once_with_everything_written(tmp_path):
     assert proc.stderr.strip().splitlines()[-1].startswith(f"{out}: 20x10 gouraud")
     assert read_image(str(out)).shape == (10, 20, 3)
     assert json.loads(stats.read_text())["width"] == 20
+
+
+def _collector_calls(monkeypatch, command_process):
+    import gc
+
+    import gouraud_cli.main as cli_main
+
+    calls = []
+    monkeypatch.setattr(cli_main, "_is_command_process", lambda: command_process)
+    for name in ("disable", "enable", "freeze"):
+        monkeypatch.setattr(gc, name, lambda name=name: calls.append(name))
+    from gouraud import api
+
+    assert cli_main._library() is api
+    return calls
+
+
+def test_the_command_imports_the_library_with_the_collector_paused_then_resumed(monkeypatch):
+    # Paused for the imports' objects, which are then frozen; resumed for the command's own.
+    assert _collector_calls(monkeypatch, command_process=True) == ["disable", "freeze", "enable"]
+
+
+def test_a_program_calling_main_keeps_its_collector_as_it_was(monkeypatch):
+    assert _collector_calls(monkeypatch, command_process=False) == []

@@ -141,3 +141,105 @@ def test_a_render_without_the_jit_gives_the_compiled_image(tmp_path, shading):
         images[jit_off] = np.load(out)
     assert images["1"].max() > 0.5  # the sphere and its highlight are in the frame
     np.testing.assert_allclose(images["1"], images["0"], rtol=0, atol=1e-6)
+
+
+RUNTIME_CHECK = """
+import sys
+import numpy as np
+from numba.core.registry import cpu_target
+from numba.core.runtime import nrtdynmod
+from numba.core.runtime.nrt import rtsys
+from gouraud import jit
+
+folder, compile_allowed = sys.argv[1], sys.argv[2] == "1"
+built = []
+make = nrtdynmod.create_nrt_module
+
+
+def create_nrt_module(ctx):
+    built.append(1)
+    if not compile_allowed:
+        raise AssertionError("the runtime was compiled, not loaded from its cache file")
+    return make(ctx)
+
+
+nrtdynmod.create_nrt_module = create_nrt_module
+jit.start_runtime(cpu_target.target_context, folder)
+assert rtsys._init
+
+
+@jit._preset(cache=False)
+def allocates(n):
+    parts = [np.ones(n), np.arange(n) * 2.0]  # allocates, counts references, frees
+    return parts[0].sum() + parts[1].sum()
+
+
+assert allocates(10) == 10.0 + 90.0
+print(len(built), jit.runtime_cache_file(cpu_target.target_context, folder))
+"""
+
+
+def _start_runtime(folder, compile_allowed):
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", RUNTIME_CHECK, str(folder),
+                          "1" if compile_allowed else "0"],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    built, path = run.stdout.split()
+    return int(built), path
+
+
+@pytest.mark.skipif(not jit._RUNTIME_CACHE, reason="this Numba's runtime is built otherwise")
+def test_the_runtime_loads_from_its_cache_file_and_a_bad_file_is_rebuilt(tmp_path):
+    import os
+
+    built, path = _start_runtime(tmp_path, compile_allowed=True)
+    assert built == 1 and os.path.isfile(path)
+    # A second process loads it: compiling is refused there, and kernels still allocate.
+    assert _start_runtime(tmp_path, compile_allowed=False)[0] == 0
+    good = open(path, "rb").read()
+    for bad in (good[: len(good) // 2], b"", good[:-40] + bytes(40)):
+        with open(path, "wb") as f:
+            f.write(bad)
+        assert _start_runtime(tmp_path, compile_allowed=True)[0] == 1  # compiled again
+        assert open(path, "rb").read() != bad  # and the file written whole again
+        assert _start_runtime(tmp_path, compile_allowed=False)[0] == 0
+
+
+ENV_CHECK = """
+import sys
+import numpy as np
+from gouraud import pipeline
+from gouraud.io.scene import load_scene, with_overrides
+
+scene = with_overrides(load_scene(sys.argv[1]), shading=sys.argv[2], width=64, height=48)
+np.save(sys.argv[3], pipeline.render(scene).image)
+print("numba.np.arrayobj" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("shading", ["gouraud", "adaptive"])
+def test_cached_kernels_run_without_importing_numbas_array_module(tmp_path, shading):
+    # Loading a cached kernel rebuilds the environment of every function in it; that of
+    # numpy.empty's implementation named numba.np.arrayobj, imported for nothing (jit's
+    # _rebuild_env). The images must not change.
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import SCENES
+
+    imported, images = [], []
+    for run_index in range(2):  # the first fills the cache if need be, the second loads
+        out = tmp_path / f"image_{run_index}.npy"
+        run = subprocess.run([sys.executable, "-c", ENV_CHECK,
+                              os.path.join(SCENES, "lowpoly_sphere.toml"), shading, str(out)],
+                             capture_output=True, text=True, timeout=900)
+        assert run.returncode == 0, run.stderr
+        imported.append(run.stdout.split()[-1])
+        images.append(np.load(out))
+    assert imported[1] == "False"
+    assert images[1].max() > 0.5
+    np.testing.assert_array_equal(images[0], images[1])
