@@ -254,7 +254,7 @@ def intrinsic_or_python(fallback):
 
 
 def _fetch_add_in_python(counters, index, value):
-    before = int(counters[index])  # (prange runs as range without the JIT: no other thread)
+    before = int(counters[index])  # (without the JIT no other thread runs: on_threads)
     counters[index] += value
     return before
 
@@ -310,6 +310,40 @@ def one_thread_if(small):
         yield
     finally:
         numba.set_num_threads(before)
+
+
+_pool = None  # (process id, ThreadPoolExecutor): on_threads' threads, made on first use
+
+
+def on_threads(kernel, workers, *args):
+    """kernel(thread, *args) for thread = 0 .. workers - 1 at once, thread 0 on this thread and
+    the others on a pool of Python threads (the kernels release the GIL: PRESET's nogil), for
+    kernels that hand out their work themselves (fetch_add). A Numba parallel loop (prange)
+    running the same work compiled for about a second longer per kernel (its gufunc library
+    links and optimises the loop body's code again), and under OMP_WAIT_POLICY=PASSIVE (the
+    command's) waking its threads costs what this costs (~60-70 us a call on 2 cores)."""
+    if workers <= 1 or numba.config.DISABLE_JIT:
+        # (Without the JIT the kernels are Python, holding the GIL, and fetch_add's Python
+        # equivalent is atomic only on one thread: the workers run one after the other.)
+        for thread in range(max(workers, 1)):
+            kernel(thread, *args)
+        return
+    global _pool
+    if _pool is None or _pool[0] != os.getpid() or _pool[1]._max_workers < workers - 1:
+        # (A forked child has the parent's pool object but not its threads: a new one.)
+        from concurrent.futures import ThreadPoolExecutor
+
+        _pool = (os.getpid(), ThreadPoolExecutor(max(workers - 1, numba.config.NUMBA_NUM_THREADS
+                                                     - 1), thread_name_prefix="gouraud"))
+    from concurrent.futures import wait
+
+    others = [_pool[1].submit(kernel, thread, *args) for thread in range(1, workers)]
+    try:
+        kernel(0, *args)
+    finally:
+        wait(others)  # all of them, even if one failed: none may still write when we return
+    for future in others:
+        future.result()  # (raises what a worker raised)
 
 
 @contextlib.contextmanager

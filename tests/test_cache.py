@@ -98,7 +98,7 @@ class Listener(event.Listener):
 event.register("numba:compile", Listener())
 warmup.warm_up(with_overrides(load_scene(sys.argv[1]), shading=sys.argv[2]))
 print(sorted({d.py_func.__name__ for d in compiled if d in tiles.SHADE.values()}))
-print(sorted({sig[0].dispatcher.py_func.__name__ for sig in tiles._tiles.signatures}))
+print(sorted({sig[1].dispatcher.py_func.__name__ for sig in tiles._tiles.signatures}))  # (after thread)
 """
 
 

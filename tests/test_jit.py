@@ -243,3 +243,52 @@ def test_cached_kernels_run_without_importing_numbas_array_module(tmp_path, shad
     assert imported[1] == "False"
     assert images[1].max() > 0.5
     np.testing.assert_array_equal(images[0], images[1])
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3, 5])
+def test_on_threads_runs_the_kernel_once_per_thread_index(workers):
+    seen = np.zeros(8, np.int64)
+
+    @jit._preset(cache=False)
+    def mark(thread, seen):
+        jit.fetch_add(seen, thread, 1)
+
+    jit.on_threads(mark, workers, seen)
+    assert seen.tolist() == [1] * workers + [0] * (8 - workers)
+
+
+def test_on_threads_workers_share_the_handed_out_items_and_give_the_serial_result():
+    # The tile pass's pattern: items taken from an atomic counter until none is left.
+    n = 20_000
+    out = np.zeros(n)
+    taken_by = np.full(n, -1, np.int64)
+    handed = np.zeros(1, np.int64)
+
+    @jit._preset(cache=False)
+    def work(thread, out, taken_by, handed):
+        i = jit.fetch_add(handed, 0, 1)
+        while i < out.shape[0]:
+            s = 0.0
+            for k in range(200):  # enough per item that every thread gets some
+                s += np.sqrt(i + k)
+            out[i] = s
+            taken_by[i] = thread
+            i = jit.fetch_add(handed, 0, 1)
+
+    jit.on_threads(work, 2, out, taken_by, handed)
+    expected = np.array([sum(np.sqrt(i + k) for k in range(200)) for i in range(0, n, 997)])
+    np.testing.assert_allclose(out[::997], expected, rtol=1e-12)
+    assert (taken_by >= 0).all()
+
+
+def test_on_threads_raises_what_a_worker_raises_after_all_have_finished():
+    finished = []
+
+    def kernel(thread):
+        if thread == 1:
+            raise RuntimeError("worker 1")
+        finished.append(thread)
+
+    with pytest.raises(RuntimeError, match="worker 1"):
+        jit.on_threads(kernel, 3)
+    assert sorted(finished) == [0, 2]

@@ -11,9 +11,8 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import prange
 
-from ..jit import fetch_add, njit, njit_argument, njit_inline, njit_no_nrt, njit_parallel
+from ..jit import fetch_add, njit, njit_argument, njit_inline, njit_no_nrt, on_threads
 from .attributes import PHONG_ROWS, colour_planes, phong_planes
 from .lighting import (MAT_TWO_SIDED, TERMS_AMBIENT, TERMS_DIFFUSE, TERMS_SPECULAR,
                        with_specular_cutoffs)
@@ -222,10 +221,10 @@ def vertex_path(n_triangles, width, height):
     return n_triangles * PIXELS_PER_TRIANGLE_FOR_PLANES > width * height
 
 
-@njit_parallel
-def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes, mat,
-           light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
-           ints, workers, handed):
+@njit
+def _tiles(thread, shade, terms, tris, offsets, indices, tiles_x, width, height, surface, planes,
+           mat, light, ambient, eye, row_bg, stream, busy, out, tile_covered, chunk_bad, floats,
+           ints, handed):
     """The tile pass: the background (row_bg, background_band) over every empty tile, a band
     of tile rows at a time, and each chunk of tiles in busy (the chunks some triangle
     touches) rasterized, its visible pixels listed, shaded by `shade` (a mode's shade_*
@@ -235,25 +234,22 @@ def _tiles(shade, terms, tris, offsets, indices, tiles_x, width, height, surface
     function it is given (each compiled function is a type of its own), so a render compiles
     its own mode's pixel passes only (jit.njit_argument keeps that in the disk cache).
     tile_covered (tiles,), chunk_bad (chunks,) int64, zero on entry: covered and non-finite
-    pixels. workers: the threads to run; handed (2,) int64, zero on entry: the work items
-    handed out so far."""
+    pixels. thread: this worker's index (its scratch blocks), one of the threads jit.on_threads
+    runs; handed (2,) int64, zero on entry: the work items handed out so far."""
     flat = out.reshape(-1)
-    for _ in prange(workers):
-        thread = numba.get_thread_id()
-        mine = scratch_views(floats[thread], ints[thread])
-        xy = mine.xy
-        tri = mine.tri
-        _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat)
+    mine = scratch_views(floats[thread], ints[thread])
+    xy = mine.xy
+    tri = mine.tri
+    _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat)
+    j = _next_item(handed, 1, busy.shape[0])
+    while j >= 0:
+        chunk = busy[j]
+        n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
+                         tile_covered, mine.zbuf, mine.tbuf, xy, tri)
+        if n:
+            rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye, mine)
+            chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
         j = _next_item(handed, 1, busy.shape[0])
-        while j >= 0:
-            chunk = busy[j]
-            n = raster_chunk(chunk, tris, offsets, indices, tiles_x, width, height, row_bg, out,
-                             tile_covered, mine.zbuf, mine.tbuf, xy, tri)
-            if n:
-                rgb = shade(terms, n, xy, tri, tris, surface, planes, mat, light, ambient, eye,
-                            mine)
-                chunk_bad[chunk] = write_pixels(n, xy, rgb, out)
-            j = _next_item(handed, 1, busy.shape[0])
 
 
 @njit
@@ -274,29 +270,27 @@ def _next_item(handed, kind, count):
     at a time from an atomic counter (jit.fetch_add) rather than from Numba's dynamic
     scheduling, whose hand-out takes a lock: with OMP_WAIT_POLICY=PASSIVE (the command's
     setting) a thread waiting for it sleeps and is woken, which cost a 3840x2160 Phong tile pass
-    on 2 threads a fifth of its time. Both kinds in one parallel region, with no barrier
+    on 2 threads a fifth of its time. Both kinds in one pass (jit.on_threads), with no barrier
     between them: they write disjoint pixels."""
     item = fetch_add(handed, kind, 1)
     return item if item < count else -1
 
 
-@njit_parallel
-def _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg, stream,
-                         busy, out, tile_covered, chunk_bad, floats, ints, workers, handed):
+@njit
+def _tiles_colour_planes(thread, tris, offsets, indices, tiles_x, width, height, planes, row_bg,
+                         stream, busy, out, tile_covered, chunk_bad, floats, ints, handed):
     """_tiles for Gouraud from colour planes: shade_chunk_planes, with no pixel list; its work
-    handed out as _tiles hands out its own, in one parallel region."""
+    handed out as _tiles hands out its own."""
     flat = out.reshape(-1)
-    for _ in prange(workers):
-        thread = numba.get_thread_id()
-        mine = scratch_views(floats[thread], ints[thread])
-        _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat)
+    mine = scratch_views(floats[thread], ints[thread])
+    _background_rows(handed, offsets, tiles_x, width, height, row_bg, stream, flat)
+    j = _next_item(handed, 1, busy.shape[0])
+    while j >= 0:
+        chunk = busy[j]
+        chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
+                                              height, row_bg, out, tile_covered, mine.zbuf,
+                                              mine.tbuf, planes)
         j = _next_item(handed, 1, busy.shape[0])
-        while j >= 0:
-            chunk = busy[j]
-            chunk_bad[chunk] = shade_chunk_planes(chunk, tris, offsets, indices, tiles_x, width,
-                                                  height, row_bg, out, tile_covered, mine.zbuf,
-                                                  mine.tbuf, planes)
-            j = _next_item(handed, 1, busy.shape[0])
 
 
 # The pixel pass of each mode (Mode.pixel_kernel): (3, >= n) float64 linear RGB of the visible
@@ -539,12 +533,12 @@ def render_image(mode, tris, width, height, surface, materials, lights, ambient,
         _scratch.gate = None
         gate()
     if tile_kernel(mode, planes.shape[0] == 0) is _tiles_colour_planes:
-        _tiles_colour_planes(tris, offsets, indices, tiles_x, width, height, planes, row_bg,
-                             stream, busy, out, covered, bad, floats, ints, workers, handed)
+        on_threads(_tiles_colour_planes, workers, tris, offsets, indices, tiles_x, width, height,
+                   planes, row_bg, stream, busy, out, covered, bad, floats, ints, handed)
     else:
-        _tiles(shade, int(terms), tris, offsets, indices, tiles_x, width, height, surface,
-               planes, mat, np.ascontiguousarray(lights, np.float64),
-               np.ascontiguousarray(ambient, np.float64),
-               np.ascontiguousarray(eye, np.float64), row_bg, stream, busy, out, covered,
-               bad, floats, ints, workers, handed)
+        on_threads(_tiles, workers, shade, int(terms), tris, offsets, indices, tiles_x, width,
+                   height, surface, planes, mat, np.ascontiguousarray(lights, np.float64),
+                   np.ascontiguousarray(ambient, np.float64),
+                   np.ascontiguousarray(eye, np.float64), row_bg, stream, busy, out, covered,
+                   bad, floats, ints, handed)
     return out, int(covered.sum()), int(bad.sum())
