@@ -35,8 +35,8 @@ def warm_up(scene, shadings=None, world=None, children=None):
     `shadings` (None: the scene's own); world: the WorldMesh it draws, if known (only its
     paths, warmup.warm_up); children: its split compiles, if started already. Returns ms."""
     t = time.perf_counter()
-    warm_up_encoder()  # (first: it compiles while a child compiles the tile pass, if one does)
-    warm_up_pipeline(scene, shadings, world, children)
+    # The encoder where the pipeline's warm-up would wait for a child: no child starts later.
+    warm_up_pipeline(scene, shadings, world, children, meanwhile=warm_up_encoder)
     return (time.perf_counter() - t) * 1e3
 
 

@@ -2,7 +2,8 @@
 
 Run as `python -m gouraud.warmup --splits METHOD[,METHOD]`: compile those split methods' kernels
 into Numba's disk cache (the child process of split_compiles_aside); as `python -m gouraud.warmup
---tile-pass MODE vertices|planes`, that mode's tile kernel (the child of tile_pass_aside)."""
+--tile-pass MODE vertices|planes [shared]`, that mode's tile kernel (the child of
+tile_pass_aside), with `shared` first the binning and image encoder kernels."""
 import contextlib
 import os
 import subprocess
@@ -15,6 +16,7 @@ import numpy as np
 from .geometry.mesh import part_labels
 from .kernels.attributes import CHUNK as PLANES_CHUNK
 from .kernels.lighting import VERTEX_CHUNK
+from .kernels.pixels import MODE_GOURAUD
 from .kernels.raster import SETUP_CHUNK
 from .kernels.tiles import tile_kernels_after, vertex_path
 from .modes import MODES, ROWS, SPLIT_ADAPTIVE, SPLIT_NONE, split_free
@@ -42,7 +44,7 @@ def grid_world(n):
                      np.zeros(len(positions), np.int32), np.zeros(len(faces), np.int32))
 
 
-def warm_up(scene, shadings=None, world=None, children=None):
+def warm_up(scene, shadings=None, world=None, children=None, meanwhile=None):
     """Compile (or load from Numba's cache) every kernel `render(scene)` will call, in the
     scene's shading or in each of `shadings`: on a one-triangle scene and on a grid large enough
     for the parallel and dense-mesh paths, with the same dtypes; and the split kernels of each
@@ -53,10 +55,18 @@ def warm_up(scene, shadings=None, world=None, children=None):
     twin those of the world as loaded (warm_up_split_world adds the split mesh's, after the
     split), and a child process compiles a split-free mode's tile kernel meanwhile
     (tile_pass_aside). children: the split compiles, if already started
-    (split_compiles_started). Returns the time it took in ms."""
+    (split_compiles_started). meanwhile: a callable (more warm-up, api's image encoder's) run
+    once where this process would first wait for a child, else at the end. Returns the time
+    it took in ms."""
     from .io.scene import with_overrides
 
     t = time.perf_counter()
+    pending = [meanwhile] if meanwhile is not None else []
+
+    def idle():
+        while pending:
+            pending.pop()()
+
     shadings = list(dict.fromkeys([scene.render.shading] if shadings is None else shadings))
     modes = [MODES[s] for s in shadings]
     if children is None:
@@ -69,6 +79,8 @@ def warm_up(scene, shadings=None, world=None, children=None):
                 if name is not None:
                     twin_scene = with_overrides(scene, shading=name)
                     _warm_up_mode(twin_scene, _cases_for(twin_scene, world))
+        if children:
+            idle()
     except BaseException:  # an interrupt, or a failure here: nobody waits for the children
         _end(children)
         raise
@@ -77,11 +89,18 @@ def warm_up(scene, shadings=None, world=None, children=None):
         mode_scene = with_overrides(scene, shading=shading)
         cases = _cases_for(mode_scene, world)
         child = tile_pass_aside(mode_scene, cases)
+
+        def gate(child=child):
+            if child:
+                idle()
+            _wait(child)
+
         try:
-            with tile_kernels_after(lambda: _wait(child)):
+            with tile_kernels_after(gate):
                 _warm_up_mode(mode_scene, cases)
         finally:
             _end(child)  # (done by then, unless interrupted)
+    idle()
     return (time.perf_counter() - t) * 1e3
 
 
@@ -237,6 +256,13 @@ def _tile_kernel_cached(mode, vertices):
     return any(shade in str(key) for key in keys)
 
 
+# The (pixel pass, vertex path) whose tile child also compiles the kernels every render shares
+# (binning, the image encoder): Gouraud from colour planes, whose tile kernel compiled in 8.3 s
+# alone while the rest of a cold bunny render took the parent 11 s (2026-12-25). Phong's tile
+# child is the longer of the two already.
+CHILD_SHARES = {(MODE_GOURAUD, False)}
+
+
 def tile_pass_aside(scene, cases):
     """[a child process compiling into Numba's disk cache the tile kernel that the warm-up
     renders `cases` (of one pixel path) call in scene's mode], or [] if it is cached, if the
@@ -244,7 +270,9 @@ def tile_pass_aside(scene, cases):
     NUMBA_DISABLE_JIT.
     The child reaches that kernel with no per-triangle kernel (_compile_tile_pass) while this
     process compiles those, and waits for the child just before its own tile pass
-    (tiles.tile_kernels_after): the tile kernel is about half of a cold single render."""
+    (tiles.tile_kernels_after): the tile kernel is about half of a cold single render. Where
+    the tile kernel is the lighter half (CHILD_SHARES), the child first also compiles the
+    binning and image encoder kernels, which this process then loads from the cache."""
     import numba
 
     mode = MODES[scene.render.shading]
@@ -254,18 +282,21 @@ def tile_pass_aside(scene, cases):
     vertices = paths.pop()
     if _tile_kernel_cached(mode.pixel_kernel, vertices):
         return []
+    shared = ["shared"] if (mode.pixel_kernel, vertices) in CHILD_SHARES else []
     return [subprocess.Popen([sys.executable, "-m", "gouraud.warmup", "--tile-pass",
-                              scene.render.shading, "vertices" if vertices else "planes"],
-                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              scene.render.shading, "vertices" if vertices else "planes"]
+                             + shared, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)]
 
 
-def _compile_tile_pass(shading, vertices):
+def _compile_tile_pass(shading, vertices, shared=False):
     """Call the tile pass of mode `shading` on the vertex path or from planes as a render
     would, with the same argument types, reaching no per-triangle kernel but vertex lighting
     and the planes' (of one triangle): one raster triangle made here, binned in no tile (so the
-    tile kernel writes the background only)."""
-    from .kernels.raster import TILE, Triangles
+    tile kernel writes the background only). shared: first bin that triangle and encode an
+    image (kernels of every render, whatever its mode and counts)."""
+    from .io.image import warm_up_encoder
+    from .kernels.raster import TILE, Triangles, bin_triangles
     from .pipeline import _scene_tables
     from .surface import light_surface, shade_pixels
     from .types import Light, RenderSettings, Scene, SceneObject
@@ -281,6 +312,9 @@ def _compile_tile_pass(shading, vertices):
     tris = Triangles(np.zeros((1, 3), np.int32), np.zeros((1, 3), np.int32), np.zeros((1, 3)),
                      np.zeros((1, 3, 3)), np.zeros((1, 4), np.int32), np.zeros(1, np.uint8),
                      np.zeros(1, np.int32), np.full(1, -1, np.int32), np.zeros((0, 3, 3)))
+    if shared:
+        bin_triangles(tris, width, height)
+        warm_up_encoder()
     n_tiles = -(-width // TILE) * -(-height // TILE)
     bins = (np.zeros(n_tiles + 1, np.int64), np.zeros(0, np.int32))
     shade_pixels(plan, scene, tris, bins, mesh, lighting, arrays, eye)
@@ -368,14 +402,15 @@ def _end(children):
 def _main(argv):
     from .highlight import warm_up_splits
 
-    if len(argv) == 3 and argv[0] == "--tile-pass":
-        if argv[1] not in MODES or argv[2] not in ("vertices", "planes"):
-            raise SystemExit(f"--tile-pass: unknown mode or path {argv[1:]}")
-        _compile_tile_pass(argv[1], argv[2] == "vertices")
+    if len(argv) in (3, 4) and argv[0] == "--tile-pass":
+        if (argv[1] not in MODES or argv[2] not in ("vertices", "planes")
+                or argv[3:] not in ([], ["shared"])):
+            raise SystemExit(f"--tile-pass: unknown mode, path or option {argv[1:]}")
+        _compile_tile_pass(argv[1], argv[2] == "vertices", argv[3:] == ["shared"])
         return
     if len(argv) != 2 or argv[0] != "--splits":
         raise SystemExit("usage: python -m gouraud.warmup --splits METHOD[,METHOD] | "
-                         "--tile-pass MODE vertices|planes")
+                         "--tile-pass MODE vertices|planes [shared]")
     methods = argv[1].split(",")
     for method in methods:
         if method not in {m.split_kernels for m in ROWS} - {SPLIT_NONE}:

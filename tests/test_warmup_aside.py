@@ -179,13 +179,20 @@ def test_one_child_compiles_an_uncached_tile_pass_of_a_single_render(monkeypatch
     vertices = [warmup.warm_up_cases()[1]]
     warmup._wait(warmup.tile_pass_aside(scene, planes))
     warmup._wait(warmup.tile_pass_aside(scene, vertices))
+    # Gouraud from planes: the lighter tile kernel, so that child also takes the shared kernels.
+    assert scene.render.shading == "gouraud"
     assert [argv[1:] for argv in recorder.argv] == [
-        ["-m", "gouraud.warmup", "--tile-pass", scene.render.shading, "planes"],
-        ["-m", "gouraud.warmup", "--tile-pass", scene.render.shading, "vertices"]]
+        ["-m", "gouraud.warmup", "--tile-pass", "gouraud", "planes", "shared"],
+        ["-m", "gouraud.warmup", "--tile-pass", "gouraud", "vertices"]]
+    recorder.argv.clear()
+    from gouraud.io.scene import with_overrides
+
+    warmup._wait(warmup.tile_pass_aside(with_overrides(scene, shading="phong"), planes))
+    assert [argv[1:] for argv in recorder.argv] == [
+        ["-m", "gouraud.warmup", "--tile-pass", "phong", "planes"]]
     recorder.argv.clear()
     # None for every case at once (warm_up without a world), a mode with a split, one core,
     # or a cached kernel.
-    from gouraud.io.scene import with_overrides
 
     assert warmup.tile_pass_aside(scene, warmup.warm_up_cases()) == []
     assert warmup.tile_pass_aside(with_overrides(scene, shading="adaptive"), planes) == []
@@ -195,6 +202,74 @@ def test_one_child_compiles_an_uncached_tile_pass_of_a_single_render(monkeypatch
     monkeypatch.setattr(warmup, "_tile_kernel_cached", lambda mode, vertices: True)
     assert warmup.tile_pass_aside(scene, planes) == []
     assert recorder.argv == []
+
+
+CHECK_SHARED_LOADED = """
+import sys
+from gouraud import api
+from gouraud.io.scene import load_scene, with_overrides
+scene = with_overrides(load_scene(sys.argv[1]), shading="gouraud", width=64, height=48)
+api.warm_up(scene)
+"""
+
+
+def test_a_shared_tile_child_caches_the_binning_and_encoder_a_render_loads(tmp_path):
+    # The child's binning and encode must be the very specialisations a render calls: a
+    # process warming up afterwards on the same cache loads them and compiles neither.
+    from tests.conftest import SCENES
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    child = subprocess.run([sys.executable, "-m", "gouraud.warmup", "--tile-pass", "gouraud",
+                            "planes", "shared"], env=env, capture_output=True, text=True,
+                           timeout=900)
+    assert child.returncode == 0, child.stderr
+    run = subprocess.run([sys.executable, "-c", CHECK_SHARED_LOADED,
+                          os.path.join(SCENES, "lowpoly_sphere.toml")],
+                         env=dict(env, NUMBA_DEBUG_CACHE="1"), capture_output=True, text=True,
+                         timeout=900)
+    assert run.returncode == 0, run.stderr
+    for kernel in ("_bin_walk", "_bin_offsets", "_encode_8bit"):
+        lines = [line for line in run.stdout.splitlines() if f"{kernel}-" in line]
+        assert any("data loaded" in line for line in lines), (kernel, lines)
+        assert not any("data saved" in line for line in lines), (kernel, lines)
+
+
+def test_the_child_refuses_an_unknown_tile_pass_option():
+    child = subprocess.run([sys.executable, "-m", "gouraud.warmup", "--tile-pass", "gouraud",
+                            "planes", "everything"], capture_output=True, text=True, timeout=300)
+    assert child.returncode != 0 and "unknown mode, path or option" in child.stderr
+
+
+def test_meanwhile_runs_once_before_the_first_wait_for_a_child(monkeypatch, recorder):
+    from gouraud.io.scene import load_scene, with_overrides
+    from tests.conftest import SCENES
+
+    scene = with_overrides(load_scene(os.path.join(SCENES, "lowpoly_sphere.toml")), width=64,
+                           height=48)
+    world = warmup.warm_up_cases()[2][0]
+    events = []
+    wait = warmup._wait
+    monkeypatch.setattr(warmup, "_wait", lambda children: (
+        events.append(("wait", len(children))), wait(children)))
+    # A tile child (recorded): meanwhile where the tile pass waits for it.
+    monkeypatch.setattr(warmup, "_tile_kernel_cached", lambda mode, vertices: False)
+    monkeypatch.setattr(warmup, "_cores", lambda: 2)
+    warmup.warm_up(scene, world=world, meanwhile=lambda: events.append(("meanwhile",)))
+    assert len(recorder.argv) == 1
+    assert events.count(("meanwhile",)) == 1
+    assert events.index(("meanwhile",)) == events.index(("wait", 1)) - 1
+    # No child at all: at the end.
+    events.clear()
+    monkeypatch.setattr(warmup, "_tile_kernel_cached", lambda mode, vertices: True)
+    warmup.warm_up(scene, world=world, meanwhile=lambda: events.append(("meanwhile",)))
+    assert events[-1] == ("meanwhile",) and events.count(("meanwhile",)) == 1
+    # A split child: before waiting for it.
+    events.clear()
+    monkeypatch.setattr(warmup, "_split_kernels_cached", lambda method: False)
+    adaptive = with_overrides(scene, shading="adaptive")
+    warmup.warm_up(adaptive, world=world, meanwhile=lambda: events.append(("meanwhile",)))
+    assert events.count(("meanwhile",)) == 1
+    assert events.index(("meanwhile",)) < events.index(("wait", 1))
 
 
 def test_the_next_tile_pass_waits_once_before_its_kernel():
