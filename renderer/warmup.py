@@ -328,13 +328,19 @@ def _cores():
 
 
 def _split_kernels_cached(method):
-    """Whether Numba's disk cache holds the split method's last kernel for the current source
-    (an index entry; a changed source makes Numba's index empty). True where it cannot tell,
-    so nothing is compiled aside then."""
+    """Whether Numba's disk cache holds each of the split method's kernels that a size of mesh
+    may reach alone, for the current source (an index entry; a changed source makes Numba's
+    index empty): the paper's last kernel; the refinement's first pass on one thread and in
+    parallel (below and from PARALLEL_MIN_FACES faces), and its refinement loop. (Checking the
+    loop alone, a cache filled by small meshes only passed, and a first large mesh then
+    compiled the parallel first pass inside its timed split.) True where it cannot tell, so
+    nothing is compiled aside then."""
     from .highlight import pieces, refine
 
-    keys = _cached_keys(refine._refine if method == SPLIT_ADAPTIVE else pieces.fill_pieces)
-    return True if keys is None else bool(keys)
+    kernels = ((refine._first_serial, refine._first_requests, refine._refine)
+               if method == SPLIT_ADAPTIVE else (pieces.fill_pieces,))
+    keys = [_cached_keys(kernel) for kernel in kernels]
+    return True if any(k is None for k in keys) else all(keys)
 
 
 def _cached_keys(kernel):

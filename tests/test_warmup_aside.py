@@ -91,8 +91,25 @@ def test_an_interrupt_meanwhile_ends_the_children_at_once(monkeypatch):
 def test_the_cache_probe_sees_a_warmed_split():
     from gouraud.highlight import warm_up_splits
 
-    warm_up_splits(SPLIT_ADAPTIVE)  # (compiled or loaded: either way in the disk cache now)
+    # As the child warms up (compiled or loaded: either way in the disk cache now).
+    warm_up_splits(SPLIT_ADAPTIVE, grid=warmup.grid_world(warmup.WARM_UP_GRID))
     assert warmup._split_kernels_cached(SPLIT_ADAPTIVE)
+
+
+def test_the_cache_probe_wants_every_first_pass_a_mesh_size_may_reach(monkeypatch):
+    # A cache filled by small meshes alone holds the one-thread first pass and the loop, not
+    # the parallel first pass: a first large mesh would compile it inside its timed split.
+    from gouraud.highlight import refine
+
+    cached = {refine._first_serial, refine._refine}
+    monkeypatch.setattr(warmup, "_cached_keys",
+                        lambda kernel: ["key"] if kernel in cached else [])
+    assert not warmup._split_kernels_cached(SPLIT_ADAPTIVE)
+    cached.add(refine._first_requests)
+    assert warmup._split_kernels_cached(SPLIT_ADAPTIVE)
+    monkeypatch.setattr(warmup, "_cached_keys",
+                        lambda kernel: None if kernel is refine._first_requests else [])
+    assert warmup._split_kernels_cached(SPLIT_ADAPTIVE)  # cannot tell: compile nothing aside
 
 
 CHECK_LOADED = """
