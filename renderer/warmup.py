@@ -71,6 +71,13 @@ def warm_up(scene, shadings=None, world=None, children=None, meanwhile=None):
     modes = [MODES[s] for s in shadings]
     if children is None:
         children = split_compiles_aside(modes)
+    if children and any(m.split_kernels == SPLIT_ADAPTIVE for m in modes):
+        # The refinement's first pass here while the child compiles its loop (the child's
+        # compile_refine_kernels takes the loop first, then loads the first pass from the
+        # cache); this process would otherwise wait idle for it.
+        from .highlight.warmup import compile_first_pass_kernels
+
+        pending.insert(0, compile_first_pass_kernels)
     try:
         if children:
             # Meanwhile, the render kernels: those of the modes without a split, and of each

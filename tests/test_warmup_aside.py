@@ -289,6 +289,46 @@ def test_meanwhile_runs_once_before_the_first_wait_for_a_child(monkeypatch, reco
     assert events.index(("meanwhile",)) < events.index(("wait", 1))
 
 
+def test_the_parent_compiles_the_first_pass_while_an_adaptive_split_child_runs(monkeypatch,
+                                                                              recorder):
+    # The child compiles the refinement loop first (compile_refine_kernels); the parent takes
+    # the first pass where it would wait, once, and only for an adaptive split child.
+    from gouraud.highlight import warmup as split_warmup
+    from gouraud.io.scene import load_scene, with_overrides
+    from tests.conftest import SCENES
+
+    scene = with_overrides(load_scene(os.path.join(SCENES, "lowpoly_sphere.toml")), width=64,
+                           height=48)
+    world = warmup.warm_up_cases()[2][0]
+    events = []
+    wait = warmup._wait
+    monkeypatch.setattr(warmup, "_wait", lambda children: (
+        events.append(("wait", len(children))), wait(children)))
+    monkeypatch.setattr(split_warmup, "compile_first_pass_kernels",
+                        lambda: events.append(("first pass",)))
+    monkeypatch.setattr(warmup, "_split_kernels_cached", lambda method: False)
+    monkeypatch.setattr(warmup, "_cores", lambda: 2)
+    warmup.warm_up(with_overrides(scene, shading="adaptive"), world=world)
+    assert recorder.argv[0][-1] == SPLIT_ADAPTIVE
+    assert events.count(("first pass",)) == 1
+    assert events.index(("first pass",)) < events.index(("wait", 1))
+    events.clear()
+    warmup.warm_up(with_overrides(scene, shading="paper"), world=world)
+    assert recorder.argv[-1][-1] == SPLIT_PAPER
+    assert ("first pass",) not in events
+
+
+def test_the_child_compiles_the_loop_before_the_first_pass(monkeypatch):
+    from gouraud.highlight import refine
+    from gouraud.highlight import warmup as split_warmup
+
+    order = []
+    for name in ("_refine", "_first_serial", "_first_requests"):
+        monkeypatch.setattr(refine, name, lambda *args, name=name: order.append(name))
+    split_warmup.compile_refine_kernels()
+    assert order == ["_refine", "_first_serial", "_first_requests"]
+
+
 def test_the_next_tile_pass_waits_once_before_its_kernel():
     from gouraud import pipeline
     from gouraud.io.scene import load_scene, with_overrides

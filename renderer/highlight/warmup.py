@@ -10,31 +10,51 @@ from .refine_bound import CONE_COLUMNS
 from .refine_error import lighting_arrays
 
 
+def _first_pass_arguments():
+    """refine._first_serial's arguments on a mesh of no faces, its tables made here in the dtypes
+    that refine_tables and coerce_inputs give (so that no kernel of refine_tables' runs)."""
+    materials, lights = _fan_lighting()
+    tables = lighting_arrays(materials, lights, 0.001)
+    eye = np.array([0.0, 0.0, 3.0])
+    return (np.zeros((CONE_COLUMNS, 0)), np.zeros(0, np.int32), np.zeros((0, CONE_COLUMNS)),
+            np.zeros(0, np.int32), np.zeros((0, 3)), np.zeros((0, 3)),
+            np.zeros((0, 3), np.int32), np.zeros(0, np.int32)) + tables + (eye, 0.001)
+
+
+def compile_first_pass_kernels():
+    """Compile the refinement's first pass (refine._first_serial, _first_requests and all they
+    call) on a mesh of no faces: a cold adaptive start's parent does this while it would wait
+    for its child, which compiles the refinement loop first (compile_refine_kernels)."""
+    first = _first_pass_arguments()
+    refine._first_serial(*first)
+    refine._first_requests(*first, np.int64(2))
+
+
 def compile_refine_kernels():
-    """Compile the refinement's own kernels (refine._first_serial, _first_requests, _refine,
-    and everything they call) on a mesh of no faces, its tables made here in the dtypes that
+    """Compile the refinement's own kernels (refine._refine, _first_serial, _first_requests, and
+    everything they call) on a mesh of no faces, its tables made here in the dtypes that
     refine_tables and coerce_inputs give, so that no kernel of refine_tables' runs: the cold
     adaptive start's child calls this first, while its parent's mesh loading compiles those
-    (the same mesh kernels; the child's warm_up_splits then loads them from the cache).
-    tests/test_highlight.py checks that these are the signatures a real split compiles."""
+    (the same mesh kernels; the child's warm_up_splits then loads them from the cache). The
+    loop comes first, from a first pass's outputs made in their dtypes (refine._first_arrays),
+    since the parent compiles the first pass meanwhile (compile_first_pass_kernels): by the time
+    this child reaches it, it loads from the cache. tests/test_highlight.py checks that these
+    are the signatures a real split compiles."""
     def ints(*shape):
         return np.zeros(shape, np.int32)
 
     def floats(*shape):
         return np.zeros(shape)
 
-    materials, lights = _fan_lighting()
-    tables = lighting_arrays(materials, lights, 0.001)
-    eye = np.array([0.0, 0.0, 3.0])
-    first = (floats(CONE_COLUMNS, 0), ints(0), floats(0, CONE_COLUMNS), ints(0), floats(0, 3),
-             floats(0, 3), ints(0, 3), ints(0)) + tables + (eye, 0.001)
-    request, model, state, _ = refine._first_serial(*first)
-    refine._first_requests(*first, np.int64(2))
+    first = _first_pass_arguments()
+    tables, eye = first[8:14], first[14]
+    request, model, state = refine._first_arrays(0, len(tables[0]))
     mesh = (floats(0, 3), floats(0, 3), floats(0, 3), ints(0), ints(0, 3), ints(0))
     edges = (ints(0), ints(0), ints(0), ints(0, 3), ints(1), ints(0))
     refine._refine(*mesh, *edges, request, model, state, *tables, eye, 0.001, np.int64(3),
                    np.int64(refine.BUDGET_MIN), np.int64(2), np.zeros(len(refine.PHASES),
                                                                     np.int64))
+    compile_first_pass_kernels()
 
 
 def _fan_lighting():
