@@ -312,7 +312,8 @@ def one_thread_if(small):
         numba.set_num_threads(before)
 
 
-_pool = None  # (process id, ThreadPoolExecutor): on_threads' threads, made on first use
+# (process id, threads, ThreadPoolExecutor): on_threads' pool, made on first use.
+_pool = None
 
 
 def on_threads(kernel, workers, *args):
@@ -329,15 +330,15 @@ def on_threads(kernel, workers, *args):
             kernel(thread, *args)
         return
     global _pool
-    if _pool is None or _pool[0] != os.getpid() or _pool[1]._max_workers < workers - 1:
+    if _pool is None or _pool[0] != os.getpid() or _pool[1] < workers - 1:
         # (A forked child has the parent's pool object but not its threads: a new one.)
         from concurrent.futures import ThreadPoolExecutor
 
-        _pool = (os.getpid(), ThreadPoolExecutor(max(workers - 1, numba.config.NUMBA_NUM_THREADS
-                                                     - 1), thread_name_prefix="gouraud"))
+        size = max(workers - 1, numba.config.NUMBA_NUM_THREADS - 1)
+        _pool = (os.getpid(), size, ThreadPoolExecutor(size, thread_name_prefix="gouraud"))
     from concurrent.futures import wait
 
-    others = [_pool[1].submit(kernel, thread, *args) for thread in range(1, workers)]
+    others = [_pool[2].submit(kernel, thread, *args) for thread in range(1, workers)]
     try:
         kernel(0, *args)
     finally:

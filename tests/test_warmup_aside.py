@@ -257,17 +257,25 @@ def test_the_child_refuses_an_unknown_tile_pass_option():
     assert child.returncode != 0 and "unknown mode, path or option" in child.stderr
 
 
-def test_meanwhile_runs_once_before_the_first_wait_for_a_child(monkeypatch, recorder):
+def _waits_recorded(monkeypatch):
+    """(a small scene, a warm-up world, events): warmup._wait appends ("wait", children) to
+    events before waiting."""
     from gouraud.io.scene import load_scene, with_overrides
     from tests.conftest import SCENES
 
     scene = with_overrides(load_scene(os.path.join(SCENES, "lowpoly_sphere.toml")), width=64,
                            height=48)
-    world = warmup.warm_up_cases()[2][0]
     events = []
     wait = warmup._wait
     monkeypatch.setattr(warmup, "_wait", lambda children: (
         events.append(("wait", len(children))), wait(children)))
+    return scene, warmup.warm_up_cases()[2][0], events
+
+
+def test_meanwhile_runs_once_before_the_first_wait_for_a_child(monkeypatch, recorder):
+    from gouraud.io.scene import with_overrides
+
+    scene, world, events = _waits_recorded(monkeypatch)
     # A tile child (recorded): meanwhile where the tile pass waits for it.
     monkeypatch.setattr(warmup, "_tile_kernel_cached", lambda mode, vertices: False)
     monkeypatch.setattr(warmup, "_cores", lambda: 2)
@@ -294,16 +302,9 @@ def test_the_parent_compiles_the_first_pass_while_an_adaptive_split_child_runs(m
     # The child compiles the refinement loop first (compile_refine_kernels); the parent takes
     # the first pass where it would wait, once, and only for an adaptive split child.
     from gouraud.highlight import warmup as split_warmup
-    from gouraud.io.scene import load_scene, with_overrides
-    from tests.conftest import SCENES
+    from gouraud.io.scene import with_overrides
 
-    scene = with_overrides(load_scene(os.path.join(SCENES, "lowpoly_sphere.toml")), width=64,
-                           height=48)
-    world = warmup.warm_up_cases()[2][0]
-    events = []
-    wait = warmup._wait
-    monkeypatch.setattr(warmup, "_wait", lambda children: (
-        events.append(("wait", len(children))), wait(children)))
+    scene, world, events = _waits_recorded(monkeypatch)
     monkeypatch.setattr(split_warmup, "compile_first_pass_kernels",
                         lambda: events.append(("first pass",)))
     monkeypatch.setattr(warmup, "_split_kernels_cached", lambda method: False)
