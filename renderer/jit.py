@@ -320,9 +320,9 @@ def on_threads(kernel, workers, *args):
     """kernel(thread, *args) for thread = 0 .. workers - 1 at once, thread 0 on this thread and
     the others on a pool of Python threads (the kernels release the GIL: PRESET's nogil), for
     kernels that hand out their work themselves (fetch_add). A Numba parallel loop (prange)
-    running the same work compiled for about a second longer per kernel (its gufunc library
-    links and optimises the loop body's code again), and under OMP_WAIT_POLICY=PASSIVE (the
-    command's) waking its threads costs what this costs (~60-70 us a call on 2 cores)."""
+    running the same work compiles seconds longer (its gufunc library links and optimises the
+    loop body's code again); a pool thread starts later than Numba's own, so this suits one
+    long call per frame (the tile pass), not the many short per-frame kernels."""
     if workers <= 1 or numba.config.DISABLE_JIT:
         # (Without the JIT the kernels are Python, holding the GIL, and fetch_add's Python
         # equivalent is atomic only on one thread: the workers run one after the other.)

@@ -2,8 +2,8 @@
 
 Run as `python -m gouraud.warmup --splits METHOD[,METHOD]`: compile those split methods' kernels
 into Numba's disk cache (the child process of split_compiles_aside); as `python -m gouraud.warmup
---tile-pass MODE vertices|planes [shared]`, that mode's tile kernel (the child of
-tile_pass_aside), with `shared` first the binning and image encoder kernels."""
+--tile-pass MODE vertices|planes [common]`, that mode's tile kernel (the child of
+tile_pass_aside), with `common` first the binning and image encoder kernels."""
 import contextlib
 import os
 import subprocess
@@ -263,11 +263,11 @@ def _tile_kernel_cached(mode, vertices):
     return any(shade in str(key) for key in keys)
 
 
-# The (pixel pass, vertex path) whose tile child also compiles the kernels every render shares
-# (binning, the image encoder): Gouraud from colour planes, whose tile kernel compiled in 8.3 s
-# alone while the rest of a cold bunny render took the parent 11 s (2026-12-25). Phong's tile
-# child is the longer of the two already.
-CHILD_SHARES = {(MODE_GOURAUD, False)}
+# The (pixel pass, vertex path) whose tile child also compiles the kernels common to every
+# render (binning, the image encoder): Gouraud from colour planes, whose tile kernel is the
+# lighter half of a cold render (the parent's per-triangle kernels are the longer). Phong's
+# tile child is the longer of the two already.
+COMMON_IN_CHILD = {(MODE_GOURAUD, False)}
 
 
 def tile_pass_aside(scene, cases):
@@ -278,7 +278,7 @@ def tile_pass_aside(scene, cases):
     The child reaches that kernel with no per-triangle kernel (_compile_tile_pass) while this
     process compiles those, and waits for the child just before its own tile pass
     (tiles.tile_kernels_after): the tile kernel is about half of a cold single render. Where
-    the tile kernel is the lighter half (CHILD_SHARES), the child first also compiles the
+    the tile kernel is the lighter half (COMMON_IN_CHILD), the child first also compiles the
     binning and image encoder kernels, which this process then loads from the cache."""
     import numba
 
@@ -289,18 +289,18 @@ def tile_pass_aside(scene, cases):
     vertices = paths.pop()
     if _tile_kernel_cached(mode.pixel_kernel, vertices):
         return []
-    shared = ["shared"] if (mode.pixel_kernel, vertices) in CHILD_SHARES else []
+    common = ["common"] if (mode.pixel_kernel, vertices) in COMMON_IN_CHILD else []
     return [subprocess.Popen([sys.executable, "-m", "gouraud.warmup", "--tile-pass",
                               scene.render.shading, "vertices" if vertices else "planes"]
-                             + shared, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             + common, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)]
 
 
-def _compile_tile_pass(shading, vertices, shared=False):
+def _compile_tile_pass(shading, vertices, common=False):
     """Call the tile pass of mode `shading` on the vertex path or from planes as a render
     would, with the same argument types, reaching no per-triangle kernel but vertex lighting
     and the planes' (of one triangle): one raster triangle made here, binned in no tile (so the
-    tile kernel writes the background only). shared: first bin that triangle and encode an
+    tile kernel writes the background only). common: first bin that triangle and encode an
     image (kernels of every render, whatever its mode and counts)."""
     from .io.image import warm_up_encoder
     from .kernels.raster import TILE, Triangles, bin_triangles
@@ -319,7 +319,7 @@ def _compile_tile_pass(shading, vertices, shared=False):
     tris = Triangles(np.zeros((1, 3), np.int32), np.zeros((1, 3), np.int32), np.zeros((1, 3)),
                      np.zeros((1, 3, 3)), np.zeros((1, 4), np.int32), np.zeros(1, np.uint8),
                      np.zeros(1, np.int32), np.full(1, -1, np.int32), np.zeros((0, 3, 3)))
-    if shared:
+    if common:
         bin_triangles(tris, width, height)
         warm_up_encoder()
     n_tiles = -(-width // TILE) * -(-height // TILE)
@@ -417,13 +417,13 @@ def _main(argv):
 
     if len(argv) in (3, 4) and argv[0] == "--tile-pass":
         if (argv[1] not in MODES or argv[2] not in ("vertices", "planes")
-                or argv[3:] not in ([], ["shared"])):
+                or argv[3:] not in ([], ["common"])):
             raise SystemExit(f"--tile-pass: unknown mode, path or option {argv[1:]}")
-        _compile_tile_pass(argv[1], argv[2] == "vertices", argv[3:] == ["shared"])
+        _compile_tile_pass(argv[1], argv[2] == "vertices", argv[3:] == ["common"])
         return
     if len(argv) != 2 or argv[0] != "--splits":
         raise SystemExit("usage: python -m gouraud.warmup --splits METHOD[,METHOD] | "
-                         "--tile-pass MODE vertices|planes [shared]")
+                         "--tile-pass MODE vertices|planes [common]")
     methods = argv[1].split(",")
     for method in methods:
         if method not in {m.split_kernels for m in ROWS} - {SPLIT_NONE}:

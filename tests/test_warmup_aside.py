@@ -196,10 +196,10 @@ def test_one_child_compiles_an_uncached_tile_pass_of_a_single_render(monkeypatch
     vertices = [warmup.warm_up_cases()[1]]
     warmup._wait(warmup.tile_pass_aside(scene, planes))
     warmup._wait(warmup.tile_pass_aside(scene, vertices))
-    # Gouraud from planes: the lighter tile kernel, so that child also takes the shared kernels.
+    # Gouraud from planes: the lighter tile kernel, so that child also takes the common kernels.
     assert scene.render.shading == "gouraud"
     assert [argv[1:] for argv in recorder.argv] == [
-        ["-m", "gouraud.warmup", "--tile-pass", "gouraud", "planes", "shared"],
+        ["-m", "gouraud.warmup", "--tile-pass", "gouraud", "planes", "common"],
         ["-m", "gouraud.warmup", "--tile-pass", "gouraud", "vertices"]]
     recorder.argv.clear()
     from gouraud.io.scene import with_overrides
@@ -230,14 +230,14 @@ api.warm_up(scene)
 """
 
 
-def test_a_shared_tile_child_caches_the_binning_and_encoder_a_render_loads(tmp_path):
+def test_a_tile_child_with_common_caches_the_binning_and_encoder_a_render_loads(tmp_path):
     # The child's binning and encode must be the very specialisations a render calls: a
     # process warming up afterwards on the same cache loads them and compiles neither.
     from tests.conftest import SCENES
 
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     child = subprocess.run([sys.executable, "-m", "gouraud.warmup", "--tile-pass", "gouraud",
-                            "planes", "shared"], env=env, capture_output=True, text=True,
+                            "planes", "common"], env=env, capture_output=True, text=True,
                            timeout=900)
     assert child.returncode == 0, child.stderr
     run = subprocess.run([sys.executable, "-c", CHECK_SHARED_LOADED,
